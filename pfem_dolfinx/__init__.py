@@ -4,3 +4,10 @@ Oliver, Cante, Weyler, González, Hernández, "Particle finite element methods i
 mechanics problems", Computational Plasticity, Springer 2007.
 """
 import dolfinx_solver  # noqa: F401  (must be imported before dolfinx: sets up PETSc/MPI libs)
+
+from .bodies import Body  # noqa: E402
+from .materials import LinearElastic  # noqa: E402
+from .simulation import Scene, Simulation, StepFailed, StepRecord  # noqa: E402
+
+__all__ = ["Body", "LinearElastic", "Scene", "Simulation", "StepFailed", "StepRecord"]
+__version__ = "0.1.0"

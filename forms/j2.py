@@ -1,0 +1,222 @@
+"""J2 (von Mises) plasticity: radial return with isotropic hardening, optional Perzyna/Peric
+viscoplasticity, and the consistent tangent. Pure numpy, vectorised over points.
+
+Stress-driven hypoelastic small-increment update (docs/pfem-method.md 5.1, 5.3a): the
+caller passes the step-start stress sigma_n already rotated objectively, the strain
+increment deps and the step-start equivalent plastic strain eps_p_n. Mandel 4-vectors
+[xx, yy, zz, sqrt(2) xy] (see ``mandel``), tension positive.
+
+Rate-independent algorithm (de Souza Neto, Peric & Owen 2008, Boxes 7.3-7.4):
+
+    sigma_tr = sigma_n + C_el deps,   s_tr = dev sigma_tr,   q_tr = sqrt(3/2) |s_tr|
+    Phi_tr   = q_tr - sigma_y(eps_p_n)              (elastic if Phi_tr <= 0)
+    r(dgamma) = q_tr - 3 G dgamma - sigma_y(eps_p_n + dgamma) = 0
+    sigma    = sigma_tr - (3 G dgamma / q_tr) s_tr,  eps_p = eps_p_n + dgamma
+
+Hardening: sigma_y(e) = sigma_0 + H e + (sigma_sat - sigma_0)(1 - exp(-delta e)) (linear plus
+Voce saturation; the Voce term is absent unless saturation_stress and saturation_rate are
+given). Linear hardening without viscosity has the closed form dgamma = Phi_tr/(3G + H);
+otherwise a vectorised safeguarded Newton solves r = 0 to 1e-12 relative to sigma_y.
+
+Viscoplasticity (viscosity eta_v > 0, a time [s]): the Peric (1993) form of the Perzyna
+overstress model, de Souza Neto et al. 2008, section 11.3 (their mu = eta_v, their
+epsilon = 1/m):
+
+    eta_v d(eps_p)/dt = (q / sigma_y)^m - 1     for q > sigma_y (else 0),
+
+integrated by backward Euler over dt, i.e. q_{n+1} = sigma_y(eps_p_{n+1}) (1 + eta_v dgamma/dt)^(1/m),
+so the residual becomes r = q_tr - 3G dgamma - sigma_y (1 + eta_v dgamma/dt)^(1/m). For m = 1
+this is the classical linear Perzyna law eta_v d(eps_p)/dt = (q - sigma_y)/sigma_y = Phi/sigma_y.
+eta_v -> 0 or m -> infinity recovers the rate-independent model; the overstress q - sigma_y
+is positive at every viscoplastic point. Peric's form is preferred to Perzyna's
+(Phi/sigma_y)^m because its backward-Euler residual stays smooth at dgamma = 0 for any m.
+
+Consistent tangent (Box 7.4, with H replaced by the slope of the converged residual):
+
+    C = C_el - 2 G beta I_dev + 6 G^2 (dgamma/q_tr - 1/(3G + H_eff)) N x N,
+    beta = 3 G dgamma / q_tr,  N = s_tr/|s_tr|,
+    H_eff = H'(eps_p) g + sigma_y(eps_p) g',   g = (1 + eta_v dgamma/dt)^(1/m),
+
+with H' = d sigma_y / d eps_p at the converged eps_p (g = 1, g' = 0 rate-independent).
+"""
+
+import numpy as np
+import numpy.typing as npt
+
+from pfem_dolfinx.forms.mandel import (
+    I_DEV,
+    ReturnMapResult,
+    bulk_shear_moduli,
+    deviatoric,
+    elastic_tangent,
+    mandel_norm,
+    outer,
+    solve_decreasing,
+)
+
+__all__ = ["j2_return_mapping", "j2_yield_stress"]
+
+_SQRT32 = np.sqrt(1.5)
+
+
+def j2_yield_stress(
+    eps_p: npt.ArrayLike,
+    *,
+    yield_stress: float,
+    hardening: float = 0.0,
+    saturation_stress: float | None = None,
+    saturation_rate: float | None = None,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Flow stress sigma_y(eps_p) and its slope H' = d sigma_y / d eps_p (both (n,), Pa).
+
+    sigma_y = sigma_0 + H eps_p [+ (sigma_sat - sigma_0)(1 - exp(-delta eps_p))].
+    """
+    e = np.asarray(eps_p, dtype=float)
+    sy = yield_stress + hardening * e
+    dsy = np.full_like(e, float(hardening))
+    if saturation_stress is not None:
+        decay = np.exp(-saturation_rate * e)
+        sy = sy + (saturation_stress - yield_stress) * (1.0 - decay)
+        dsy = dsy + (saturation_stress - yield_stress) * saturation_rate * decay
+    return sy, dsy
+
+
+def _check(yield_stress, hardening, saturation_stress, saturation_rate, viscosity,
+           rate_exponent, dt) -> None:
+    if not yield_stress > 0.0:
+        raise ValueError(f"yield_stress must be positive, got {yield_stress}")
+    if hardening < 0.0:
+        raise ValueError(f"softening (hardening < 0) is not supported, got {hardening}")
+    if (saturation_stress is None) != (saturation_rate is None):
+        raise ValueError("give both saturation_stress and saturation_rate (Voce), or neither")
+    if saturation_stress is not None:
+        if saturation_stress < yield_stress:
+            raise ValueError("saturation_stress must be >= yield_stress (no softening)")
+        if not saturation_rate > 0.0:
+            raise ValueError(f"saturation_rate must be positive, got {saturation_rate}")
+    if viscosity < 0.0:
+        raise ValueError(f"viscosity must be >= 0, got {viscosity}")
+    if viscosity > 0.0:
+        if dt is None or not dt > 0.0:
+            raise ValueError("viscoplastic update (viscosity > 0) needs a time step dt > 0")
+        if not rate_exponent > 0.0:
+            raise ValueError(f"rate_exponent must be positive, got {rate_exponent}")
+
+
+def _as_points(sigma_n, deps, eps_p_n):
+    sigma_n = np.asarray(sigma_n, dtype=float)
+    deps = np.asarray(deps, dtype=float)
+    eps_p_n = np.asarray(eps_p_n, dtype=float)
+    if sigma_n.ndim != 2 or sigma_n.shape[1] != 4 or deps.shape != sigma_n.shape:
+        raise ValueError(
+            f"sigma_n and deps must both be (n, 4) Mandel arrays, got {sigma_n.shape}, {deps.shape}"
+        )
+    if eps_p_n.shape != (sigma_n.shape[0],):
+        raise ValueError(f"eps_p_n must be ({sigma_n.shape[0]},), got {eps_p_n.shape}")
+    return sigma_n, deps, eps_p_n
+
+
+def j2_return_mapping(
+    sigma_n: npt.ArrayLike,
+    deps: npt.ArrayLike,
+    eps_p_n: npt.ArrayLike,
+    *,
+    E: float,
+    nu: float,
+    yield_stress: float,
+    hardening: float = 0.0,
+    saturation_stress: float | None = None,
+    saturation_rate: float | None = None,
+    viscosity: float = 0.0,
+    rate_exponent: float = 1.0,
+    dt: float | None = None,
+) -> ReturnMapResult:
+    """Von Mises return mapping with isotropic hardening and optional viscoplasticity.
+
+    Args:
+        sigma_n: (n, 4) step-start Cauchy stress, already objectively rotated [Pa].
+        deps: (n, 4) strain increment, Mandel (tensor shear times sqrt 2; zz = 0 in plane
+            strain).
+        eps_p_n: (n,) step-start equivalent plastic strain.
+        E, nu: Young's modulus [Pa], Poisson's ratio.
+        yield_stress: initial yield stress sigma_0 [Pa] (> 0).
+        hardening: linear isotropic hardening modulus H [Pa] (>= 0).
+        saturation_stress, saturation_rate: Voce saturation sigma_sat [Pa] (>= sigma_0) and
+            rate delta [-]; both or neither.
+        viscosity: Perzyna/Peric relaxation time eta_v [s]; 0 = rate-independent.
+        rate_exponent: m in eta_v d(eps_p)/dt = (q/sigma_y)^m - 1 (> 0; m = 1 is linear
+            Perzyna, m -> infinity rate-independent).
+        dt: time step [s]; required when viscosity > 0.
+
+    Returns:
+        ReturnMapResult with stress, eps_p, tangent (consistent, symmetric), plastic mask,
+        dgamma (= eps_p - eps_p_n).
+
+    Raises:
+        ValueError: bad shapes or parameters. RuntimeError: the scalar Newton failed.
+    """
+    _check(yield_stress, hardening, saturation_stress, saturation_rate, viscosity,
+           rate_exponent, dt)
+    sigma_n, deps, eps_p_n = _as_points(sigma_n, deps, eps_p_n)
+    hard = dict(yield_stress=yield_stress, hardening=hardening,
+                saturation_stress=saturation_stress, saturation_rate=saturation_rate)
+    _, G = bulk_shear_moduli(E, nu)
+    C_el = elastic_tangent(E, nu)
+
+    sigma_tr = sigma_n + deps @ C_el.T
+    s_tr = deviatoric(sigma_tr)
+    q_tr = _SQRT32 * mandel_norm(s_tr)
+    sy_n, _ = j2_yield_stress(eps_p_n, **hard)
+    plastic = q_tr - sy_n > 0.0
+
+    stress = sigma_tr.copy()
+    eps_p = eps_p_n.copy()
+    tangent = np.broadcast_to(C_el, (sigma_n.shape[0], 4, 4)).copy()
+    dgamma = np.zeros_like(eps_p_n)
+    idx = np.flatnonzero(plastic)
+    if idx.size == 0:
+        return ReturnMapResult(stress, eps_p, tangent, plastic, dgamma)
+
+    # --- plastic subset only ---------------------------------------------------------
+    q = q_tr[idx]
+    e_n = eps_p_n[idx]
+    phi = q - sy_n[idx]
+    b = viscosity / dt if viscosity > 0.0 else 0.0  # eta_v / dt
+    inv_m = 1.0 / rate_exponent
+
+    def rate_factor(dg):
+        """g = (1 + b dgamma)^(1/m) and dg/d(dgamma)."""
+        if b == 0.0:
+            return np.ones_like(dg), np.zeros_like(dg)
+        base = 1.0 + b * dg
+        g = base**inv_m
+        return g, b * inv_m * g / base
+
+    if saturation_stress is None and b == 0.0:
+        dg = phi / (3.0 * G + hardening)  # closed form, linear hardening
+    else:
+        def residual(x, sel):
+            sy, dsy = j2_yield_stress(e_n[sel] + x, **hard)
+            g, dg_dx = rate_factor(x)
+            return q[sel] - 3.0 * G * x - sy * g, -3.0 * G - dsy * g - sy * dg_dx
+
+        _, dsy_n = j2_yield_stress(e_n, **hard)
+        x0 = phi / (3.0 * G + dsy_n + sy_n[idx] * b * inv_m)  # first Newton step from 0
+        dg = solve_decreasing(residual, x0, np.zeros_like(q), q / (3.0 * G), sy_n[idx],
+                              what="J2 equivalent plastic strain increment")
+
+    sy, dsy = j2_yield_stress(e_n + dg, **hard)
+    g, dg_dx = rate_factor(dg)
+    h_eff = dsy * g + sy * dg_dx
+    beta = 3.0 * G * dg / q
+    s = s_tr[idx]
+    stress[idx] = sigma_tr[idx] - beta[:, None] * s
+    eps_p[idx] = e_n + dg
+    dgamma[idx] = dg
+    n_hat = s / mandel_norm(s)[:, None]
+    tangent[idx] = (
+        C_el
+        - (2.0 * G * beta)[:, None, None] * I_DEV
+        + (6.0 * G**2 * (dg / q - 1.0 / (3.0 * G + h_eff)))[:, None, None] * outer(n_hat, n_hat)
+    )
+    return ReturnMapResult(stress, eps_p, tangent, plastic, dgamma)

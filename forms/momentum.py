@@ -1,0 +1,98 @@
+"""Momentum balance of one updated-Lagrangian step with Newmark time integration.
+
+Unknown: the displacement increment du (m) on the step-start mesh Omega_n. Newmark
+(beta, gamma) gives the end-of-step acceleration and velocity from du:
+
+    a_{n+1} = (du - dt v_n - dt^2 (1/2 - beta) a_n) / (beta dt^2)              (m/s^2)
+    v_{n+1} = v_n + dt ((1 - gamma) a_n + gamma a_{n+1})                        (m/s)
+
+Weak form on Omega_n (plane strain, per unit thickness, N/m), for all test functions w:
+
+    R(du; w) = inertia * int_{Omega_n} rho a_{n+1} . w
+             + int_{Omega_n} sigma_{n+1} : (grad_n(w) f^{-1}) det(f)            (= int_{Omega_{n+1}} sigma : grad w)
+             - int_{Omega_n} rho g . w
+             - sum_k int_{Gamma_k} t_k . w |cof(f) N| ds_n                       (traction per current length)
+             + sum_k int_{Gamma_k} p_k cof(f) N . w ds_n                          (follower pressure)
+
+with cof(f) = det(f) f^{-T} (Nanson), N the outward normal of Omega_n. Mass density rho
+is held per material (mass conserved up to the volumetric strain of the step).
+"""
+from dataclasses import dataclass
+
+import ufl
+
+from . import elastic, kinematics
+
+
+@dataclass
+class NewmarkCoefficients:
+    """UFL coefficients and constants of one step (all defined on the same mesh)."""
+
+    du: object          # displacement increment (P1 vector Function), the unknown
+    v_n: object         # step-start velocity (P1 vector)
+    a_n: object         # step-start acceleration (P1 vector)
+    sigma_n: object     # step-start stress, Mandel 4-vector (quadrature Function)
+    lmbda: object       # Lame lambda (Pa), cell-wise
+    mu: object          # shear modulus (Pa), cell-wise
+    rho: object         # mass density (kg/m^3), cell-wise
+    dt: object          # time step (s), Constant
+    beta: object        # Newmark beta, Constant
+    gamma: object       # Newmark gamma, Constant
+    inertia: object     # 1.0 dynamic, 0.0 quasi-static, Constant
+    gravity: object     # body acceleration (m/s^2), vector Constant
+
+
+def newmark_acceleration(c: NewmarkCoefficients):
+    """a_{n+1} from the increment (Newmark displacement update solved for a)."""
+    return (c.du - c.dt * c.v_n - c.dt**2 * (0.5 - c.beta) * c.a_n) / (c.beta * c.dt**2)
+
+
+def newmark_velocity(c: NewmarkCoefficients):
+    """v_{n+1} = v_n + dt ((1 - gamma) a_n + gamma a_{n+1})."""
+    return c.v_n + c.dt * ((1.0 - c.gamma) * c.a_n + c.gamma * newmark_acceleration(c))
+
+
+def end_of_step_stress(c: NewmarkCoefficients):
+    """sigma_{n+1}(du), Mandel 4-vector (Pa)."""
+    return elastic.hypoelastic_stress(c.du, c.sigma_n, c.lmbda, c.mu)
+
+
+def internal_virtual_work(stress_mandel, du, w, dx):
+    """int_{Omega_{n+1}} sigma : grad_{n+1} w, pulled back to Omega_n."""
+    f = kinematics.incremental_deformation_gradient(du)
+    sigma = elastic.tensor_from_mandel(stress_mandel)
+    return ufl.inner(sigma, ufl.grad(w) * ufl.inv(f)) * ufl.det(f) * dx
+
+
+def residual(c: NewmarkCoefficients, w, dx_stress, dx_mass, loads=()):
+    """Newmark residual R(du; w) (N/m).
+
+    dx_stress: measure whose rule matches the stress quadrature space; dx_mass: a rule
+    exact for the consistent mass (degree 2 for P1). loads: iterable of
+    (kind, value, ds) with kind "traction" (value a vector Constant, N/m^2) or
+    "pressure" (value a scalar Constant, Pa), ds the measure restricted to its segments.
+    """
+    R = c.inertia * c.rho * ufl.dot(newmark_acceleration(c), w) * dx_mass
+    R += internal_virtual_work(end_of_step_stress(c), c.du, w, dx_stress)
+    R -= c.rho * ufl.dot(c.gravity, w) * dx_mass
+    f = kinematics.incremental_deformation_gradient(c.du)
+    cofactor = ufl.det(f) * ufl.inv(f).T
+    N = ufl.FacetNormal(w.ufl_function_space().mesh)
+    for kind, value, ds in loads:
+        if kind == "traction":
+            R -= ufl.dot(value, w) * ufl.sqrt(ufl.dot(cofactor * N, cofactor * N)) * ds
+        elif kind == "pressure":
+            R += value * ufl.dot(cofactor * N, w) * ds
+        else:
+            raise ValueError(f"unknown load kind {kind!r}: use 'traction' or 'pressure'")
+    return R
+
+
+def kinetic_energy(rho, v, dx_mass):
+    """T = int rho v.v / 2 (J/m)."""
+    return 0.5 * rho * ufl.dot(v, v) * dx_mass
+
+
+def gravity_work_increment(rho, gravity, du, dx_mass):
+    """Work of the (constant) body force over the increment, int rho g.du (J/m)."""
+    return rho * ufl.dot(gravity, du) * dx_mass

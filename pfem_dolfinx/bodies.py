@@ -1,0 +1,158 @@
+"""Bodies: an initial particle cloud, a material, supports and boundary loads.
+
+Particle sets (supports, loaded segments) are chosen by masks evaluated once, on the
+initial positions (the material points), so a support follows its particles however the
+body moves: the Lagrangian view of a forming code's boundary conditions.
+"""
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from mpi4py import MPI
+
+from . import clouds
+from .validation import finite_points, positive_number
+
+MaskFn = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class Support:
+    """Particles whose displacement is prescribed: fixed (velocity None) or moving."""
+
+    particles: np.ndarray                  # local (body) particle indices
+    components: tuple[int, ...]            # (0,), (1,) or (0, 1)
+    velocity: Callable[[float], tuple] | None = None   # t (s) -> (vx, vy) (m/s)
+
+
+@dataclass(frozen=True)
+class BoundaryLoad:
+    """A traction (N/m^2, current length) or follower pressure (Pa) on the boundary
+    segments whose two particles are both in `selected` (bool mask over the body)."""
+
+    kind: str                              # "traction" or "pressure"
+    selected: np.ndarray
+    value: Callable[[float], object]       # t (s) -> (tx, ty) or p
+
+
+def _on_rank0_then_broadcast(make_points, comm=MPI.COMM_WORLD):
+    """Run a gmsh-based cloud generator on rank 0 only (gmsh is not MPI-aware) and
+    broadcast its points, or its error, so every rank gets the same result."""
+    result, error = None, None
+    if comm.rank == 0:
+        try:
+            result = make_points()
+        except Exception as exc:  # re-raised on every rank below
+            error = exc
+    result, error = comm.bcast((result, error), root=0)
+    if error is not None:
+        raise error
+    return result
+
+
+@dataclass
+class Body:
+    """A deformable body: particles (initial positions, m), a material, a nominal
+    particle spacing h (m) used by the alpha-shape test, supports and loads."""
+
+    name: str
+    points: np.ndarray
+    material: object
+    spacing: float
+    supports: list[Support] = field(default_factory=list)
+    loads: list[BoundaryLoad] = field(default_factory=list)
+
+    def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"a body needs a non-empty string name, got {self.name!r}")
+        self.points = finite_points(f"body {self.name!r}", self.points)
+        if len(self.points) < 3:
+            raise ValueError(f"body {self.name!r} has {len(self.points)} particle(s); "
+                             "a body needs at least 3 particles to be triangulated")
+        self.spacing = positive_number(f"body {self.name!r}: spacing", self.spacing, "m")
+
+    # -- initial clouds ---------------------------------------------------------------
+    @classmethod
+    def rectangle(cls, name, corner, size, spacing, material):
+        """Structured grid of particles on [corner, corner + size] (m)."""
+        points = clouds.rectangle_cloud(corner, size, spacing)
+        return cls(name, points, material, spacing)
+
+    @classmethod
+    def disk(cls, name, center, radius, spacing, material):
+        """Nodes of a gmsh mesh of the disk, characteristic length `spacing` (m)."""
+        points = _on_rank0_then_broadcast(lambda: clouds.disk_cloud(center, radius, spacing))
+        return cls(name, points, material, spacing)
+
+    @classmethod
+    def polygon(cls, name, vertices, spacing, material):
+        """Nodes of a gmsh mesh of a simple polygon (vertices (K, 2), m)."""
+        points = _on_rank0_then_broadcast(lambda: clouds.polygon_cloud(vertices, spacing))
+        return cls(name, points, material, spacing)
+
+    @classmethod
+    def from_gmsh(cls, name, model_or_msh_file, material, spacing=None):
+        """Nodes of a user's gmsh model (the gmsh.model module) or of a .msh file."""
+        points = _on_rank0_then_broadcast(lambda: clouds.gmsh_cloud(model_or_msh_file))
+        return cls.from_points(name, points, material, spacing)
+
+    @classmethod
+    def from_points(cls, name, points, material, spacing=None):
+        """Any cloud; spacing defaults to the median nearest-neighbour distance."""
+        points = finite_points(f"body {name!r}", points)
+        if spacing is None:
+            if len(points) < 3:
+                raise ValueError(f"body {name!r} has {len(points)} particle(s); "
+                                 "a body needs at least 3 particles to be triangulated")
+            spacing = clouds.nominal_spacing(points)
+        return cls(name, points, material, spacing)
+
+    # -- boundary conditions ----------------------------------------------------------
+    def select(self, mask_fn: MaskFn, what: str) -> np.ndarray:
+        """Boolean mask over the body's particles from a user mask function of x (N, 2)."""
+        mask = np.asarray(mask_fn(self.points.copy()))
+        if mask.shape != (len(self.points),):
+            raise ValueError(f"body {self.name!r}: the mask for {what} must return one boolean "
+                             f"per particle, shape ({len(self.points)},), got {mask.shape}")
+        mask = mask.astype(bool)
+        if not mask.any():
+            raise ValueError(f"body {self.name!r}: the mask for {what} selects no particle; "
+                             "check it against the initial positions (body.points)")
+        return mask
+
+    def fix(self, mask_fn: MaskFn, components=None):
+        """Fix the selected particles: components None = all, (0,) = x only, (1,) = y."""
+        components = (0, 1) if components is None else tuple(int(c) for c in components)
+        if not components or any(c not in (0, 1) for c in components):
+            raise ValueError(f"body {self.name!r}: components must be None or a subset of (0, 1), "
+                             f"got {components!r}")
+        particles = np.flatnonzero(self.select(mask_fn, "fix"))
+        self.supports.append(Support(particles, components))
+        return self
+
+    def prescribe(self, mask_fn: MaskFn | None = None, velocity=None):
+        """Move the selected particles (all, if mask_fn is None) with velocity(t) (m/s)."""
+        if velocity is None or not callable(velocity):
+            raise ValueError(f"body {self.name!r}: prescribe needs velocity=lambda t: (vx, vy)")
+        if mask_fn is None:
+            particles = np.arange(len(self.points))
+        else:
+            particles = np.flatnonzero(self.select(mask_fn, "prescribe"))
+        self.supports.append(Support(particles, (0, 1), velocity))
+        return self
+
+    def traction(self, mask_fn: MaskFn, value):
+        """Traction value(t) = (tx, ty) (N/m^2 per current length) on selected segments."""
+        self.loads.append(BoundaryLoad("traction", self.select(mask_fn, "traction"),
+                                       _as_callable(value)))
+        return self
+
+    def pressure(self, mask_fn: MaskFn, value):
+        """Follower pressure value(t) = p (Pa, positive pushes inward) on selected segments."""
+        self.loads.append(BoundaryLoad("pressure", self.select(mask_fn, "pressure"),
+                                       _as_callable(value)))
+        return self
+
+
+def _as_callable(value):
+    return value if callable(value) else (lambda t, v=value: v)

@@ -1,0 +1,504 @@
+"""Contact interface mesh between PFEM bodies: the "anticipating" interface (contact domain).
+
+docs/pfem-method.md section 1.3. Each body is meshed on its own (alpha shape); its boundary
+is given as edges (a, b) of global particle indices, oriented with the body on the left
+(counter-clockwise around the body, clockwise around holes), with outward unit normals.
+The boundary particles of all bodies that can touch are then triangulated together
+(Delaunay) and a triangle is kept as an interface element when
+
+1. its vertices belong to at least two different bodies, and the pair of bodies is one of
+   the requested ``pairs`` whose bounding boxes are within the anticipation distance;
+2. it passes the contact alpha test R < contact_alpha * h_mean, with R the circumradius of
+   the triangulated (shrunk, see below) triangle and h_mean the mean nodal spacing of its
+   three vertices. This bounds how far ahead contact is anticipated: every vertex of such
+   a triangle is closer than 2 R < 2 contact_alpha h_mean to the others, so a gap wider
+   than that produces no element;
+3. exactly one of its edges is a boundary edge (Q1, Q2) of one body A (the master face)
+   and the third vertex P (the slave) belongs to another body B. In a triangle with two
+   nodes on A and one on B only the A-A edge can be a boundary edge, so a triangle gives
+   at most one element; a triangle with two B nodes and one A node gives, by the same
+   rule, the symmetric element (A node on a B face). A triangle with no boundary face is
+   released, as in Kratos;
+4. it lies outside both bodies, decided by two vectorised local tests:
+   - outside A (the master body): P lies on the outer side of the master edge, or inside
+     it by less than the anticipation distance contact_alpha * h_mean (a penetrated slave
+     must still be caught), i.e. g >= -contact_alpha * h_mean with the signed gap
+     g = n . (x_P - x_Q1), n the outward normal of Q1 -> Q2;
+   - outside B (the slave body): the outward nodal normal of B at P opposes the master
+     face normal, n . n_P < 0. The triangle leaves P on the side B faces out of; a
+     triangle whose face normal agrees with B's normal at P wraps around a corner of B
+     (or through B) and is not a contact pair. This is the orthogonality check of the
+     Kratos contact-domain mesher, done with nodal normals (normalised sums of the
+     adjacent edge normals; a node whose edge normals cancel has a zero normal and is
+     never a slave);
+5. the projection of P on the master segment falls inside it: the weights
+   (w1, w2) = (1 - xi, xi), xi = t . (x_P - x_Q1) / L, satisfy -tol <= xi <= 1 + tol.
+   A slave projecting beyond the segment end is handled by the neighbouring segment.
+
+Topology on shrunk positions. As in Kratos (``ShrankAlphaShape``), the Delaunay and alpha
+test see the boundary particles shifted inward along their nodal normals by
+``shrink_ratio * h``. Touching bodies (gap 0) or slightly penetrated ones (penetration
+< shrink_ratio * (h_A + h_B)) are then separated by a proper strip, so the triangulation
+joins facing boundaries and does not depend on round-off between collinear or coincident
+particles. All kinematic quantities (gap, projection, length) use the true positions.
+``shrink_ratio = 0`` triangulates the true positions.
+
+Coincident particles (Delaunay cannot triangulate duplicate points). Jitter-free:
+- points that coincide in the triangulated positions (within coincidence_tolerance * h)
+  are deduplicated: one representative per cluster goes into the Delaunay, and Qhull's
+  own dropped "coplanar" points are treated the same way;
+- every pair of coincident particles (i of body A, j of body B), found in the true
+  positions by a KD-tree query, and every pair (dropped point, representative) of
+  different bodies, gives node-to-segment candidates: j against the boundary edges of A
+  incident to i (projection at a segment end, gap 0), and i against those of B incident
+  to j. They pass the same tests 4 and 5 as the Delaunay candidates;
+- duplicate elements (same slave, same master edge) from both routes are merged.
+
+The element list is the input of the contact law (law.py) and of the PETSc assembly:
+element e couples the dofs [2P, 2P+1, 2Q1, 2Q1+1, 2Q2, 2Q2+1] (``InterfaceMesh.dofs``).
+Pure numpy / scipy; no DOLFINx, no PETSc.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy.spatial import Delaunay, QhullError, cKDTree
+
+from ..remesh.alpha_shape import QHULL_OPTIONS, circumradii
+
+__all__ = [
+    "InterfaceMesh",
+    "all_body_pairs",
+    "anticipation_distance",
+    "bounding_boxes_overlap",
+    "boundary_nodal_normals",
+    "interface_elements",
+]
+
+# Default shrink of the triangulated boundary, as a fraction of the nodal spacing h.
+DEFAULT_SHRINK_RATIO = 0.1
+# Default tolerance on the projection parameter xi (dimensionless) for test 5.
+DEFAULT_PROJECTION_TOLERANCE = 1.0e-6
+# Two particles closer than this fraction of their spacing are coincident.
+DEFAULT_COINCIDENCE_TOLERANCE = 1.0e-9
+
+
+@dataclass(frozen=True, eq=False)
+class InterfaceMesh:
+    """Node-to-segment interface elements (P; Q1, Q2) between bodies. E elements.
+
+    All particle indices are global (rows of ``points``).
+
+    Attributes:
+        slave: (E,) int64, slave particle P.
+        master_edge: (E, 2) int64, master face (Q1, Q2) of the other body, oriented with
+            that body on the left, so its outward normal is n = (t_y, -t_x),
+            t = (x_Q2 - x_Q1) / L.
+        edge_index: (E,) int64, row of the ``boundary_edges`` input that is the master face.
+        pair: (E, 2) int, body ids (body of P, body of Q1-Q2).
+        gap: (E,) signed normal gap g = n . (x_P - x_Q1) [length]; negative = penetration.
+        projection: (E, 2) weights (w1, w2) = (1 - xi, xi) of the projection
+            x_P - g n = w1 x_Q1 + w2 x_Q2 of P on the line Q1-Q2 [dimensionless].
+        length: (E,) L = |x_Q2 - x_Q1| [length].
+        normal: (E, 2) outward unit normal n of the master face.
+        body_pairs: (K, 2) body-id pairs that passed the bounding-box filter (the only
+            pairs that got interface work).
+    """
+
+    slave: npt.NDArray[np.int64]
+    master_edge: npt.NDArray[np.int64]
+    edge_index: npt.NDArray[np.int64]
+    pair: npt.NDArray[np.int64]
+    gap: npt.NDArray[np.float64]
+    projection: npt.NDArray[np.float64]
+    length: npt.NDArray[np.float64]
+    normal: npt.NDArray[np.float64]
+    body_pairs: npt.NDArray[np.int64]
+
+    def __len__(self) -> int:
+        return int(self.slave.size)
+
+    @property
+    def nodes(self) -> npt.NDArray[np.int64]:
+        """(E, 3) particles [P, Q1, Q2] of each element."""
+        return np.column_stack([self.slave, self.master_edge])
+
+    @property
+    def dofs(self) -> npt.NDArray[np.int64]:
+        """(E, 6) global dofs [2P, 2P+1, 2Q1, 2Q1+1, 2Q2, 2Q2+1] (particle i -> 2i, 2i+1),
+        in the order of the element vectors of law.py."""
+        nodes = self.nodes
+        return np.stack([2 * nodes, 2 * nodes + 1], axis=2).reshape(-1, 6)
+
+    def positions(self, points: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        """(E, 6) coordinates [x_P, y_P, x_Q1, y_Q1, x_Q2, y_Q2] taken from ``points`` (N, 2)."""
+        return np.asarray(points, dtype=np.float64)[self.nodes].reshape(-1, 6)
+
+    def select(self, mask: npt.ArrayLike) -> InterfaceMesh:
+        """The elements where ``mask`` (E,) is True (or the rows of an index array)."""
+        return InterfaceMesh(
+            slave=self.slave[mask],
+            master_edge=self.master_edge[mask],
+            edge_index=self.edge_index[mask],
+            pair=self.pair[mask],
+            gap=self.gap[mask],
+            projection=self.projection[mask],
+            length=self.length[mask],
+            normal=self.normal[mask],
+            body_pairs=self.body_pairs,
+        )
+
+
+def all_body_pairs(body_id: npt.ArrayLike) -> npt.NDArray[np.int64]:
+    """(K, 2) all pairs (a, b), a < b, of the distinct body ids in ``body_id``."""
+    bodies = np.unique(np.asarray(body_id))
+    first, second = np.triu_indices(bodies.size, k=1)
+    return np.column_stack([bodies[first], bodies[second]]).astype(np.int64)
+
+
+def anticipation_distance(h: npt.ArrayLike, contact_alpha: float) -> float:
+    """Largest distance between two vertices of a triangle passing the alpha test [length].
+
+    A triangle inscribed in a circle of radius R has all vertex distances <= 2 R, and the
+    test demands R < contact_alpha * h_mean <= contact_alpha * max(h): so
+    d_max = 2 * contact_alpha * max(h).
+    """
+    return 2.0 * float(contact_alpha) * float(np.max(h))
+
+
+def bounding_boxes_overlap(
+    points: npt.ArrayLike,
+    body_id: npt.ArrayLike,
+    boundary_particles: npt.ArrayLike,
+    pairs: npt.ArrayLike,
+    grow: float,
+) -> npt.NDArray[np.bool_]:
+    """Which body pairs can touch: their boundary bounding boxes are within ``grow``.
+
+    The axis-aligned box of body b is [min x_i, max x_i] over its boundary particles i. A
+    pair (a, b) is kept when the boxes, each grown by grow / 2 on every side, overlap:
+
+        min_a - grow <= max_b   and   min_b - grow <= max_a     (both axes).
+
+    Args:
+        points: (N, 2) positions [length] of all particles.
+        body_id: (N,) body of each particle.
+        boundary_particles: global indices of the boundary particles of all bodies.
+        pairs: (K, 2) body-id pairs to test. A body with no boundary particle never
+            overlaps.
+        grow: anticipation distance [length], >= 0 (see ``anticipation_distance``).
+
+    Returns:
+        (K,) bool, True where the pair can touch.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    body_id = np.asarray(body_id)
+    boundary_particles = np.asarray(boundary_particles, dtype=np.int64).ravel()
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    bodies, local = np.unique(body_id[boundary_particles], return_inverse=True)
+    lower = np.full((bodies.size, 2), np.inf)
+    upper = np.full((bodies.size, 2), -np.inf)
+    np.minimum.at(lower, local, points[boundary_particles])
+    np.maximum.at(upper, local, points[boundary_particles])
+    # Map body ids to box rows; a body without boundary particles gets no box.
+    row, found = _lookup(bodies, pairs)
+    known = found.all(axis=1)
+    if not known.any():
+        return known
+    a, b = row[:, 0], row[:, 1]
+    close = (lower[a] - grow <= upper[b]) & (lower[b] - grow <= upper[a])
+    return known & close.all(axis=1)
+
+
+def boundary_nodal_normals(
+    n_points: int, boundary_edges: npt.ArrayLike, edge_normals: npt.ArrayLike
+) -> npt.NDArray[np.float64]:
+    """(N, 2) outward unit nodal normals n_I = sum_e n_e / |sum_e n_e| over the boundary
+    edges e incident to particle I; zero for interior particles and where the edge
+    normals cancel (|sum| <= 1e-12)."""
+    edges = np.asarray(boundary_edges, dtype=np.int64).reshape(-1, 2)
+    weights = np.repeat(np.asarray(edge_normals, dtype=np.float64).reshape(-1, 2), 2, axis=0)
+    summed = np.column_stack(
+        [np.bincount(edges.ravel(), weights=weights[:, d], minlength=n_points) for d in range(2)]
+    )
+    norm = np.linalg.norm(summed, axis=1, keepdims=True)
+    return np.divide(summed, norm, out=np.zeros_like(summed), where=norm > 1e-12)
+
+
+def _pair_keys(a: npt.NDArray, b: npt.NDArray, size: int) -> npt.NDArray[np.int64]:
+    """Order-independent int64 key of the pairs (a, b), entries in [0, size)."""
+    a = np.asarray(a, dtype=np.int64)
+    b = np.asarray(b, dtype=np.int64)
+    return np.minimum(a, b) * np.int64(size) + np.maximum(a, b)
+
+
+def _lookup(sorted_keys: npt.NDArray, keys: npt.NDArray) -> tuple[npt.NDArray, npt.NDArray]:
+    """Positions of ``keys`` in ``sorted_keys`` and a mask of those found."""
+    if sorted_keys.size == 0:
+        return np.zeros(keys.shape, np.int64), np.zeros(keys.shape, bool)
+    position = np.searchsorted(sorted_keys, keys).clip(max=sorted_keys.size - 1)
+    return position, sorted_keys[position] == keys
+
+
+def _delaunay(points: npt.NDArray[np.float64]):
+    """(simplices (T, 3), coplanar (C, 2) [dropped point, nearest vertex]) of ``points``,
+    local indices; empty when the points span no area."""
+    empty = np.zeros((0, 3), np.int64), np.zeros((0, 2), np.int64)
+    if points.shape[0] < 3:
+        return empty
+    # Delaunay is invariant under translation and uniform scaling: map to [-1, 1]^2.
+    lower, upper = points.min(axis=0), points.max(axis=0)
+    scale = 0.5 * (upper - lower).max()
+    if not scale > 0.0:
+        return empty
+    try:
+        delaunay = Delaunay((points - 0.5 * (lower + upper)) / scale, qhull_options=QHULL_OPTIONS)
+    except QhullError:  # collinear boundary points: no triangle, hence no element
+        return empty
+    coplanar = delaunay.coplanar[:, [0, 2]] if delaunay.coplanar.size else empty[1]
+    return delaunay.simplices.astype(np.int64), coplanar.astype(np.int64)
+
+
+def _coincident_representatives(
+    points: npt.NDArray[np.float64], tolerance: npt.NDArray[np.float64]
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """Cluster points closer than their tolerance; return (representative (n,), pairs (M, 2)).
+
+    representative[k] is the smallest index of the cluster of point k (clusters of
+    chained pairs are closed by a few min-propagation sweeps, not by a loop over points).
+    """
+    radius = float(tolerance.max()) if tolerance.size else 0.0
+    representative = np.arange(points.shape[0], dtype=np.int64)
+    if points.shape[0] < 2 or radius <= 0.0:
+        return representative, np.zeros((0, 2), np.int64)
+    pairs = cKDTree(points).query_pairs(radius, output_type="ndarray").astype(np.int64)
+    if pairs.size:
+        distance = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
+        pairs = pairs[distance <= np.minimum(tolerance[pairs[:, 0]], tolerance[pairs[:, 1]])]
+    while pairs.size:
+        lowest = np.minimum(representative[pairs[:, 0]], representative[pairs[:, 1]])
+        updated = representative.copy()
+        np.minimum.at(updated, pairs[:, 0], lowest)
+        np.minimum.at(updated, pairs[:, 1], lowest)
+        updated = updated[updated]  # pointer jumping
+        if np.array_equal(updated, representative):
+            break
+        representative = updated
+    return representative, pairs
+
+
+def _incident_edges(
+    boundary_edges: npt.NDArray[np.int64], particles: npt.NDArray[np.int64], n_points: int
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """All (query row, edge index) with edge incident to particles[row] (CSR expansion)."""
+    ends = boundary_edges.ravel()
+    edge_of_end = np.repeat(np.arange(boundary_edges.shape[0], dtype=np.int64), 2)
+    order = np.argsort(ends, kind="stable")
+    start = np.searchsorted(ends[order], np.arange(n_points + 1))
+    count = start[particles + 1] - start[particles]
+    row = np.repeat(np.arange(particles.size, dtype=np.int64), count)
+    offset = np.arange(row.size) - np.repeat(np.cumsum(count) - count, count)
+    return row, edge_of_end[order[start[particles][row] + offset]]
+
+
+def interface_elements(
+    points: npt.ArrayLike,
+    body_id: npt.ArrayLike,
+    boundary_edges: npt.ArrayLike,
+    edge_normals: npt.ArrayLike,
+    h: npt.ArrayLike,
+    contact_alpha: float,
+    pairs: npt.ArrayLike | None = None,
+    *,
+    shrink_ratio: float = DEFAULT_SHRINK_RATIO,
+    projection_tolerance: float = DEFAULT_PROJECTION_TOLERANCE,
+    coincidence_tolerance: float = DEFAULT_COINCIDENCE_TOLERANCE,
+) -> InterfaceMesh:
+    """Build the interface (contact domain) elements (P; Q1, Q2) between bodies.
+
+    See the module docstring for the selection rules 1-5, the shrink and the handling of
+    coincident particles.
+
+    Args:
+        points: (N, 2) current positions [length] of all particles of all bodies.
+        body_id: (N,) int body of each particle.
+        boundary_edges: (B, 2) boundary edges of all bodies, global particle indices,
+            oriented with the body interior on the left. An edge whose geometric normal
+            (t_y, -t_x) disagrees with its ``edge_normals`` row is reversed, so that the
+            master face orientation always matches its outward normal.
+        edge_normals: (B, 2) outward unit normals of ``boundary_edges``.
+        h: (N,) nominal particle spacing [length] (or a scalar).
+        contact_alpha: alpha of the interface test R < contact_alpha * h_mean
+            (dimensionless; Kratos contact domains use 1.4).
+        pairs: (K, 2) body-id pairs allowed to interact; None = all pairs of distinct
+            bodies. Only pairs whose boundary boxes are within
+            ``anticipation_distance`` (+ the shrink) get interface work.
+        shrink_ratio: inward shift of the triangulated boundary particles, a fraction of
+            their h (dimensionless, >= 0).
+        projection_tolerance: slack on the projection parameter xi in [0, 1].
+        coincidence_tolerance: particles closer than this fraction of min(h_i, h_j) are
+            coincident.
+
+    Returns:
+        The InterfaceMesh (possibly empty), elements sorted by (slave, master edge).
+    """
+    points = np.asarray(points, dtype=np.float64)
+    n_points = points.shape[0]
+    body_id = np.asarray(body_id).astype(np.int64)
+    edges = np.asarray(boundary_edges, dtype=np.int64).reshape(-1, 2)
+    edge_normals = np.asarray(edge_normals, dtype=np.float64).reshape(-1, 2)
+    h = np.broadcast_to(np.asarray(h, dtype=np.float64), (n_points,))
+    contact_alpha = float(contact_alpha)
+    if points.ndim != 2 or points.shape[1] != 2:
+        raise ValueError(f"points must have shape (N, 2), got {points.shape}")
+    if body_id.shape != (n_points,):
+        raise ValueError(f"body_id must have shape ({n_points},), got {body_id.shape}")
+    if edge_normals.shape != edges.shape:
+        raise ValueError(
+            f"edge_normals {edge_normals.shape} must match boundary_edges {edges.shape}"
+        )
+    if not contact_alpha > 0.0:
+        raise ValueError(f"contact_alpha must be > 0, got {contact_alpha}")
+    if (body_id[edges[:, 0]] != body_id[edges[:, 1]]).any():
+        raise ValueError("a boundary edge joins particles of two different bodies")
+
+    # Orient every edge so that its geometric outward normal agrees with edge_normals.
+    tangent = points[edges[:, 1]] - points[edges[:, 0]]
+    reversed_edge = tangent[:, 1] * edge_normals[:, 0] - tangent[:, 0] * edge_normals[:, 1] < 0.0
+    edges = np.where(reversed_edge[:, None], edges[:, ::-1], edges)
+
+    boundary = np.unique(edges)
+    nodal_normal = boundary_nodal_normals(n_points, edges, edge_normals)
+
+    # Body pairs that can touch (test 1, bounding boxes).
+    body_pairs = all_body_pairs(body_id[boundary]) if pairs is None else np.asarray(pairs)
+    body_pairs = np.sort(body_pairs.astype(np.int64).reshape(-1, 2), axis=1)
+    body_pairs = body_pairs[body_pairs[:, 0] != body_pairs[:, 1]]
+    grow = anticipation_distance(h[boundary], contact_alpha) if boundary.size else 0.0
+    grow += 2.0 * shrink_ratio * (float(h[boundary].max()) if boundary.size else 0.0)
+    body_pairs = body_pairs[bounding_boxes_overlap(points, body_id, boundary, body_pairs, grow)]
+    body_pairs = np.unique(body_pairs, axis=0).reshape(-1, 2)
+    empty = _empty_mesh(body_pairs)
+    if body_pairs.size == 0:
+        return empty
+
+    bodies, body_local = np.unique(body_id, return_inverse=True)
+    pair_rows = np.searchsorted(bodies, body_pairs)
+    allowed_keys = np.unique(_pair_keys(pair_rows[:, 0], pair_rows[:, 1], bodies.size))
+    in_pairs = np.isin(body_local, pair_rows.ravel())
+    candidates_particles = boundary[in_pairs[boundary]]
+
+    edge_keys = _pair_keys(edges[:, 0], edges[:, 1], n_points)
+    edge_order = np.argsort(edge_keys, kind="stable")
+    sorted_edge_keys = edge_keys[edge_order]
+
+    def allowed(a, b):
+        return _lookup(allowed_keys, _pair_keys(body_local[a], body_local[b], bodies.size))[1]
+
+    # --- Delaunay route (on shrunk, deduplicated positions) ---
+    triangulated = points[candidates_particles] - (
+        shrink_ratio * h[candidates_particles]
+    )[:, None] * nodal_normal[candidates_particles]
+    tolerance = coincidence_tolerance * h[candidates_particles]
+    representative, _ = _coincident_representatives(triangulated, tolerance)
+    unique_local = np.flatnonzero(representative == np.arange(representative.size))
+    simplices, coplanar = _delaunay(triangulated[unique_local])
+    triangles = candidates_particles[unique_local][simplices]  # global indices
+    # Points merged away or dropped by Qhull: coincident with their representative.
+    merged = np.flatnonzero(representative != np.arange(representative.size))
+    dropped_pairs = np.concatenate(
+        [
+            np.column_stack([merged, representative[merged]]),
+            unique_local[coplanar] if coplanar.size else np.zeros((0, 2), np.int64),
+        ]
+    )
+    dropped_pairs = candidates_particles[dropped_pairs]
+
+    slave_parts, edge_parts = [], []
+    if triangles.size:
+        h_mean = h[triangles].mean(axis=1)
+        radius = circumradii(triangulated, unique_local[simplices])
+        bt = body_id[triangles]
+        multi_body = (bt[:, 0] != bt[:, 1]) | (bt[:, 1] != bt[:, 2])
+        triangles = triangles[multi_body & (radius < contact_alpha * h_mean)]
+        # Edge opposite vertex k: (k+1, k+2); the slave candidate is vertex k.
+        for k in range(3):  # the three edges of every triangle, not a loop over elements
+            p = triangles[:, k]
+            qa, qb = triangles[:, (k + 1) % 3], triangles[:, (k + 2) % 3]
+            position, found = _lookup(sorted_edge_keys, _pair_keys(qa, qb, n_points))
+            found &= body_id[p] != body_id[qa]
+            slave_parts.append(p[found])
+            edge_parts.append(edge_order[position[found]])
+
+    # --- KD-tree route: coincident particles of different bodies (true positions) ---
+    true_tolerance = coincidence_tolerance * h[candidates_particles]
+    _, coincident = _coincident_representatives(points[candidates_particles], true_tolerance)
+    coincident = np.concatenate([candidates_particles[coincident], dropped_pairs])
+    coincident = coincident[body_id[coincident[:, 0]] != body_id[coincident[:, 1]]]
+    if coincident.size:
+        # Both directions: slave j on the edges at i, slave i on the edges at j.
+        slave_of = np.concatenate([coincident[:, 1], coincident[:, 0]])
+        anchor = np.concatenate([coincident[:, 0], coincident[:, 1]])
+        row, edge_index = _incident_edges(edges, anchor, n_points)
+        slave_parts.append(slave_of[row])
+        edge_parts.append(edge_index)
+
+    if not slave_parts:
+        return empty
+    slave = np.concatenate(slave_parts).astype(np.int64)
+    edge_index = np.concatenate(edge_parts).astype(np.int64)
+    keep = allowed(slave, edges[edge_index, 0])
+    slave, edge_index = slave[keep], edge_index[keep]
+    # Merge duplicates (both routes, or Qhull's repeated faces); sorted by (slave, edge).
+    unique_key = np.unique(slave * np.int64(edges.shape[0]) + edge_index)
+    slave, edge_index = unique_key // edges.shape[0], unique_key % edges.shape[0]
+
+    # --- Kinematics on the true positions and tests 4, 5 ---
+    q1, q2 = edges[edge_index, 0], edges[edge_index, 1]
+    segment = points[q2] - points[q1]
+    length = np.linalg.norm(segment, axis=1)
+    valid = length > 0.0
+    t = np.divide(segment, length[:, None], out=np.zeros_like(segment), where=valid[:, None])
+    normal = np.column_stack([t[:, 1], -t[:, 0]])
+    relative = points[slave] - points[q1]
+    gap = np.einsum("ed,ed->e", normal, relative)
+    xi = np.divide(
+        np.einsum("ed,ed->e", t, relative), length, out=np.zeros_like(length), where=valid
+    )
+    h_element = (h[slave] + h[q1] + h[q2]) / 3.0
+    keep = (
+        valid
+        & (gap >= -contact_alpha * h_element)
+        & (np.einsum("ed,ed->e", normal, nodal_normal[slave]) < 0.0)
+        & (xi >= -projection_tolerance)
+        & (xi <= 1.0 + projection_tolerance)
+    )
+    return InterfaceMesh(
+        slave=slave[keep],
+        master_edge=np.column_stack([q1, q2])[keep],
+        edge_index=edge_index[keep],
+        pair=np.column_stack([body_id[slave], body_id[q1]])[keep],
+        gap=gap[keep],
+        projection=np.column_stack([1.0 - xi, xi])[keep],
+        length=length[keep],
+        normal=normal[keep],
+        body_pairs=body_pairs,
+    )
+
+
+def _empty_mesh(body_pairs: npt.NDArray[np.int64]) -> InterfaceMesh:
+    none = np.zeros(0, np.int64)
+    return InterfaceMesh(
+        slave=none,
+        master_edge=np.zeros((0, 2), np.int64),
+        edge_index=none,
+        pair=np.zeros((0, 2), np.int64),
+        gap=np.zeros(0),
+        projection=np.zeros((0, 2)),
+        length=np.zeros(0),
+        normal=np.zeros((0, 2)),
+        body_pairs=np.asarray(body_pairs, np.int64).reshape(-1, 2),
+    )

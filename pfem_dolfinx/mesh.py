@@ -1,0 +1,60 @@
+"""Particles -> dolfinx mesh on all ranks (nodes = particles), and the maps between them.
+
+The triangles live on rank 0 (where the alpha shape ran); `create_mesh` partitions them.
+Particles in no triangle are dropped by dolfinx and stay on the particle side.
+"""
+from dataclasses import dataclass
+
+import basix.ufl
+import numpy as np
+import ufl
+from dolfinx import mesh as dmesh
+
+COORDINATE_ELEMENT = basix.ufl.element("Lagrange", "triangle", 1, shape=(2,))
+
+
+def ufl_domain() -> ufl.Mesh:
+    """The one UFL domain every mesh of a run shares (so forms are compiled once)."""
+    return ufl.Mesh(COORDINATE_ELEMENT)
+
+
+@dataclass
+class ParticleMesh:
+    """A dolfinx mesh of particles plus its particle maps (all local, owned + ghost).
+
+    node_particle[i]: particle index of geometry node i; cell_particles (ncells, 3):
+    particle indices of each local cell; n_owned_cells: cells owned by this rank come first.
+    """
+
+    mesh: dmesh.Mesh
+    node_particle: np.ndarray
+    cell_particles: np.ndarray
+    n_owned_cells: int
+
+    @property
+    def n_owned_nodes(self) -> int:
+        return self.mesh.geometry.index_map().size_local
+
+
+def create_particle_mesh(comm, domain, points, cells) -> ParticleMesh:
+    """Partition the rank-0 triangles `cells` (M, 3) over `points` (N, 2) to all ranks.
+
+    Shared-facet ghosting so that ghost cells carry consistent quadrature data.
+    """
+    if comm.rank != 0:
+        points, cells = np.empty((0, 2)), np.empty((0, 3), np.int64)
+    partitioner = dmesh.create_cell_partitioner(dmesh.GhostMode.shared_facet, 2)
+    msh = dmesh.create_mesh(comm, np.asarray(cells, np.int64), domain,
+                            np.ascontiguousarray(points, np.float64), partitioner=partitioner)
+    node_particle = np.asarray(msh.geometry.input_global_indices, dtype=np.int64)
+    cell_nodes = msh.geometry.dofmaps[0]
+    cell_map = msh.topology.index_map(2)
+    return ParticleMesh(msh, node_particle, node_particle[cell_nodes], cell_map.size_local)
+
+
+def node_to_dof_block(msh, V) -> np.ndarray:
+    """Geometry node -> dof block of the P1 space V (the identity in practice, not by
+    contract, so it is built explicitly)."""
+    n2d = np.empty(msh.geometry.x.shape[0], np.int32)
+    n2d[msh.geometry.dofmaps[0].ravel()] = V.dofmap.list.ravel()
+    return n2d

@@ -1,0 +1,47 @@
+"""Particle state: the Lagrangian material points that carry the solution between meshes.
+
+Every rank holds the whole state (replicated numpy arrays, creation order of the bodies):
+remeshing runs on rank 0 from it, and users read it on any rank without communication.
+"""
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class ParticleState:
+    """Arrays over all N particles of all bodies (SI units).
+
+    x0: initial positions (m); x: current positions (m); v: velocities (m/s);
+    a: accelerations (m/s^2); stress: Cauchy stress, Mandel [xx, yy, zz, sqrt2 xy] (Pa);
+    body: body index of each particle; h: nominal spacing (m) for the alpha-shape test.
+    """
+
+    x0: np.ndarray
+    x: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    stress: np.ndarray
+    body: np.ndarray
+    h: np.ndarray
+    offsets: np.ndarray = field(default_factory=lambda: np.zeros(1, np.int64))
+
+    @classmethod
+    def from_bodies(cls, bodies) -> "ParticleState":
+        points = [b.points for b in bodies]
+        counts = np.array([len(p) for p in points], dtype=np.int64)
+        x0 = np.concatenate(points)
+        n = len(x0)
+        return cls(
+            x0=x0, x=x0.copy(), v=np.zeros((n, 2)), a=np.zeros((n, 2)),
+            stress=np.zeros((n, 4)),
+            body=np.repeat(np.arange(len(bodies)), counts),
+            h=np.repeat([b.spacing for b in bodies], counts).astype(np.float64),
+            offsets=np.concatenate([[0], np.cumsum(counts)]),
+        )
+
+    def body_slice(self, index: int) -> slice:
+        return slice(int(self.offsets[index]), int(self.offsets[index + 1]))
+
+    def copy(self) -> "ParticleState":
+        return ParticleState(**{k: np.copy(v) for k, v in self.__dict__.items()})

@@ -1,0 +1,429 @@
+"""Scene and Simulation: the PFEM time loop (Oliver et al. 2007, Steps I-III).
+
+Each step: (I) triangulate every body's particles (Delaunay + alpha shape, rank 0) and
+build one dolfinx mesh of them; solve the Newmark step with SNES; (II) smooth the
+Gauss-point increments back to the particles; (III) move the particles.
+"""
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from mpi4py import MPI
+
+from . import mesh as pmesh
+from .bodies import Body
+from .compiled_forms import CompiledForms
+from .particles import ParticleState
+from .remesh import alpha_shape_triangles
+from .remesh.quality import needs_remesh
+from .scene_checks import overlapping_bodies
+from .solver import DEFAULT_PETSC_OPTIONS, StepProblem
+from .transfer import (carried_over_values, cell_keys, gauss_values_from_particles,
+                       smoothed_increments)
+from .validation import finite_number, finite_vector, positive_number
+from .forms.elastic import complementary_energy_density
+
+log = logging.getLogger("pfem_dolfinx")
+REMESH_POLICIES = ("always", "auto", "never")
+TRANSFERS = ("persist", "particles")
+
+
+@dataclass
+class Scene:
+    """The bodies of a simulation and the gravity acceleration (m/s^2)."""
+
+    bodies: list[Body]
+    gravity: tuple = (0.0, 0.0)
+
+    def __post_init__(self):
+        self.bodies = list(self.bodies)
+        if not self.bodies or not all(isinstance(b, Body) for b in self.bodies):
+            raise ValueError("Scene needs a non-empty list of pfem.Body objects")
+        names = [b.name for b in self.bodies]
+        duplicates = sorted({n for n in names if names.count(n) > 1})
+        if duplicates:
+            raise ValueError(f"body names must be unique; repeated: {duplicates}")
+        self.gravity = tuple(finite_vector("gravity", self.gravity))
+
+    def body_index(self, name: str) -> int:
+        for i, body in enumerate(self.bodies):
+            if body.name == name:
+                return i
+        raise ValueError(f"unknown body {name!r}; the scene has {[b.name for b in self.bodies]}")
+
+
+@dataclass
+class StepRecord:
+    """What one committed step did (energies in J/m, times in s)."""
+
+    step: int
+    t: float
+    dt: float
+    kinetic_energy: float
+    strain_energy: float
+    external_work: float
+    newton_iterations: int
+    remeshed: bool
+    retries: int
+    times: dict = field(default_factory=dict)
+
+    @property
+    def total_energy(self) -> float:
+        """Kinetic + strain energy - work done on the system (conserved if no dissipation)."""
+        return self.kinetic_energy + self.strain_energy - self.external_work
+
+
+class StepFailed(RuntimeError):
+    """A step did not converge even after the allowed number of dt halvings."""
+
+
+class Simulation:
+    """The PFEM time loop for a Scene.
+
+    dt (s): time step; beta, gamma: Newmark parameters; alpha: alpha-shape parameter
+    (> 1); remesh: "always" (the method: every step), "auto" (on element quality or every
+    `remesh_interval` steps) or "never" (the first mesh moves with the particles);
+    quasi_static: drop inertia; petsc_options: SNES/KSP options (override the defaults:
+    newtonls, MUMPS LU); transfer: "particles" re-initialises every Gauss point from the
+    particles at each remesh (the method's Step II alone), "persist" (default) keeps the
+    Gauss history of triangles that survive the remesh unchanged; max_retries: dt halvings before a step is declared failed.
+    """
+
+    def __init__(self, scene: Scene, dt: float, *, beta=0.25, gamma=0.5, alpha=1.3,
+                 remesh="always", remesh_interval=10, quasi_static=False, petsc_options=None,
+                 transfer="persist", max_retries=4, progress=True, comm=MPI.COMM_WORLD):
+        self.scene, self.comm = scene, comm
+        self.dt = positive_number("dt", dt, "s")
+        self.beta, self.gamma = finite_number("beta", beta), finite_number("gamma", gamma)
+        if not (0.0 < self.beta <= 0.5 and 0.0 <= self.gamma <= 1.0):
+            raise ValueError(f"Newmark needs 0 < beta <= 0.5 and 0 <= gamma <= 1, got "
+                             f"beta={self.beta}, gamma={self.gamma} (energy-conserving: 1/4, 1/2)")
+        self.alpha = finite_number("alpha", alpha)
+        if self.alpha <= 1.0:
+            raise ValueError(f"alpha must be > 1 (typically 1.2-1.5), got {self.alpha}")
+        if remesh not in REMESH_POLICIES:
+            raise ValueError(f"remesh must be one of {REMESH_POLICIES}, got {remesh!r}")
+        self.remesh, self.remesh_interval = remesh, int(remesh_interval)
+        if transfer not in TRANSFERS:
+            raise ValueError(f"transfer must be one of {TRANSFERS}, got {transfer!r}")
+        self.transfer = transfer
+        self.quasi_static, self.progress = bool(quasi_static), bool(progress)
+        self.max_retries = int(max_retries)
+        self.petsc_options = {**DEFAULT_PETSC_OPTIONS, **(petsc_options or {})}
+        for body in scene.bodies:
+            if not hasattr(body.material, "lame"):
+                raise ValueError(f"body {body.name!r}: material must be a pfem material "
+                                 f"such as pfem.LinearElastic, got {body.material!r}")
+        self.particles = ParticleState.from_bodies(scene.bodies)
+        self._material = self._cell_material_table()
+        self._supports = self._global_supports()
+        self._loads = [(i, load) for i, b in enumerate(scene.bodies) for load in b.loads]
+        self.forms = CompiledForms(comm, [load.kind for _, load in self._loads])
+        self._set_constants()
+        self.time, self.step_index = 0.0, 0
+        self.history: list[StepRecord] = []
+        self._external_work = 0.0
+        self._problem: StepProblem | None = None
+        self._steps_since_remesh = 0
+        self._dt_next = self.dt
+        self._reactions = np.zeros((len(scene.bodies), 2))
+        self._triangulation = None
+        self._check_initial_overlap()
+
+    # -- set-up ---------------------------------------------------------------------
+    def _cell_material_table(self):
+        lame = np.array([b.material.lame for b in self.scene.bodies])
+        rho = np.array([b.material.rho for b in self.scene.bodies])
+        return {"lmbda": lame[:, 0], "mu": lame[:, 1], "rho": rho}
+
+    def _global_supports(self):
+        """(global particle ids, components, velocity fn, body index) of every support."""
+        out = []
+        for i, body in enumerate(self.scene.bodies):
+            offset = self.particles.offsets[i]
+            for s in body.supports:
+                out.append((s.particles + offset, s.components, s.velocity, i))
+        return out
+
+    def _set_constants(self):
+        c = self.forms.constants
+        c["beta"].value = self.beta
+        c["gamma"].value = self.gamma
+        c["inertia"].value = 0.0 if self.quasi_static else 1.0
+        c["gravity"].value[:] = self.scene.gravity
+
+    def _on_rank0(self, fn):
+        """Run fn on rank 0; broadcast its result, or raise its error on every rank."""
+        result, error = None, None
+        if self.comm.rank == 0:
+            try:
+                result = fn()
+            except Exception as exc:
+                error = exc
+        result, error = self.comm.bcast((result, error) if self.comm.rank == 0 else None, root=0)
+        if error is not None:
+            raise error
+        return result
+
+    def _triangulate(self):
+        """Per body alpha shape of the current cloud (rank 0): cells over global ids."""
+        p = self.particles
+        tris = []
+        for i, body in enumerate(self.scene.bodies):
+            sl = p.body_slice(i)
+            try:
+                tri = alpha_shape_triangles(p.x[sl], p.h[sl], self.alpha)
+            except ValueError as exc:
+                raise ValueError(f"body {body.name!r}: {exc}") from None
+            tris.append((tri, sl.start))
+        return tris
+
+    def _check_initial_overlap(self):
+        def check():
+            tris = self._triangulate()
+            cells = [t.cells + off for t, off in tris]
+            hit = overlapping_bodies(self.particles.x, self.particles.body, cells,
+                                     [b.name for b in self.scene.bodies])
+            if hit:
+                raise ValueError(f"bodies {hit[0]!r} and {hit[1]!r} overlap at the start: "
+                                 f"{hit[2]} particle(s) of {hit[1]!r} lie inside {hit[0]!r}; "
+                                 "move them apart (touching is allowed)")
+        self._on_rank0(check)
+
+    # -- Step I: mesh ---------------------------------------------------------------
+    def _build_problem(self, times):
+        t0 = time.perf_counter()
+        tris = self._triangulate() if self.comm.rank == 0 else None
+        if self.comm.rank == 0:
+            self._triangulation = tris
+            cells = np.concatenate([t.cells + off for t, off in tris])
+        else:
+            cells = None
+        times["delaunay_alpha"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        old_gauss = self._owned_gauss_stress()
+        if self._problem is not None:
+            self._problem.destroy()
+        mesh = pmesh.create_particle_mesh(self.comm, pmesh.ufl_domain(), self.particles.x, cells)
+        times["mesh_creation"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        supports = [(ids, comps) for ids, comps, _, _ in self._supports]
+        selections = [self._global_mask(i, load.selected) for i, load in self._loads]
+        self._problem = StepProblem(self.forms, mesh, self.particles.body, self._material,
+                                    supports, selections, len(self.particles.x),
+                                    self.petsc_options, prefix=f"pfem{id(self)}_")
+        self._load_particles_into_fields(with_stress=True, old_gauss=old_gauss)
+        self._steps_since_remesh = 0
+        times["form_creation"] = time.perf_counter() - t0
+
+    def _global_mask(self, body_index, body_mask):
+        mask = np.zeros(len(self.particles.x), bool)
+        mask[self.particles.body_slice(body_index)] = body_mask
+        return mask
+
+    def _owned_gauss_stress(self):
+        """(keys, stress) of the current mesh's owned cells, for carrying history over."""
+        prob = self._problem
+        if prob is None or self.transfer != "persist":
+            return None
+        n_own = prob.pmesh.n_owned_cells
+        keys = cell_keys(prob.pmesh.cell_particles[:n_own], len(self.particles.x))
+        return keys, prob.fields.sigma_n.x.array.reshape(-1, 4)[:n_own].copy()
+
+    def _load_particles_into_fields(self, with_stress, old_gauss=None):
+        """Particle v, a (and stress, at a remesh) -> the mesh's Functions. Cells that
+        survive the remesh keep their Gauss stress when transfer == "persist"."""
+        prob, p = self._problem, self.particles
+        prob.fields.v_n.x.array.reshape(-1, 2)[:] = p.v[prob.block_particle]
+        prob.fields.a_n.x.array.reshape(-1, 2)[:] = p.a[prob.block_particle]
+        if with_stress:
+            sigma = prob.fields.sigma_n.x.array.reshape(-1, 4)
+            sigma[:] = gauss_values_from_particles(prob.pmesh.cell_particles, p.stress)
+            if old_gauss is not None:
+                keys = cell_keys(prob.pmesh.cell_particles, len(p.x))
+                kept, found = carried_over_values(self.comm, *old_gauss, keys)
+                sigma[found] = kept[found]
+
+    def _remesh_due(self) -> bool:
+        if self._problem is None or self.remesh == "always":
+            return True
+        if self.remesh == "never":
+            return False
+        if self._steps_since_remesh >= self.remesh_interval:
+            return True
+        def check():
+            cells = np.concatenate([t.cells + off for t, off in self._triangulation])
+            return needs_remesh(self.particles.x, cells)[0]
+        return bool(self._on_rank0(check))
+
+    # -- the step -------------------------------------------------------------------
+    def _prescribed_increments(self, t, dt):
+        """du on supports: 0 for fixed, int_t^{t+dt} v dt (midpoint rule) for moving."""
+        inc = np.zeros_like(self.particles.x)
+        for ids, _, velocity, _ in self._supports:
+            if velocity is not None:
+                inc[ids] = dt * finite_vector("prescribed velocity", velocity(t + 0.5 * dt))
+        return inc
+
+    def _set_loads(self, t_new):
+        for value, (_, load) in zip(self.forms.load_values, self._loads):
+            raw = load.value(t_new)
+            if load.kind == "traction":
+                value.value[:] = finite_vector("traction value", raw)
+            else:
+                value.value = finite_number("pressure value", raw)
+
+    def _absolute_tolerance(self):
+        """SNES atol (N/m): 1e-12 of the force E*h of a unit strain over one spacing."""
+        E = max(b.material.E for b in self.scene.bodies)
+        return 1e-12 * E * float(self.particles.h.min())
+
+    def step(self) -> StepRecord:
+        """Advance one step; on divergence halve dt and retry (state never half-updated)."""
+        times = {}
+        remeshed = self._remesh_due()
+        if remeshed:
+            self._build_problem(times)
+        dt = self._dt_next
+        for retry in range(self.max_retries + 1):
+            t0 = time.perf_counter()
+            reason, iterations, ok = self._try_step(dt)
+            times["solve"] = times.get("solve", 0.0) + time.perf_counter() - t0
+            if ok:
+                break
+            log.info("step %d at t=%.6g: SNES reason %d with dt=%.3g; halving dt",
+                     self.step_index + 1, self.time, reason, dt)
+            dt *= 0.5
+        else:
+            raise StepFailed(
+                f"step {self.step_index + 1} from t={self.time:.6g} s did not converge after "
+                f"{self.max_retries} dt halvings (last dt={2 * dt:.3g} s, SNES reason {reason}); "
+                "reduce dt, check supports and loads, or raise max_retries")
+        record = self._commit(dt, iterations, remeshed, retry, times)
+        self._dt_next = min(self.dt, 2.0 * dt)
+        return record
+
+    def _try_step(self, dt):
+        prob = self.problem
+        self.forms.constants["dt"].value = dt
+        self._set_loads(self.time + dt)
+        prob.set_prescribed_increments(self._prescribed_increments(self.time, dt))
+        v = prob.fields.v_n.x.array.reshape(-1, 2)
+        a = prob.fields.a_n.x.array.reshape(-1, 2)
+        guess = dt * v + (0.0 if self.quasi_static else 0.5 * dt**2) * a
+        reason, iterations = prob.solve(guess, self._absolute_tolerance())
+        du = prob.fields.du.x.array
+        ok = reason > 0 and np.isfinite(du).all() and not self._inverts_cells(prob, du)
+        return reason, iterations, bool(self.comm.allreduce(ok, op=MPI.LAND))
+
+    @staticmethod
+    def _inverts_cells(prob, du):
+        return (prob.end_of_step_cell_areas(du) <= 0.0).any()
+
+    @property
+    def problem(self) -> StepProblem:
+        return self._problem
+
+    def _commit(self, dt, iterations, remeshed, retries, times):
+        """Steps II-III: end-of-step fields, smoothing of increments, particle motion."""
+        t0 = time.perf_counter()
+        prob, p = self._problem, self.particles
+        dofs = prob.commit_fields(dt, self.beta, self.gamma, self.quasi_static)
+        support_force = prob.support_forces_by_body(len(self.scene.bodies)) if self._supports else None
+        work = prob.gravity_work() + prob.support_work(support_force)
+        sigma_new, dsigma, areas_new = prob.end_of_step_stress()
+        n_own = prob.pmesh.n_owned_cells
+        increments, _ = smoothed_increments(self.comm, prob.pmesh.cell_particles[:n_own],
+                                            dsigma[:n_own], areas_new[:n_own], len(p.x))
+        p.stress += increments
+        in_mesh = self._update_particles(dofs, dt)
+        prob.advance(sigma_new)
+        lmbda, mu = prob.cell_lame
+        strain_energy = self.comm.allreduce(float(np.sum(
+            complementary_energy_density(sigma_new[:n_own], lmbda[:n_own], mu[:n_own])
+            * areas_new[:n_own])))
+        kinetic = prob.kinetic_energy()
+        self._external_work += work
+        if support_force is not None:
+            self._reactions = support_force
+        self.time += dt
+        self.step_index += 1
+        self._steps_since_remesh += 1
+        times["transfer"] = time.perf_counter() - t0
+        record = StepRecord(self.step_index, self.time, dt, kinetic, strain_energy,
+                            self._external_work, int(iterations), remeshed, retries, times)
+        self.history.append(record)
+        return record
+
+    def _update_particles(self, dofs, dt):
+        """Gather owned (particle, du, v, a) from all ranks into the replicated state.
+        Particles in no cell (cut loose by the alpha shape) fly under gravity."""
+        pid, du, v, a = (np.concatenate(parts) for parts in zip(*self.comm.allgather(dofs)))
+        p = self.particles
+        in_mesh = np.zeros(len(p.x), bool)
+        in_mesh[pid] = True
+        free = ~in_mesh
+        g = np.asarray(self.scene.gravity)
+        p.x[free] += dt * p.v[free] + 0.5 * dt**2 * g
+        p.v[free] += dt * g
+        p.a[free] = g
+        p.x[pid] += du
+        p.v[pid] = v
+        p.a[pid] = a
+        return in_mesh
+
+    # -- the loop and queries -------------------------------------------------------
+    def run(self, t_end: float):
+        """Step until t_end (s); the last step is shortened to land on it."""
+        t_end = finite_number("t_end", t_end)
+        bar = None
+        if self.progress and self.comm.rank == 0:
+            from tqdm import tqdm
+            bar = tqdm(total=t_end, unit="s", desc="pfem", leave=False,
+                       bar_format="{l_bar}{bar}| t={n:.4g}/{total:.4g} s [{elapsed}<{remaining}]")
+        while self.time < t_end - 1e-12 * max(1.0, t_end):
+            self._dt_next = min(self._dt_next, t_end - self.time)
+            record = self.step()
+            if bar is not None:
+                bar.update(record.dt)
+                bar.set_postfix(step=record.step, dt=f"{record.dt:.3g}",
+                                newton=record.newton_iterations)
+        if bar is not None:
+            bar.close()
+        return self.history
+
+    def _body_rows(self, name):
+        return self.particles.body_slice(self.scene.body_index(name))
+
+    def positions(self, name) -> np.ndarray:
+        """(N, 2) current particle positions of a body (m), creation order."""
+        return self.particles.x[self._body_rows(name)].copy()
+
+    def velocities(self, name) -> np.ndarray:
+        """(N, 2) particle velocities (m/s)."""
+        return self.particles.v[self._body_rows(name)].copy()
+
+    def displacements(self, name) -> np.ndarray:
+        """(N, 2) total displacement x - X (m)."""
+        rows = self._body_rows(name)
+        return self.particles.x[rows] - self.particles.x0[rows]
+
+    def stresses(self, name) -> np.ndarray:
+        """(N, 4) particle Cauchy stress, Mandel [xx, yy, zz, sqrt2 xy] (Pa)."""
+        return self.particles.stress[self._body_rows(name)].copy()
+
+    def reaction(self, name) -> np.ndarray:
+        """Total force (N/m) the supports exert on the body's supported particles at the
+        end of the last step."""
+        return self._reactions[self.scene.body_index(name)].copy()
+
+    def mesh_area(self) -> float:
+        """Area of the current mesh (m^2), all bodies."""
+        return self._problem.mesh_area() if self._problem is not None else 0.0
+
+    def boundary_particles(self, name) -> np.ndarray:
+        """Global-free (body-local) indices of the body's boundary particles in the last
+        alpha shape."""
+        index = self.scene.body_index(name)
+        return self._on_rank0(lambda: self._triangulation[index][0].boundary_particles.copy())
