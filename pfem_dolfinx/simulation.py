@@ -20,13 +20,14 @@ from .remesh.quality import needs_remesh
 from .scene_checks import overlapping_bodies
 from .solver import DEFAULT_PETSC_OPTIONS, StepProblem
 from .transfer import (carried_over_values, cell_keys, gauss_values_from_particles,
-                       smoothed_increments)
+                       patch_recovered_increments, smoothed_increments)
 from .validation import finite_number, finite_vector, positive_number
 from .forms.elastic import complementary_energy_density
 
 log = logging.getLogger("pfem_dolfinx")
 REMESH_POLICIES = ("always", "auto", "never")
 TRANSFERS = ("persist", "particles")
+SMOOTHINGS = ("patch", "lumped")
 
 
 @dataclass
@@ -87,12 +88,14 @@ class Simulation:
     quasi_static: drop inertia; petsc_options: SNES/KSP options (override the defaults:
     newtonls, MUMPS LU); transfer: "particles" re-initialises every Gauss point from the
     particles at each remesh (the method's Step II alone), "persist" (default) keeps the
-    Gauss history of triangles that survive the remesh unchanged; max_retries: dt halvings before a step is declared failed.
+    Gauss history of triangles that survive the remesh unchanged; smoothing: how Step II
+    maps Gauss increments to particles, "lumped" (the paper's lumped L2 projection) or
+    "patch" (default: linearly exact least-squares patch recovery); max_retries: dt halvings before a step is declared failed.
     """
 
     def __init__(self, scene: Scene, dt: float, *, beta=0.25, gamma=0.5, alpha=1.3,
                  remesh="always", remesh_interval=10, quasi_static=False, petsc_options=None,
-                 transfer="persist", max_retries=4, progress=True, comm=MPI.COMM_WORLD):
+                 transfer="persist", smoothing="patch", max_retries=4, progress=True, comm=MPI.COMM_WORLD):
         self.scene, self.comm = scene, comm
         self.dt = positive_number("dt", dt, "s")
         self.beta, self.gamma = finite_number("beta", beta), finite_number("gamma", gamma)
@@ -108,6 +111,9 @@ class Simulation:
         if transfer not in TRANSFERS:
             raise ValueError(f"transfer must be one of {TRANSFERS}, got {transfer!r}")
         self.transfer = transfer
+        if smoothing not in SMOOTHINGS:
+            raise ValueError(f"smoothing must be one of {SMOOTHINGS}, got {smoothing!r}")
+        self.smoothing = smoothing
         self.quasi_static, self.progress = bool(quasi_static), bool(progress)
         self.max_retries = int(max_retries)
         self.petsc_options = {**DEFAULT_PETSC_OPTIONS, **(petsc_options or {})}
@@ -334,8 +340,8 @@ class Simulation:
         work = prob.gravity_work() + prob.support_work(support_force)
         sigma_new, dsigma, areas_new = prob.end_of_step_stress()
         n_own = prob.pmesh.n_owned_cells
-        increments, _ = smoothed_increments(self.comm, prob.pmesh.cell_particles[:n_own],
-                                            dsigma[:n_own], areas_new[:n_own], len(p.x))
+        increments = self._smooth(prob.pmesh.cell_particles[:n_own], dsigma[:n_own],
+                                  areas_new[:n_own], dofs)
         p.stress += increments
         in_mesh = self._update_particles(dofs, dt)
         prob.advance(sigma_new)
@@ -356,6 +362,18 @@ class Simulation:
         self.history.append(record)
         return record
 
+    def _smooth(self, cell_particles, increments, areas, dofs):
+        """Gauss-point increments -> particles (Step II), lumped or patch recovery."""
+        n = len(self.particles.x)
+        if self.smoothing == "lumped":
+            return smoothed_increments(self.comm, cell_particles, increments, areas, n)[0]
+        x_end = self.particles.x.copy()
+        pid, du = (np.concatenate(parts) for parts in zip(*[(d[0], d[1]) for d in
+                                                            self.comm.allgather(dofs[:2])]))
+        x_end[pid] += du
+        return patch_recovered_increments(self.comm, cell_particles, increments, areas,
+                                          x_end, self.particles.h, n)
+
     def _update_particles(self, dofs, dt):
         """Gather owned (particle, du, v, a) from all ranks into the replicated state.
         Particles in no cell (cut loose by the alpha shape) fly under gravity."""
@@ -374,8 +392,9 @@ class Simulation:
         return in_mesh
 
     # -- the loop and queries -------------------------------------------------------
-    def run(self, t_end: float):
-        """Step until t_end (s); the last step is shortened to land on it."""
+    def run(self, t_end: float, callback=None):
+        """Step until t_end (s); the last step is shortened to land on it.
+        callback(sim, record), if given, runs after every step (output, monitoring)."""
         t_end = finite_number("t_end", t_end)
         bar = None
         if self.progress and self.comm.rank == 0:
@@ -385,6 +404,8 @@ class Simulation:
         while self.time < t_end - 1e-12 * max(1.0, t_end):
             self._dt_next = min(self._dt_next, t_end - self.time)
             record = self.step()
+            if callback is not None:
+                callback(self, record)
             if bar is not None:
                 bar.update(record.dt)
                 bar.set_postfix(step=record.step, dt=f"{record.dt:.3g}",
@@ -422,8 +443,11 @@ class Simulation:
         """Area of the current mesh (m^2), all bodies."""
         return self._problem.mesh_area() if self._problem is not None else 0.0
 
+    def current_cells(self) -> np.ndarray:
+        """(M, 3) triangles of the last alpha shape over global particle ids (rank 0)."""
+        return np.concatenate([t.cells + off for t, off in self._triangulation])
+
     def boundary_particles(self, name) -> np.ndarray:
-        """Global-free (body-local) indices of the body's boundary particles in the last
-        alpha shape."""
+        """Body-local indices of the body's boundary particles in the last alpha shape."""
         index = self.scene.body_index(name)
         return self._on_rank0(lambda: self._triangulation[index][0].boundary_particles.copy())

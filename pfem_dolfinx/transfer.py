@@ -65,3 +65,52 @@ def carried_over_values(comm, old_keys, old_values, new_keys):
     out = np.zeros((len(new_keys), old_values.shape[1]))
     out[found] = values[pos[found]]
     return out, found
+
+
+def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas, x, h,
+                               n_particles):
+    """Step II with a linearly exact smoother: superconvergent-patch-style recovery.
+
+    For each particle I, fit dsigma(y) ~ c0 + c1 (y - x_I) by area-weighted least squares
+    to the centroid increments of the cells touching I or any neighbour of I (its
+    two-ring patch), and take dsigma_I = c0. A linear increment field is recovered
+    exactly, also at the boundary, where the lumped projection averages one-sidedly and
+    so softens bending; elsewhere it agrees with the lumped projection to O(h^2).
+    Particles whose patch cannot fix a plane (fewer than 3 non-collinear centroids) take
+    the lumped projection. Inputs are this rank's owned cells; the fit runs on the
+    gathered cells (every rank gets the same result). Returns (n_particles, k).
+    """
+    import scipy.sparse as sp
+
+    lumped, mass = smoothed_increments(comm, cell_particles, cell_increments, cell_areas,
+                                       n_particles)
+    cells = np.concatenate(comm.allgather(cell_particles))
+    incs = np.concatenate(comm.allgather(cell_increments))
+    areas = np.concatenate(comm.allgather(cell_areas))
+    m = len(cells)
+    incidence = sp.csr_matrix((np.ones(3 * m), (np.repeat(np.arange(m), 3), cells.ravel())),
+                              shape=(m, n_particles))
+    neighbours = (incidence.T @ incidence).astype(bool).astype(np.float64)
+    patch = (neighbours @ incidence.T).tocoo()           # (particle, cell) pairs
+    node, cell = patch.row, patch.col
+    centroids = x[cells].mean(axis=1)
+    d = (centroids[cell] - x[node]) / h[node, None]        # scaled offsets, O(1)
+    basis = np.column_stack([np.ones(len(node)), d])       # (nnz, 3)
+    w = areas[cell]
+    normal = np.zeros((n_particles, 3, 3))
+    rhs = np.zeros((n_particles, 3, incs.shape[1]))
+    for i in range(3):          # 3 x 3 + 3 x k bincounts: loops over basis terms only
+        for j in range(i, 3):
+            normal[:, i, j] = normal[:, j, i] = np.bincount(
+                node, weights=w * basis[:, i] * basis[:, j], minlength=n_particles)
+        for k in range(incs.shape[1]):
+            rhs[:, i, k] = np.bincount(node, weights=w * basis[:, i] * incs[cell, k],
+                                       minlength=n_particles)
+    scale = np.maximum(normal[:, 0, 0], 1e-300)
+    well_posed = np.abs(np.linalg.det(normal)) > 1e-8 * scale**3
+    out = lumped.copy()
+    if well_posed.any():
+        coef = np.linalg.solve(normal[well_posed], rhs[well_posed])
+        out[well_posed] = coef[:, 0, :]
+    out[mass <= 0.0] = 0.0
+    return out

@@ -8,11 +8,20 @@ The boundary particles of all bodies that can touch are then triangulated togeth
 
 1. its vertices belong to at least two different bodies, and the pair of bodies is one of
    the requested ``pairs`` whose bounding boxes are within the anticipation distance;
-2. it passes the contact alpha test R < contact_alpha * h_mean, with R the circumradius of
-   the triangulated (shrunk, see below) triangle and h_mean the mean nodal spacing of its
-   three vertices. This bounds how far ahead contact is anticipated: every vertex of such
-   a triangle is closer than 2 R < 2 contact_alpha h_mean to the others, so a gap wider
-   than that produces no element;
+2. it passes the contact alpha test  S < contact_alpha * h_mean, with h_mean the mean
+   nodal spacing of its three vertices and S the size of the triangulated (shrunk, see
+   below) triangle. This bounds how far ahead contact is anticipated: every vertex of such
+   a triangle is closer than 2 S < 2 contact_alpha h_mean to the others, so a gap wider
+   than that produces no element. Two size measures (``size_measure``):
+   - "half_longest_edge" (default): S = max edge length / 2;
+   - "circumradius": S = R, the classical alpha-shape test (Kratos, PFEM chapter).
+   S <= R always (a chord is at most the diameter) and the two agree on well-shaped
+   triangles. They differ on the flat triangles of a thin strip: between faces a distance
+   w apart, a triangle on a face edge of length L has R ~ L^2 / (8 w), so that R -> inf
+   when bodies touch or penetrate (w -> 0, or w -> the shrink width): the circumradius
+   test then deletes the contact elements exactly when contact is established (seen on two
+   squares of spacings 0.1 and 0.16 penetrating by 0.01). Half the longest edge keeps
+   them and bounds the anticipation the same way;
 3. exactly one of its edges is a boundary edge (Q1, Q2) of one body A (the master face)
    and the third vertex P (the slave) belongs to another body B. In a triangle with two
    nodes on A and one on B only the A-A edge can be a boundary edge, so a triangle gives
@@ -25,7 +34,10 @@ The boundary particles of all bodies that can touch are then triangulated togeth
      must still be caught), i.e. g >= -contact_alpha * h_mean with the signed gap
      g = n . (x_P - x_Q1), n the outward normal of Q1 -> Q2;
    - outside B (the slave body): the outward nodal normal of B at P opposes the master
-     face normal, n . n_P < 0. The triangle leaves P on the side B faces out of; a
+     face normal, n . n_P < -0.1 (angle > 95.7 deg; the margin rejects faces at right
+     angles to B's surface at P, whose sign would be decided by round-off: e.g. a
+     penetrated face particle of A "inside" the side face of B next to the contact
+     face, with a spurious gap of the size of that face's distance). The triangle leaves P on the side B faces out of; a
      triangle whose face normal agrees with B's normal at P wraps around a corner of B
      (or through B) and is not a contact pair. This is the orthogonality check of the
      Kratos contact-domain mesher, done with nodal normals (normalised sums of the
@@ -36,8 +48,9 @@ The boundary particles of all bodies that can touch are then triangulated togeth
    A slave projecting beyond the segment end is handled by the neighbouring segment.
 
 Topology on shrunk positions. As in Kratos (``ShrankAlphaShape``), the Delaunay and alpha
-test see the boundary particles shifted inward along their nodal normals by
-``shrink_ratio * h``. Touching bodies (gap 0) or slightly penetrated ones (penetration
+test see the boundary particles shifted inward by ``shrink_ratio * h``; the shift is a
+mitre offset (``shrink_offsets``: every boundary edge moves parallel to itself, so that
+straight faces stay straight and convex corners move in as far as the faces next to them). Touching bodies (gap 0) or slightly penetrated ones (penetration
 < shrink_ratio * (h_A + h_B)) are then separated by a proper strip, so the triangulation
 joins facing boundaries and does not depend on round-off between collinear or coincident
 particles. All kinematic quantities (gap, projection, length) use the true positions.
@@ -67,7 +80,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
-from ..remesh.alpha_shape import QHULL_OPTIONS, circumradii
+from ..remesh.alpha_shape import QHULL_OPTIONS, circumradii, edge_lengths_squared
 
 __all__ = [
     "InterfaceMesh",
@@ -76,12 +89,17 @@ __all__ = [
     "bounding_boxes_overlap",
     "boundary_nodal_normals",
     "interface_elements",
+    "shrink_offsets",
 ]
 
 # Default shrink of the triangulated boundary, as a fraction of the nodal spacing h.
 DEFAULT_SHRINK_RATIO = 0.1
 # Default tolerance on the projection parameter xi (dimensionless) for test 5.
 DEFAULT_PROJECTION_TOLERANCE = 1.0e-6
+# Test 4 (outside the slave body): n . n_P < -NORMAL_OPPOSITION (dimensionless).
+NORMAL_OPPOSITION = 0.1
+# Cap of the mitre length of the shrink at sharp corners, in units of the shrink distance.
+MITER_LIMIT = 2.0
 # Two particles closer than this fraction of their spacing are coincident.
 DEFAULT_COINCIDENCE_TOLERANCE = 1.0e-9
 
@@ -163,7 +181,8 @@ def anticipation_distance(h: npt.ArrayLike, contact_alpha: float) -> float:
     """Largest distance between two vertices of a triangle passing the alpha test [length].
 
     A triangle inscribed in a circle of radius R has all vertex distances <= 2 R, and the
-    test demands R < contact_alpha * h_mean <= contact_alpha * max(h): so
+    test demands S < contact_alpha * h_mean <= contact_alpha * max(h), S >= half the
+    longest edge for both size measures: so
     d_max = 2 * contact_alpha * max(h).
     """
     return 2.0 * float(contact_alpha) * float(np.max(h))
@@ -226,6 +245,41 @@ def boundary_nodal_normals(
     )
     norm = np.linalg.norm(summed, axis=1, keepdims=True)
     return np.divide(summed, norm, out=np.zeros_like(summed), where=norm > 1e-12)
+
+
+def shrink_offsets(
+    n_points: int,
+    boundary_edges: npt.ArrayLike,
+    edge_normals: npt.ArrayLike,
+    distance: npt.ArrayLike,
+    miter_limit: float = MITER_LIMIT,
+) -> npt.NDArray[np.float64]:
+    """(N, 2) inward mitre offsets that move every boundary edge parallel to itself by
+    ``distance`` (scalar or (N,)) [length]: the offset polygon of the boundary.
+
+    At a particle with incident edge normals n_e (k of them), s = sum_e n_e and the offset
+    is -distance * (s / |s|) / cos(theta / 2), cos(theta / 2) = |s| / k (theta the angle
+    between the two normals of a manifold vertex). The mitre length is capped at
+    ``miter_limit * distance`` at sharp spikes; zero where the normals cancel and at
+    interior particles. A plain shift along the nodal normal would pull convex corners in
+    by only distance * cos(theta / 2) relative to the edges, so that a facing body's corner
+    could poke through a shrunk face.
+    """
+    edges = np.asarray(boundary_edges, dtype=np.int64).reshape(-1, 2)
+    weights = np.repeat(np.asarray(edge_normals, dtype=np.float64).reshape(-1, 2), 2, axis=0)
+    summed = np.column_stack(
+        [np.bincount(edges.ravel(), weights=weights[:, d], minlength=n_points) for d in range(2)]
+    )
+    count = np.bincount(edges.ravel(), minlength=n_points).astype(np.float64)
+    norm = np.linalg.norm(summed, axis=1)
+    cos_half = np.divide(norm, count, out=np.ones_like(norm), where=count > 0)
+    scale = np.divide(
+        np.broadcast_to(np.asarray(distance, dtype=np.float64), (n_points,)),
+        norm * np.maximum(cos_half, 1.0 / miter_limit),
+        out=np.zeros_like(norm),
+        where=norm > 1e-12,
+    )
+    return -scale[:, None] * summed
 
 
 def _pair_keys(a: npt.NDArray, b: npt.NDArray, size: int) -> npt.NDArray[np.int64]:
@@ -316,6 +370,7 @@ def interface_elements(
     shrink_ratio: float = DEFAULT_SHRINK_RATIO,
     projection_tolerance: float = DEFAULT_PROJECTION_TOLERANCE,
     coincidence_tolerance: float = DEFAULT_COINCIDENCE_TOLERANCE,
+    size_measure: str = "half_longest_edge",
 ) -> InterfaceMesh:
     """Build the interface (contact domain) elements (P; Q1, Q2) between bodies.
 
@@ -331,7 +386,7 @@ def interface_elements(
             master face orientation always matches its outward normal.
         edge_normals: (B, 2) outward unit normals of ``boundary_edges``.
         h: (N,) nominal particle spacing [length] (or a scalar).
-        contact_alpha: alpha of the interface test R < contact_alpha * h_mean
+        contact_alpha: alpha of the interface test S < contact_alpha * h_mean
             (dimensionless; Kratos contact domains use 1.4).
         pairs: (K, 2) body-id pairs allowed to interact; None = all pairs of distinct
             bodies. Only pairs whose boundary boxes are within
@@ -341,6 +396,8 @@ def interface_elements(
         projection_tolerance: slack on the projection parameter xi in [0, 1].
         coincidence_tolerance: particles closer than this fraction of min(h_i, h_j) are
             coincident.
+        size_measure: "half_longest_edge" (default) or "circumradius", the triangle size
+            S of the alpha test (module docstring, rule 2).
 
     Returns:
         The InterfaceMesh (possibly empty), elements sorted by (slave, master edge).
@@ -362,6 +419,10 @@ def interface_elements(
         )
     if not contact_alpha > 0.0:
         raise ValueError(f"contact_alpha must be > 0, got {contact_alpha}")
+    if size_measure not in ("half_longest_edge", "circumradius"):
+        raise ValueError(
+            f"size_measure must be 'half_longest_edge' or 'circumradius', got {size_measure!r}"
+        )
     if (body_id[edges[:, 0]] != body_id[edges[:, 1]]).any():
         raise ValueError("a boundary edge joins particles of two different bodies")
 
@@ -378,7 +439,7 @@ def interface_elements(
     body_pairs = np.sort(body_pairs.astype(np.int64).reshape(-1, 2), axis=1)
     body_pairs = body_pairs[body_pairs[:, 0] != body_pairs[:, 1]]
     grow = anticipation_distance(h[boundary], contact_alpha) if boundary.size else 0.0
-    grow += 2.0 * shrink_ratio * (float(h[boundary].max()) if boundary.size else 0.0)
+    grow += 2.0 * MITER_LIMIT * shrink_ratio * (float(h[boundary].max()) if boundary.size else 0.0)
     body_pairs = body_pairs[bounding_boxes_overlap(points, body_id, boundary, body_pairs, grow)]
     body_pairs = np.unique(body_pairs, axis=0).reshape(-1, 2)
     empty = _empty_mesh(body_pairs)
@@ -399,9 +460,8 @@ def interface_elements(
         return _lookup(allowed_keys, _pair_keys(body_local[a], body_local[b], bodies.size))[1]
 
     # --- Delaunay route (on shrunk, deduplicated positions) ---
-    triangulated = points[candidates_particles] - (
-        shrink_ratio * h[candidates_particles]
-    )[:, None] * nodal_normal[candidates_particles]
+    offsets = shrink_offsets(n_points, edges, edge_normals, shrink_ratio * h)
+    triangulated = points[candidates_particles] + offsets[candidates_particles]
     tolerance = coincidence_tolerance * h[candidates_particles]
     representative, _ = _coincident_representatives(triangulated, tolerance)
     unique_local = np.flatnonzero(representative == np.arange(representative.size))
@@ -420,10 +480,14 @@ def interface_elements(
     slave_parts, edge_parts = [], []
     if triangles.size:
         h_mean = h[triangles].mean(axis=1)
-        radius = circumradii(triangulated, unique_local[simplices])
+        local_cells = unique_local[simplices]
+        if size_measure == "circumradius":
+            size = circumradii(triangulated, local_cells)
+        else:
+            size = 0.5 * np.sqrt(edge_lengths_squared(triangulated, local_cells).max(axis=1))
         bt = body_id[triangles]
         multi_body = (bt[:, 0] != bt[:, 1]) | (bt[:, 1] != bt[:, 2])
-        triangles = triangles[multi_body & (radius < contact_alpha * h_mean)]
+        triangles = triangles[multi_body & (size < contact_alpha * h_mean)]
         # Edge opposite vertex k: (k+1, k+2); the slave candidate is vertex k.
         for k in range(3):  # the three edges of every triangle, not a loop over elements
             p = triangles[:, k]
@@ -434,8 +498,7 @@ def interface_elements(
             edge_parts.append(edge_order[position[found]])
 
     # --- KD-tree route: coincident particles of different bodies (true positions) ---
-    true_tolerance = coincidence_tolerance * h[candidates_particles]
-    _, coincident = _coincident_representatives(points[candidates_particles], true_tolerance)
+    _, coincident = _coincident_representatives(points[candidates_particles], tolerance)
     coincident = np.concatenate([candidates_particles[coincident], dropped_pairs])
     coincident = coincident[body_id[coincident[:, 0]] != body_id[coincident[:, 1]]]
     if coincident.size:
@@ -472,7 +535,7 @@ def interface_elements(
     keep = (
         valid
         & (gap >= -contact_alpha * h_element)
-        & (np.einsum("ed,ed->e", normal, nodal_normal[slave]) < 0.0)
+        & (np.einsum("ed,ed->e", normal, nodal_normal[slave]) < -NORMAL_OPPOSITION)
         & (xi >= -projection_tolerance)
         & (xi <= 1.0 + projection_tolerance)
     )

@@ -156,13 +156,13 @@ def normal_gap_derivatives(x: npt.ArrayLike):
     xi = np.einsum("ed,ed->e", t, relative) / length
     c = np.column_stack([np.ones_like(xi), xi - 1.0, -xi])
     gradient = np.einsum("ei,ea->eia", c, n).reshape(-1, 6)
-    ce = np.einsum("ei,j->eij", c, SEGMENT)
-    tn = np.einsum("ea,eb->eab", t, n)
+    ce = np.einsum("ei,j->eij", c, SEGMENT)  # c_i e_j
+    tn = np.einsum("ea,eb->eab", t, n)  # t (x) n
+    nn = np.einsum("ea,eb->eab", n, n)
     hessian = (
-        -np.einsum("eij,eab->eiajb", ce, tn)
-        - np.einsum("eji,eba->eiajb", ce, tn)
-        - np.einsum("ij,e,eab->eiajb", np.outer(SEGMENT, SEGMENT), gap / length, np.einsum(
-            "ea,eb->eab", n, n))
+        -np.einsum("eij,eab->eiajb", ce, tn)  # -c_i e_j t (x) n
+        - np.einsum("eji,eba->eiajb", ce, tn)  # -e_i c_j n (x) t
+        - np.einsum("ij,e,eab->eiajb", np.outer(SEGMENT, SEGMENT), gap / length, nn)
     ) / length[:, None, None, None, None]
     return gap, gradient, hessian.reshape(-1, 6, 6)
 
@@ -182,16 +182,16 @@ def tangential_slip_derivatives(x: npt.ArrayLike, x_start: npt.ArrayLike):
         np.einsum("ei,ea->eia", c, t)
         + np.einsum("i,e,ea->eia", SEGMENT, beta / length, n)
     ).reshape(-1, 6)
-    ce = np.einsum("ei,j->eij", c, SEGMENT)
+    ce = np.einsum("ei,j->eij", c, SEGMENT)  # c_T,i e_j
     nn = np.einsum("ea,eb->eab", n, n)
     nt = np.einsum("ea,eb->eab", n, t)
     inv_length = 1.0 / length
-    hessian = np.einsum("eij,e,eab->eiajb", ce + ce.transpose(0, 2, 1), inv_length, nn) - np.einsum(
-        "ij,eab->eiajb",
-        np.outer(SEGMENT, SEGMENT),
-        (slip[:, None, None] * nn + beta[:, None, None] * (nt + nt.transpose(0, 2, 1)))
-        * (inv_length**2)[:, None, None],
-    )
+    rotation_part = (
+        slip[:, None, None] * nn + beta[:, None, None] * (nt + nt.transpose(0, 2, 1))
+    ) * (inv_length**2)[:, None, None]
+    hessian = np.einsum(
+        "eij,e,eab->eiajb", ce + ce.transpose(0, 2, 1), inv_length, nn
+    ) - np.einsum("ij,eab->eiajb", np.outer(SEGMENT, SEGMENT), rotation_part)
     return slip, gradient, hessian.reshape(-1, 6, 6)
 
 
@@ -230,12 +230,9 @@ def contact_response(
     n_elements = x.shape[0]
     if x_start.shape != x.shape:
         raise ValueError(f"x_start {x_start.shape} must match x {x.shape}")
-    if characteristic_length is None or tributary_length is None:
-        h_start, l_start = characteristic_lengths(x_start) if n_elements else (np.zeros(0),) * 2
-        h_c = h_start if characteristic_length is None else characteristic_length
-        l_c = h_start * 0.5 if tributary_length is None else tributary_length
-    else:
-        h_c, l_c = characteristic_length, tributary_length
+    h_start, l_start = characteristic_lengths(x_start) if n_elements else (np.zeros(0),) * 2
+    h_c = h_start if characteristic_length is None else characteristic_length
+    l_c = l_start if tributary_length is None else tributary_length
     h_c = np.broadcast_to(np.asarray(h_c, dtype=np.float64), (n_elements,))
     l_c = np.broadcast_to(np.asarray(l_c, dtype=np.float64), (n_elements,))
     e_p = np.broadcast_to(np.asarray(normal_penalty, dtype=np.float64), (n_elements,))

@@ -1,0 +1,75 @@
+"""Cantilever under sudden gravity, remeshed every step: the PFEM loop's first test.
+
+A 5 x 1 m elastic beam (E = 2.1e7 Pa, nu = 0.3, rho = 800 kg/m^3, plane strain) is
+clamped at x = 0 and released under gravity at t = 0. Every step the particles are
+re-triangulated (Delaunay + alpha shape), a new dolfinx mesh is built, the Newmark step
+is solved with SNES, and the Gauss-point increments go back to the particles.
+
+Reference: Kratos 10.4.4 on a fixed 50 x 10 mesh gives a first peak of the tip deflection
+u_y(5, 0.5) = -0.634 m at t = 0.48 s.
+
+    mpirun -n 2 python demos/cantilever.py --out results/cantilever
+"""
+import csv
+import time
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+
+import pfem_dolfinx as pfem
+from pfem_dolfinx.cli import demo_parser, parse
+from pfem_dolfinx.output import ParaViewSeries, plot_von_mises, write_history_csv
+
+
+def main(argv=None):
+    parser = demo_parser(__doc__.splitlines()[0], out="results/cantilever")
+    parser.add_argument("--spacing", type=float, default=0.1, help="particle spacing (m)")
+    parser.add_argument("--dt", type=float, default=0.01, help="time step (s)")
+    parser.add_argument("--t-end", type=float, default=2.0, help="end time (s)")
+    args = parse(parser, argv, checks=[
+        (lambda a: a.spacing > 0 and a.spacing <= 0.5, "--spacing must be in (0, 0.5] m"),
+        (lambda a: a.dt > 0, "--dt must be > 0"),
+        (lambda a: a.t_end > 0, "--t-end must be > 0"),
+        (lambda a: a.output_every >= 0, "--output-every must be >= 0")])
+    t_end = 0.6 if args.quick else args.t_end
+    comm = MPI.COMM_WORLD
+    out = Path(args.out)
+
+    material = pfem.LinearElastic(E=2.1e7, nu=0.3, rho=800.0)
+    beam = pfem.Body.rectangle("beam", corner=(0.0, 0.0), size=(5.0, 1.0),
+                               spacing=args.spacing, material=material)
+    beam.fix(lambda x: x[:, 0] < 1e-9)
+    sim = pfem.Simulation(pfem.Scene([beam], gravity=(0.0, -9.81)), dt=args.dt,
+                          progress=not args.quiet)
+    tip = int(np.argmin(np.linalg.norm(beam.points - [5.0, 0.5], axis=1)))
+
+    series = ParaViewSeries(out, comm) if args.output_every else None
+    tip_history = []
+
+    def record(sim, step):
+        tip_history.append((sim.time, *sim.displacements("beam")[tip]))
+        if series and sim.step_index % args.output_every == 0:
+            series.write(sim)
+
+    wall = time.perf_counter()
+    sim.run(t_end, callback=record)
+    wall = time.perf_counter() - wall
+    if series:
+        series.close()
+
+    tip_history = np.array(tip_history)
+    i = int(np.argmin(tip_history[:, 2]))
+    write_history_csv(out / "history.csv", sim.history, comm)
+    plot_von_mises(out / "von_mises.png", sim, title=f"cantilever, t = {sim.time:.2f} s")
+    if comm.rank == 0:
+        with open(out / "tip.csv", "w", newline="") as fh:
+            csv.writer(fh).writerows([("t", "ux", "uy"), *tip_history.tolist()])
+        print(f"first peak u_y(5, 0.5) = {tip_history[i, 2]:.4f} m at t = {tip_history[i, 0]:.2f} s "
+              f"(Kratos: -0.634 m at 0.48 s); {sim.step_index} steps in {wall:.1f} s on "
+              f"{comm.size} rank(s); results in {out}/")
+    return tip_history
+
+
+if __name__ == "__main__":
+    main()

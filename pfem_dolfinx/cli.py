@@ -1,0 +1,53 @@
+"""Command-line helpers shared by the demos, and the `pfem-dolfinx` entry point."""
+import argparse
+import logging
+import sys
+
+from mpi4py import MPI
+
+
+def demo_parser(description: str, **defaults) -> argparse.ArgumentParser:
+    """The options every demo takes (--out, --quick, --quiet, --output-every)."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--out", default=defaults.get("out", "results/demo"),
+                        help="output folder (ParaView series, PNG, CSV)")
+    parser.add_argument("--quick", action="store_true", help="short run (used by the tests)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--output-every", type=int, default=defaults.get("output_every", 5),
+                        help="write the ParaView series every N steps (0: never)")
+    parser.add_argument("--log-level", default="WARNING", help="Python logging level")
+    return parser
+
+
+def parse(parser: argparse.ArgumentParser, argv=None, checks=()):
+    """Parse arguments; a bad value exits with code 2 and a readable message (argparse's
+    own convention), on every rank alike. `checks`: (predicate(args), message) pairs."""
+    args = parser.parse_args(argv)
+    for ok, message in checks:
+        if not ok(args):
+            parser.error(message)
+    level = getattr(logging, str(args.log_level).upper(), None)
+    if not isinstance(level, int):
+        parser.error(f"--log-level: unknown level {args.log_level!r}")
+    logging.basicConfig(level=level if MPI.COMM_WORLD.rank == 0 else logging.ERROR,
+                        format="%(levelname)s %(name)s: %(message)s")
+    return args
+
+
+def main(argv=None):
+    """`pfem-dolfinx`: print the versions of the stack this installation runs on."""
+    import dolfinx
+    import petsc4py
+    import scipy
+
+    import pfem_dolfinx
+
+    if MPI.COMM_WORLD.rank == 0:
+        print(f"pfem-dolfinx {pfem_dolfinx.__version__}: dolfinx {dolfinx.__version__}, "
+              f"PETSc {'.'.join(map(str, petsc4py.PETSc.Sys.getVersion()))}, scipy {scipy.__version__}, "
+              f"MPI ranks {MPI.COMM_WORLD.size}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

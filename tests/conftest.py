@@ -1,0 +1,27 @@
+import dolfinx_solver  # noqa: F401  (before anything imports dolfinx)
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+import pfem_dolfinx as pfem
+
+# The foundation issue's cantilever: 5 x 1 m, clamped at x = 0, plane strain.
+CANTILEVER = dict(E=2.1e7, nu=0.3, rho=800.0)
+
+
+def cantilever_body(spacing=0.1, material=None):
+    material = material or pfem.LinearElastic(**CANTILEVER)
+    beam = pfem.Body.rectangle("beam", corner=(0.0, 0.0), size=(5.0, 1.0), spacing=spacing,
+                               material=material)
+    beam.fix(lambda x: x[:, 0] < 1e-9)
+    return beam
+
+
+def tip_index(body, point=(5.0, 0.5)):
+    return int(np.argmin(np.linalg.norm(body.points - np.asarray(point), axis=1)))
+
+
+@pytest.fixture
+def shared_tmp(tmp_path):
+    """One temporary folder for all ranks (tmp_path differs per rank)."""
+    return MPI.COMM_WORLD.bcast(tmp_path, root=0)
