@@ -57,10 +57,13 @@ S = xi c - eta p:
 
     eta_v dgamma/dt = (sqrt(J2) / S)^m - 1    for sqrt(J2) > S > 0,
 
-so backward Euler gives sqrt(J2_{n+1}) = S_{n+1} (1 + eta_v dgamma/dt)^(1/m): the mobilised
+so backward Euler gives sqrt(J2_{n+1}) = S_{n+1} (1 + eta_v dgamma/dt)^(1/m) (solved by
+safeguarded Newton on its log form, to 1e-12 relative): the mobilised
 strength (friction and cohesion alike) grows with the plastic shear rate, like a mu(I)
-rheology; dgamma/dt is the plastic engineering shear-strain rate sqrt(2 e^p:e^p)'. For
-eta = 0 it is exactly the J2 Peric law with sigma_y = sqrt(3) xi c. Unlike normalising the
+rheology; dgamma/dt = sqrt(2 de^p:de^p)/dt is the plastic engineering shear-strain rate
+(e^p = dev eps^p). For eta = 0 it has the form of the J2 Peric law with sigma_y = sqrt(3) xi c
+(dgamma is sqrt(3) times the J2 equivalent plastic strain increment, so the two eta_v differ
+by that factor). Unlike normalising the
 overstress Phi by the cohesion, it stays meaningful for c = 0. The cone/apex split is the
 rate-independent one (proved for H >= 0: the viscous multiplier is smaller and its
 residual is monotone on [max(0, -S_0/S'), dgamma_rate_independent]). At the apex the strength
@@ -238,13 +241,21 @@ def drucker_prager_return_mapping(
             lo = np.maximum(0.0, -S0c / s_prime) if s_prime > 0.0 else np.zeros_like(j)
 
             def residual(x, sel):
-                g, dg_dx = rate_factor(x)
+                # log form of sqrt(J2_tr) - G x = S(x) (1 + b x)^(1/m), dimensionless:
+                # rho = ln(sqrt(J2_tr) - G x) - ln S(x) - ln(1 + b x)/m, decreasing,
+                # +inf where S <= 0 (left of lo), -inf where the deviator would vanish.
                 S = S0c[sel] + s_prime * x
-                return j[sel] - G * x - S * g, -G - s_prime * g - S * dg_dx
+                jn = j[sel] - G * x
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    rho = np.where(S > 0.0, -np.log(S), np.inf) \
+                        + np.where(jn > 0.0, np.log(jn), -np.inf) - inv_m * np.log1p(b * x)
+                    rho = np.where(np.isnan(rho), np.inf, rho)  # both limits: go right
+                    drho = -G / jn - s_prime / S - b * inv_m / (1.0 + b * x)
+                return rho, drho
 
             x0 = phi / (G + s_prime + np.maximum(S0c, 0.0) * b * inv_m)
-            dg = solve_decreasing(residual, x0, lo, dg, j,
-                                  what="Drucker-Prager cone plastic multiplier")
+            dg = solve_decreasing(residual, x0, lo, dg, np.ones_like(j),
+                                  what="Drucker-Prager viscoplastic cone multiplier")
         g, dg_dx = rate_factor(dg)
         S = S0c + s_prime * dg
         factor = 1.0 - G * dg / j
@@ -255,12 +266,12 @@ def drucker_prager_return_mapping(
         A = G + s_prime * g + S * dg_dx
         left = SQRT2 * G * n_hat + K * eta_bar * ONE
         right = SQRT2 * G * n_hat + (K * eta * g)[:, None] * ONE
-        tangent[ic] = (
-            (2.0 * G * factor)[:, None, None] * I_DEV
-            + (2.0 * G**2 * dg / j)[:, None, None] * outer(n_hat, n_hat)
-            + K * _ONE_ONE
-            - outer(left, right) / A[:, None, None]
-        )
+        Cc = outer(n_hat, n_hat)
+        Cc *= (2.0 * G**2 * dg / j)[:, None, None]
+        Cc += (2.0 * G * factor)[:, None, None] * I_DEV
+        Cc += K * _ONE_ONE
+        Cc -= outer(left / A[:, None], right)
+        tangent[ic] = Cc
 
     if ia.size:  # only reachable with eta > 0
         beta = xi / eta

@@ -25,7 +25,9 @@ epsilon = 1/m):
     eta_v d(eps_p)/dt = (q / sigma_y)^m - 1     for q > sigma_y (else 0),
 
 integrated by backward Euler over dt, i.e. q_{n+1} = sigma_y(eps_p_{n+1}) (1 + eta_v dgamma/dt)^(1/m),
-so the residual becomes r = q_tr - 3G dgamma - sigma_y (1 + eta_v dgamma/dt)^(1/m). For m = 1
+so the residual becomes r = q_tr - 3G dgamma - sigma_y (1 + eta_v dgamma/dt)^(1/m); Newton
+solves its log form ln(q_tr - 3G dgamma) - ln sigma_y - ln(1 + eta_v dgamma/dt)/m = 0 (same
+root, dimensionless, well scaled even for m << 1) to 1e-12. For m = 1
 this is the classical linear Perzyna law eta_v d(eps_p)/dt = (q - sigma_y)/sigma_y = Phi/sigma_y.
 eta_v -> 0 or m -> infinity recovers the rate-independent model; the overstress q - sigma_y
 is positive at every viscoplastic point. Peric's form is preferred to Perzyna's
@@ -192,18 +194,31 @@ def j2_return_mapping(
         g = base**inv_m
         return g, b * inv_m * g / base
 
+    _, dsy_n = j2_yield_stress(e_n, **hard)
+    x0 = phi / (3.0 * G + dsy_n + sy_n[idx] * b * inv_m)  # first Newton step from 0
     if saturation_stress is None and b == 0.0:
-        dg = phi / (3.0 * G + hardening)  # closed form, linear hardening
-    else:
-        def residual(x, sel):
+        dg = x0  # closed form, linear hardening: phi / (3G + H)
+    elif b == 0.0:
+        def residual(x, sel):  # r = q_tr - 3G x - sigma_y(e_n + x), [Pa]
             sy, dsy = j2_yield_stress(e_n[sel] + x, **hard)
-            g, dg_dx = rate_factor(x)
-            return q[sel] - 3.0 * G * x - sy * g, -3.0 * G - dsy * g - sy * dg_dx
+            return q[sel] - 3.0 * G * x - sy, -3.0 * G - dsy
 
-        _, dsy_n = j2_yield_stress(e_n, **hard)
-        x0 = phi / (3.0 * G + dsy_n + sy_n[idx] * b * inv_m)  # first Newton step from 0
         dg = solve_decreasing(residual, x0, np.zeros_like(q), q / (3.0 * G), sy_n[idx],
                               what="J2 equivalent plastic strain increment")
+    else:
+        def residual(x, sel):
+            # Peric law in log form, rho = ln(q_tr - 3G x) - ln(sigma_y) - ln(1 + b x)/m:
+            # dimensionless, and free of the huge powers (1 + b x)^(1/m) for m << 1.
+            sy, dsy = j2_yield_stress(e_n[sel] + x, **hard)
+            q_new = q[sel] - 3.0 * G * x
+            with np.errstate(divide="ignore", invalid="ignore"):
+                rho = np.where(q_new > 0.0, np.log(q_new), -np.inf) - np.log(sy) \
+                    - inv_m * np.log1p(b * x)
+                drho = -3.0 * G / q_new - dsy / sy - b * inv_m / (1.0 + b * x)
+            return rho, drho
+
+        dg = solve_decreasing(residual, x0, np.zeros_like(q), q / (3.0 * G), np.ones_like(q),
+                              what="J2 viscoplastic equivalent plastic strain increment")
 
     sy, dsy = j2_yield_stress(e_n + dg, **hard)
     g, dg_dx = rate_factor(dg)

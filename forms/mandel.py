@@ -141,7 +141,8 @@ def von_mises(stress: npt.ArrayLike) -> FloatArray:
 
 def outer(a: npt.ArrayLike, b: npt.ArrayLike) -> FloatArray:
     """Point-wise outer product (n, 4), (n, 4) -> (n, 4, 4): out[k] = a[k] b[k]^T."""
-    return np.einsum("ni,nj->nij", a, b)
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return a[:, :, None] * b[:, None, :]
 
 
 def to_mandel(tensor: npt.ArrayLike) -> FloatArray:
@@ -170,18 +171,21 @@ def solve_decreasing(
     scale: npt.ArrayLike,
     *,
     rtol: float = 1e-12,
-    maxiter: int = 60,
+    maxiter: int = 100,
     what: str = "plastic multiplier",
 ) -> FloatArray:
     """Vectorised safeguarded Newton for m independent scalar equations r_k(x_k) = 0.
 
     Each residual is assumed decreasing, with r_k(lo_k) >= 0 >= r_k(hi_k) (the return
-    mappings guarantee this bracket). Newton steps that leave the current bracket, or meet
-    a non-negative slope, are replaced by bisection, so the iteration cannot diverge.
+    mappings guarantee this bracket). As in Numerical Recipes' ``rtsafe``, a Newton step
+    is replaced by bisection of the current bracket when it would leave the bracket, meets
+    a non-negative slope, or is not at least half the step before last. So the iteration
+    never diverges and converges at least linearly, quadratically near the root.
 
     ``residual(x, sel)`` returns (r, dr/dx) for the still-active equations ``sel`` (an
     index array into 0..m-1) evaluated at ``x`` (shape of sel). A point is converged when
-    |r| <= rtol * scale (or the Newton step is at round-off level); the Newton step
+    |r| <= rtol * scale, or when its Newton step or its bracket is at round-off level
+    (the best a float can do, e.g. for extreme rate sensitivity); the Newton step
     computed from that last evaluation is still applied (when inside the bracket), so the
     returned root is accurate to round-off, which keeps finite-difference checks of the
     tangent clean.
@@ -194,6 +198,8 @@ def solve_decreasing(
     hi = np.array(hi, dtype=float)
     scale = np.asarray(scale, dtype=float)
     x = np.clip(x, lo, hi)
+    dx_old = np.abs(hi - lo)  # step before last (rtsafe's dxold)
+    dx = dx_old.copy()  # last step
     active = np.arange(x.size)
     tiny = 4.0 * np.finfo(float).eps
     for _ in range(maxiter):
@@ -205,14 +211,22 @@ def solve_decreasing(
         lo[active[right]] = xa[right]
         hi[active[~right]] = xa[~right]
         lo_a, hi_a = lo[active], hi[active]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xn = xa - r / dr
-        bad = ~np.isfinite(xn) | (dr >= 0.0) | (xn < lo_a) | (xn > hi_a)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            step = r / dr
+            xn = xa - step
+            bad = (
+                ~np.isfinite(xn) | (dr >= 0.0) | (xn < lo_a) | (xn > hi_a)
+                | (np.abs(step) > 0.5 * dx_old[active])
+            )
         xn = np.where(bad, 0.5 * (lo_a + hi_a), xn)
-        converged = (np.abs(r) <= rtol * scale[active]) | (
-            ~bad & (np.abs(xn - xa) <= tiny * np.abs(xa))
+        converged = (
+            (np.abs(r) <= rtol * scale[active])
+            | (~bad & (np.abs(xn - xa) <= tiny * np.abs(xa)))  # step at round-off level
+            | (hi_a - lo_a <= tiny * np.abs(xa))  # bracket collapsed to round-off
         )
         x[active] = np.where(converged & bad, xa, xn)
+        dx_old[active] = dx[active]
+        dx[active] = np.abs(xn - xa)
         active = active[~converged]
     if active.size == 0:
         return x

@@ -187,9 +187,7 @@ class Simulation:
 
     def _check_initial_overlap(self):
         def check():
-            tris = self._triangulate()
-            cells = [t.cells + off for t, off in tris]
-            hit = overlapping_bodies(self.particles.x, self.particles.body, cells,
+            hit = overlapping_bodies(self.particles.x, self.particles.body, self._triangulate(),
                                      [b.name for b in self.scene.bodies])
             if hit:
                 raise ValueError(f"bodies {hit[0]!r} and {hit[1]!r} overlap at the start: "

@@ -34,15 +34,14 @@ The boundary particles of all bodies that can touch are then triangulated togeth
      must still be caught), i.e. g >= -contact_alpha * h_mean with the signed gap
      g = n . (x_P - x_Q1), n the outward normal of Q1 -> Q2;
    - outside B (the slave body): the outward nodal normal of B at P opposes the master
-     face normal, n . n_P < -0.1 (angle > 95.7 deg; the margin rejects faces at right
-     angles to B's surface at P, whose sign would be decided by round-off: e.g. a
-     penetrated face particle of A "inside" the side face of B next to the contact
-     face, with a spurious gap of the size of that face's distance). The triangle leaves P on the side B faces out of; a
-     triangle whose face normal agrees with B's normal at P wraps around a corner of B
-     (or through B) and is not a contact pair. This is the orthogonality check of the
-     Kratos contact-domain mesher, done with nodal normals (normalised sums of the
-     adjacent edge normals; a node whose edge normals cancel has a zero normal and is
-     never a slave);
+     face normal, n . n_P < -0.1 (angle > 95.7 deg). The triangle then leaves P on the
+     side B faces out of; a face whose normal agrees with B's normal at P wraps around a
+     corner of B (or through B) and is not a contact pair. The margin rejects faces at
+     right angles to B's surface at P, where round-off would decide the sign (seen: a
+     penetrated face particle of A paired with the side face of B next to the contact
+     face, with a spurious gap of -0.06 instead of -0.01). This is the orthogonality check
+     of the Kratos contact-domain mesher, with nodal normals (normalised sums of the
+     adjacent edge normals; where they cancel the normal is zero and P is never a slave);
 5. the projection of P on the master segment falls inside it: the weights
    (w1, w2) = (1 - xi, xi), xi = t . (x_P - x_Q1) / L, satisfy -tol <= xi <= 1 + tol.
    A slave projecting beyond the segment end is handled by the neighbouring segment.
@@ -50,11 +49,19 @@ The boundary particles of all bodies that can touch are then triangulated togeth
 Topology on shrunk positions. As in Kratos (``ShrankAlphaShape``), the Delaunay and alpha
 test see the boundary particles shifted inward by ``shrink_ratio * h``; the shift is a
 mitre offset (``shrink_offsets``: every boundary edge moves parallel to itself, so that
-straight faces stay straight and convex corners move in as far as the faces next to them). Touching bodies (gap 0) or slightly penetrated ones (penetration
-< shrink_ratio * (h_A + h_B)) are then separated by a proper strip, so the triangulation
-joins facing boundaries and does not depend on round-off between collinear or coincident
-particles. All kinematic quantities (gap, projection, length) use the true positions.
-``shrink_ratio = 0`` triangulates the true positions.
+straight faces stay straight and convex corners move in as far as the faces next to
+them; a plain shift along the nodal normal let a square's corner poke through the facing
+shrunk face and delete the corner element). Touching bodies (gap 0) or slightly
+penetrated ones (penetration < shrink_ratio * (h_A + h_B)) are then separated by a proper
+strip, so the triangulation joins facing boundaries and does not depend on round-off
+between collinear or coincident particles. All kinematic quantities (gap, projection,
+length) use the true positions. ``shrink_ratio = 0`` triangulates the true positions.
+A penetration deeper than the shrink strip tangles the triangulation: contact then
+relies on the elements found before, and the penalty must keep penetrations smaller.
+
+Not every particle of a contact face is a slave: the strip between two faces is tiled by
+triangles alternating between the two sides, and a particle that is the apex of no
+triangle takes part as an end Q1 or Q2 of the elements of the other side.
 
 Coincident particles (Delaunay cannot triangulate duplicate points). Jitter-free:
 - points that coincide in the triangulated positions (within coincidence_tolerance * h)
