@@ -2,12 +2,15 @@
 
 Stress and strain are stored at quadrature points as [xx, yy, zz, sqrt(2) xy] so that the
 double contraction a:b is a plain dot product of the 4-vectors. Plane strain: the strain
-increment has zz = 0, the stress keeps sigma_zz.
+increment from the displacement has zz = 0; the mixed (u-theta) formulation adds a
+volumetric correction that gives it a zz part (see `modified_strain_increment`).
 
-Update (objective, Hughes-Winget, see kinematics.py), with Lame constants lmbda, mu (Pa):
+Trial (objective, Hughes-Winget, see kinematics.py), Lame constants lmbda, mu (Pa):
 
-    sigma_{n+1} = Q sigma_n Q^T + lmbda tr(deps) I + 2 mu deps          (in-plane 2x2)
-    sigma_zz,{n+1} = sigma_zz,n + lmbda tr(deps)
+    sigma_tr = Q sigma_n Q^T + lmbda tr(deps) 1 + 2 mu deps     (Mandel, with zz)
+
+For an elastic material sigma_{n+1} = sigma_tr; a plastic one returns sigma_tr to its
+yield surface (j2.py, drucker_prager.py).
 """
 import math
 
@@ -16,6 +19,7 @@ import ufl
 from . import kinematics
 
 SQRT2 = math.sqrt(2.0)
+ONE = ufl.as_vector([1.0, 1.0, 1.0, 0.0])   # the identity tensor as a Mandel vector
 
 
 def tensor_from_mandel(s):
@@ -28,18 +32,34 @@ def mandel_from_tensor(t, zz):
     return ufl.as_vector([t[0, 0], t[1, 1], zz, SQRT2 * t[0, 1]])
 
 
-def hypoelastic_stress(du, sigma_n, lmbda, mu):
-    """sigma_{n+1} as a Mandel 4-vector UFL expression of the increment du (Pa).
+def strain_increment(du):
+    """deps (Mandel, zz = 0) and its trace from the midpoint increment gradient."""
+    deps, _ = kinematics.strain_and_spin_increments(du)
+    return mandel_from_tensor(deps, 0.0), ufl.tr(deps)
 
-    sigma_n: step-start stress (Mandel 4-vector coefficient, quadrature space);
-    lmbda, mu: Lame constants (Pa), cell-wise coefficients.
-    """
-    deps, spin = kinematics.strain_and_spin_increments(du)
+
+def modified_strain_increment(du, theta, mixed):
+    """deps_bar = deps + mixed (theta - tr deps)/3 1: the volumetric part of the strain
+    increment replaced by the independent field theta where `mixed` = 1 (u-theta
+    formulation, free of volumetric locking); deps itself where `mixed` = 0."""
+    deps, trace = strain_increment(du)
+    if theta is None:
+        return deps
+    return deps + mixed * (theta - trace) / 3.0 * ONE
+
+
+def rotated_stress(du, sigma_n):
+    """Q sigma_n Q^T (in-plane; zz unchanged), Mandel."""
+    _, spin = kinematics.strain_and_spin_increments(du)
     rotation = kinematics.hughes_winget_rotation(spin)
     rotated = rotation * tensor_from_mandel(sigma_n) * rotation.T
-    trace = ufl.tr(deps)
-    in_plane = rotated + lmbda * trace * ufl.Identity(2) + 2.0 * mu * deps
-    return mandel_from_tensor(in_plane, sigma_n[2] + lmbda * trace)
+    return mandel_from_tensor(rotated, sigma_n[2])
+
+
+def trial_stress(du, sigma_n, lmbda, mu, deps):
+    """sigma_tr = Q sigma_n Q^T + lmbda tr(deps) 1 + 2 mu deps (Mandel, Pa)."""
+    trace = deps[0] + deps[1] + deps[2]
+    return rotated_stress(du, sigma_n) + lmbda * trace * ONE + 2.0 * mu * deps
 
 
 def complementary_energy_density(sigma, lmbda, mu):

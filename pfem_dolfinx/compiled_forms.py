@@ -3,7 +3,8 @@
 Forms are written on a one-triangle template mesh and compiled with `fem.compile_form`;
 each new mesh only calls `fem.create_form` with its own functions (no JIT in the loop).
 Every changing number (dt, Newmark parameters, load values) is a `fem.Constant`, so it
-never enters a form signature.
+never enters a form signature. Two switches fix the form set of a run: `mixed` (the
+u-theta formulation) and `plastic` (stress returned at quadrature points).
 """
 from dataclasses import dataclass
 from dataclasses import fields as dataclass_fields
@@ -32,48 +33,77 @@ class Spaces:
     """The function spaces of one mesh."""
 
     V: fem.FunctionSpace        # P1 vector: displacement increment, velocity, acceleration
+    U: fem.FunctionSpace        # the unknown's space: V, or P1 vector x P1 (u-theta)
     Q: fem.FunctionSpace        # quadrature 4-vector: stress (Mandel)
+    Q44: fem.FunctionSpace      # quadrature 4 x 4: consistent tangent P_q
     DG0: fem.FunctionSpace      # cell-wise scalars: material parameters, cell area
-    DG0_4: fem.FunctionSpace    # cell-wise 4-vectors: projected end-of-step stress
+    DG0_4: fem.FunctionSpace    # cell-wise 4-vectors: projected trial stress
+    u_dofs: np.ndarray          # U dof of each (unrolled) V dof
 
     @classmethod
-    def on(cls, msh) -> "Spaces":
+    def on(cls, msh, mixed: bool) -> "Spaces":
         cell = msh.basix_cell()
-        return cls(
-            V=fem.functionspace(msh, ("Lagrange", 1, (2,))),
-            Q=fem.functionspace(msh, basix.ufl.quadrature_element(
-                cell, value_shape=(4,), degree=STRESS_QUADRATURE_DEGREE)),
-            DG0=fem.functionspace(msh, ("DG", 0)),
-            DG0_4=fem.functionspace(msh, ("DG", 0, (4,))),
-        )
+        P1v = basix.ufl.element("Lagrange", cell.name, 1, shape=(2,))
+        if mixed:
+            U = fem.functionspace(msh, basix.ufl.mixed_element(
+                [P1v, basix.ufl.element("Lagrange", cell.name, 1)]))
+            V, u_dofs = U.sub(0).collapse()
+            u_dofs = np.asarray(u_dofs).ravel().astype(np.int32)
+        else:
+            U = V = fem.functionspace(msh, P1v)
+            u_dofs = np.arange(V.dofmap.index_map.size_local * 2
+                               + V.dofmap.index_map.num_ghosts * 2, dtype=np.int32)
+        quad = lambda shape: basix.ufl.quadrature_element(
+            cell, value_shape=shape, degree=STRESS_QUADRATURE_DEGREE)
+        return cls(V=V, U=U, Q=fem.functionspace(msh, quad((4,))),
+                   Q44=fem.functionspace(msh, quad((4, 4))),
+                   DG0=fem.functionspace(msh, ("DG", 0)),
+                   DG0_4=fem.functionspace(msh, ("DG", 0, (4,))), u_dofs=u_dofs)
 
 
 @dataclass
 class Fields:
     """The Functions a step's forms read (one set per mesh)."""
 
-    du: fem.Function
+    unknown: fem.Function   # SNES unknown: du, or (du, theta)
     v_n: fem.Function
     a_n: fem.Function
     sigma_n: fem.Function
+    sigma_q: fem.Function   # returned stress (plastic cells)
+    tangent_q: fem.Function
     lmbda: fem.Function
     mu: fem.Function
     rho: fem.Function
+    elastic: fem.Function   # 1 on elastic cells, 0 on plastic cells
+    mixed: fem.Function     # 1 where the u-theta volumetric field is used
 
     @classmethod
     def on(cls, spaces: Spaces) -> "Fields":
-        return cls(fem.Function(spaces.V, name="du"), fem.Function(spaces.V, name="v"),
-                   fem.Function(spaces.V, name="a"), fem.Function(spaces.Q, name="stress"),
-                   fem.Function(spaces.DG0), fem.Function(spaces.DG0),
-                   fem.Function(spaces.DG0))
+        f = fem.Function
+        return cls(f(spaces.U, name="unknown"), f(spaces.V, name="v"), f(spaces.V, name="a"),
+                   f(spaces.Q, name="stress"), f(spaces.Q), f(spaces.Q44),
+                   f(spaces.DG0), f(spaces.DG0), f(spaces.DG0), f(spaces.DG0), f(spaces.DG0))
+
+
+def coefficients(fields: Fields, constants: dict, mixed: bool, plastic: bool):
+    """NewmarkCoefficients of a field set (du, theta split from the mixed unknown)."""
+    if mixed:
+        du, theta = ufl.split(fields.unknown)
+    else:
+        du, theta = fields.unknown, None
+    return momentum.NewmarkCoefficients(
+        du, fields.v_n, fields.a_n, fields.sigma_n, fields.lmbda, fields.mu, fields.rho,
+        theta=theta, mixed=fields.mixed, elastic=fields.elastic,
+        sigma_q=fields.sigma_q if plastic else None,
+        tangent_q=fields.tangent_q if plastic else None, **constants)
 
 
 @dataclass
 class BoundForms:
     residual: fem.Form
     jacobian: fem.Form
-    stress_times_area: fem.Form      # int sigma_{n+1} . q dx, q in DG0_4 (1-point rule)
-    cell_area: fem.Form              # int q dx, q in DG0
+    trial_stress_times_area: fem.Form   # int sigma_tr . q dx, q in DG0_4 (1-point rule)
+    cell_area: fem.Form                 # int q dx, q in DG0
     kinetic_energy: fem.Form
     gravity_work: fem.Form
 
@@ -81,11 +111,13 @@ class BoundForms:
 class CompiledForms:
     """Compile the run's forms once; `bind` them to the Fields of a new mesh."""
 
-    def __init__(self, comm, load_kinds: list[str], jit_options=None):
+    def __init__(self, comm, load_kinds: list[str], mixed=False, plastic=False,
+                 jit_options=None):
+        self.mixed, self.plastic = bool(mixed), bool(plastic)
         template = pmesh.create_particle_mesh(
             comm, pmesh.ufl_domain(), np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]),
             np.array([[0, 1, 2]])).mesh
-        self.spaces = Spaces.on(template)
+        self.spaces = Spaces.on(template, self.mixed)
         self.fields = Fields.on(self.spaces)
         self.constants = dict(
             dt=fem.Constant(template, 1.0), beta=fem.Constant(template, 0.25),
@@ -95,26 +127,27 @@ class CompiledForms:
         self.load_values = [fem.Constant(template, np.zeros(2) if kind == "traction" else 0.0)
                             for kind in self.load_kinds]
         f = self.fields
-        c = momentum.NewmarkCoefficients(f.du, f.v_n, f.a_n, f.sigma_n, f.lmbda, f.mu, f.rho,
-                                         **self.constants)
+        c = coefficients(f, self.constants, self.mixed, self.plastic)
         dx_stress, dx_mass = quadrature_measures(template)
         ds = ufl.Measure("ds", domain=template)
         loads = [(kind, value, ds(k + 1))
                  for k, (kind, value) in enumerate(zip(self.load_kinds, self.load_values))]
-        w = ufl.TestFunction(self.spaces.V)
-        R = momentum.residual(c, w, dx_stress, dx_mass, loads)
-        J = ufl.derivative(R, f.du, ufl.TrialFunction(self.spaces.V))
+        test = ufl.TestFunction(self.spaces.U)
+        w, q = ufl.split(test) if self.mixed else (test, None)
+        R = momentum.residual(c, w, dx_stress, dx_mass, loads, q)
+        J = momentum.jacobian(R, c, f.unknown, w, dx_stress)
         q4, q0 = ufl.TestFunction(self.spaces.DG0_4), ufl.TestFunction(self.spaces.DG0)
         ufl_forms = dict(
             residual=R, jacobian=J,
-            stress_times_area=ufl.dot(momentum.end_of_step_stress(c), q4) * dx_stress,
+            trial_stress_times_area=ufl.dot(momentum.trial_stress(c), q4) * dx_stress,
             cell_area=q0 * dx_stress,
             kinetic_energy=momentum.kinetic_energy(f.rho, f.v_n, dx_mass),
-            gravity_work=momentum.gravity_work_increment(f.rho, c.gravity, f.du, dx_mass))
+            gravity_work=momentum.gravity_work_increment(f.rho, c.gravity, c.du, dx_mass))
         self.compiled = {name: fem.compile_form(comm, form, jit_options=jit_options)
                          for name, form in ufl_forms.items()}
-        self.arguments = dict(residual=["V"], jacobian=["V", "V"], stress_times_area=["DG0_4"],
-                              cell_area=["DG0"], kinetic_energy=[], gravity_work=[])
+        self.arguments = dict(residual=["U"], jacobian=["U", "U"],
+                              trial_stress_times_area=["DG0_4"], cell_area=["DG0"],
+                              kinetic_energy=[], gravity_work=[])
 
     def bind(self, spaces: Spaces, target: Fields, load_facets: list[np.ndarray]) -> BoundForms:
         """Forms on a new mesh; load_facets[k]: exterior facets (local indices) of load k."""

@@ -1,6 +1,8 @@
 """Material parameter sets (validated, immutable). Units: Pa, kg/m^3."""
 from dataclasses import dataclass
 
+import numpy as np
+
 from .validation import finite_number, positive_number
 
 
@@ -32,3 +34,117 @@ class LinearElastic:
         """c_d = sqrt((lambda + 2 mu)/rho) (m/s)."""
         lmbda, mu = self.lame
         return ((lmbda + 2.0 * mu) / self.rho) ** 0.5
+
+
+def _validated_elastic(name, E, nu, rho):
+    base = LinearElastic(E, nu, rho)
+    return base.E, base.nu, base.rho
+
+
+def _non_negative(name, value):
+    number = finite_number(name, value)
+    if number < 0.0:
+        raise ValueError(f"{name} must be >= 0, got {number!r}")
+    return number
+
+
+@dataclass(frozen=True)
+class J2Plastic:
+    """Von Mises elasto-plasticity with isotropic hardening (metals).
+
+    yield_stress sigma_0 (Pa); hardening H (Pa, linear); optional Voce saturation
+    sigma_y = sigma_0 + H ep + (saturation_stress - sigma_0)(1 - exp(-saturation_rate ep));
+    optional Peric/Perzyna viscosity: relaxation time `viscosity` (s), `rate_exponent` m.
+    """
+
+    E: float
+    nu: float
+    rho: float
+    yield_stress: float
+    hardening: float = 0.0
+    saturation_stress: float | None = None
+    saturation_rate: float | None = None
+    viscosity: float = 0.0
+    rate_exponent: float = 1.0
+
+    def __post_init__(self):
+        E, nu, rho = _validated_elastic("J2Plastic", self.E, self.nu, self.rho)
+        object.__setattr__(self, "E", E)
+        object.__setattr__(self, "nu", nu)
+        object.__setattr__(self, "rho", rho)
+        object.__setattr__(self, "yield_stress",
+                           positive_number("yield_stress", self.yield_stress, "Pa"))
+        object.__setattr__(self, "hardening", _non_negative("hardening", self.hardening))
+        object.__setattr__(self, "viscosity", _non_negative("viscosity", self.viscosity))
+        object.__setattr__(self, "rate_exponent",
+                           positive_number("rate_exponent", self.rate_exponent))
+        if (self.saturation_stress is None) != (self.saturation_rate is None):
+            raise ValueError("give both saturation_stress and saturation_rate (Voce), or neither")
+
+    lame = LinearElastic.lame
+    dilatational_wave_speed = LinearElastic.dilatational_wave_speed
+
+    def return_mapping(self, sigma_trial, eps_p_n, dt):
+        """Radial return of trial stresses (n, 4) (Mandel, Pa); see forms.j2."""
+        from .forms.j2 import j2_return_mapping
+
+        return j2_return_mapping(
+            sigma_trial, np.zeros_like(sigma_trial), eps_p_n, E=self.E, nu=self.nu,
+            yield_stress=self.yield_stress, hardening=self.hardening,
+            saturation_stress=self.saturation_stress, saturation_rate=self.saturation_rate,
+            viscosity=self.viscosity, rate_exponent=self.rate_exponent,
+            dt=dt if self.viscosity > 0 else None)
+
+
+@dataclass(frozen=True)
+class DruckerPrager:
+    """Drucker-Prager elasto-plasticity (powders, soils), plane-strain match to
+    Mohr-Coulomb: cohesion c (Pa), friction and dilatancy angles (degrees), linear
+    cohesion hardening (Pa), optional Perzyna-type viscosity (s) and rate exponent.
+
+    Tension: the cone's apex sits at p = c xi/eta (tension positive); with c = 0 it is
+    at zero stress, so a cohesionless powder carries no tension and its particles can
+    separate (the alpha shape then splits the body).
+    """
+
+    E: float
+    nu: float
+    rho: float
+    cohesion: float
+    friction_angle: float
+    dilatancy_angle: float = 0.0
+    hardening: float = 0.0
+    viscosity: float = 0.0
+    rate_exponent: float = 1.0
+
+    def __post_init__(self):
+        E, nu, rho = _validated_elastic("DruckerPrager", self.E, self.nu, self.rho)
+        object.__setattr__(self, "E", E)
+        object.__setattr__(self, "nu", nu)
+        object.__setattr__(self, "rho", rho)
+        object.__setattr__(self, "cohesion", _non_negative("cohesion", self.cohesion))
+        phi = finite_number("friction_angle", self.friction_angle)
+        psi = finite_number("dilatancy_angle", self.dilatancy_angle)
+        if not 0.0 <= phi < 90.0 or not 0.0 <= psi <= phi:
+            raise ValueError("need 0 <= dilatancy_angle <= friction_angle < 90 degrees, got "
+                             f"friction_angle={phi}, dilatancy_angle={psi}")
+        object.__setattr__(self, "friction_angle", phi)
+        object.__setattr__(self, "dilatancy_angle", psi)
+        object.__setattr__(self, "hardening", _non_negative("hardening", self.hardening))
+        object.__setattr__(self, "viscosity", _non_negative("viscosity", self.viscosity))
+        object.__setattr__(self, "rate_exponent",
+                           positive_number("rate_exponent", self.rate_exponent))
+
+    lame = LinearElastic.lame
+    dilatational_wave_speed = LinearElastic.dilatational_wave_speed
+
+    def return_mapping(self, sigma_trial, eps_p_n, dt):
+        """Cone/apex return of trial stresses (n, 4); see forms.drucker_prager."""
+        from .forms.drucker_prager import drucker_prager_return_mapping
+
+        return drucker_prager_return_mapping(
+            sigma_trial, np.zeros_like(sigma_trial), eps_p_n, E=self.E, nu=self.nu,
+            cohesion=self.cohesion, friction_angle=self.friction_angle,
+            dilatancy_angle=self.dilatancy_angle, hardening=self.hardening,
+            viscosity=self.viscosity, rate_exponent=self.rate_exponent,
+            dt=dt if self.viscosity > 0 else None)

@@ -14,7 +14,8 @@ class ParticleState:
 
     x0: initial positions (m); x: current positions (m); v: velocities (m/s);
     a: accelerations (m/s^2); stress: Cauchy stress, Mandel [xx, yy, zz, sqrt2 xy] (Pa);
-    body: body index of each particle; h: nominal spacing (m) for the alpha-shape test.
+    body: body index of each particle; h: nominal spacing (m) for the alpha-shape test;
+    eps_p: equivalent plastic strain.
     """
 
     x0: np.ndarray
@@ -24,6 +25,7 @@ class ParticleState:
     stress: np.ndarray
     body: np.ndarray
     h: np.ndarray
+    eps_p: np.ndarray = None
     offsets: np.ndarray = field(default_factory=lambda: np.zeros(1, np.int64))
 
     @classmethod
@@ -37,6 +39,7 @@ class ParticleState:
             stress=np.zeros((n, 4)),
             body=np.repeat(np.arange(len(bodies)), counts),
             h=np.repeat([b.spacing for b in bodies], counts).astype(np.float64),
+            eps_p=np.zeros(n),
             offsets=np.concatenate([[0], np.cumsum(counts)]),
         )
 

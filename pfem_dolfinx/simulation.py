@@ -22,11 +22,17 @@ from .solver import DEFAULT_PETSC_OPTIONS, StepProblem
 from .transfer import (carried_over_values, cell_keys, gauss_values_from_particles,
                        patch_recovered_increments, smoothed_increments)
 from .validation import finite_number, finite_vector, positive_number
+from .forms import mandel
 from .forms.elastic import complementary_energy_density
 
 log = logging.getLogger("pfem_dolfinx")
 REMESH_POLICIES = ("always", "auto", "never")
 TRANSFERS = ("persist", "particles")
+FORMULATIONS = ("auto", "displacement", "mixed")
+
+
+def _is_plastic(material) -> bool:
+    return hasattr(material, "return_mapping")
 SMOOTHINGS = ("patch", "lumped")
 
 
@@ -86,16 +92,19 @@ class Simulation:
     (> 1); remesh: "always" (the method: every step), "auto" (on element quality or every
     `remesh_interval` steps) or "never" (the first mesh moves with the particles);
     quasi_static: drop inertia; petsc_options: SNES/KSP options (override the defaults:
-    newtonls, MUMPS LU); transfer: "particles" re-initialises every Gauss point from the
+    newtonls, MUMPS LU); max_retries, min_dt: a step that does not converge is retried
+    with dt/2 up to max_retries times, never below min_dt (default dt / 2**max_retries);
+    transfer: "particles" re-initialises every Gauss point from the
     particles at each remesh (the method's Step II alone), "persist" (default) keeps the
     Gauss history of triangles that survive the remesh unchanged; smoothing: how Step II
     maps Gauss increments to particles, "lumped" (the paper's lumped L2 projection) or
-    "patch" (default: linearly exact least-squares patch recovery); max_retries: dt halvings before a step is declared failed.
+    "patch" (default: linearly exact least-squares patch recovery).
     """
 
     def __init__(self, scene: Scene, dt: float, *, beta=0.25, gamma=0.5, alpha=1.3,
                  remesh="always", remesh_interval=10, quasi_static=False, petsc_options=None,
-                 transfer="persist", smoothing="patch", max_retries=4, progress=True, comm=MPI.COMM_WORLD):
+                 transfer="persist", smoothing="patch", formulation="auto", max_retries=4,
+                 min_dt=None, progress=True, comm=MPI.COMM_WORLD):
         self.scene, self.comm = scene, comm
         self.dt = positive_number("dt", dt, "s")
         self.beta, self.gamma = finite_number("beta", beta), finite_number("gamma", gamma)
@@ -116,16 +125,22 @@ class Simulation:
         self.smoothing = smoothing
         self.quasi_static, self.progress = bool(quasi_static), bool(progress)
         self.max_retries = int(max_retries)
+        self.min_dt = (self.dt * 0.5**self.max_retries if min_dt is None
+                       else positive_number("min_dt", min_dt, "s"))
         self.petsc_options = {**DEFAULT_PETSC_OPTIONS, **(petsc_options or {})}
         for body in scene.bodies:
             if not hasattr(body.material, "lame"):
                 raise ValueError(f"body {body.name!r}: material must be a pfem material "
-                                 f"such as pfem.LinearElastic, got {body.material!r}")
+                                 "(LinearElastic, J2Plastic, DruckerPrager), got "
+                                 f"{body.material!r}")
         self.particles = ParticleState.from_bodies(scene.bodies)
-        self._material = self._cell_material_table()
+        self._materials = [b.material for b in scene.bodies]
+        self._mixed_bodies = self._choose_formulation(formulation)
         self._supports = self._global_supports()
         self._loads = [(i, load) for i, b in enumerate(scene.bodies) for load in b.loads]
-        self.forms = CompiledForms(comm, [load.kind for _, load in self._loads])
+        self.forms = CompiledForms(comm, [load.kind for _, load in self._loads],
+                                   mixed=self._mixed_bodies.any(),
+                                   plastic=any(map(_is_plastic, self._materials)))
         self._set_constants()
         self.time, self.step_index = 0.0, 0
         self.history: list[StepRecord] = []
@@ -138,10 +153,16 @@ class Simulation:
         self._check_initial_overlap()
 
     # -- set-up ---------------------------------------------------------------------
-    def _cell_material_table(self):
-        lame = np.array([b.material.lame for b in self.scene.bodies])
-        rho = np.array([b.material.rho for b in self.scene.bodies])
-        return {"lmbda": lame[:, 0], "mu": lame[:, 1], "rho": rho}
+    def _choose_formulation(self, formulation):
+        """Per body: True where the u-theta (mixed) formulation is used. "auto" picks it
+        for plastic and near-incompressible (nu > 0.45) bodies, where P1 locks."""
+        if formulation not in FORMULATIONS:
+            raise ValueError(f"formulation must be one of {FORMULATIONS}, got {formulation!r}")
+        if formulation == "displacement":
+            return np.zeros(len(self._materials), bool)
+        if formulation == "mixed":
+            return np.ones(len(self._materials), bool)
+        return np.array([_is_plastic(m) or m.nu > 0.45 for m in self._materials])
 
     def _global_supports(self):
         """(global particle ids, components, velocity fn, body index) of every support."""
@@ -214,9 +235,10 @@ class Simulation:
         t0 = time.perf_counter()
         supports = [(ids, comps) for ids, comps, _, _ in self._supports]
         selections = [self._global_mask(i, load.selected) for i, load in self._loads]
-        self._problem = StepProblem(self.forms, mesh, self.particles.body, self._material,
+        self._problem = StepProblem(self.forms, mesh, self.particles.body, self._materials,
                                     supports, selections, len(self.particles.x),
-                                    self.petsc_options, prefix=f"pfem{id(self)}_")
+                                    self.petsc_options, prefix=f"pfem{id(self)}_",
+                                    mixed_bodies=self._mixed_bodies)
         self._load_particles_into_fields(with_stress=True, old_gauss=old_gauss)
         self._steps_since_remesh = 0
         times["form_creation"] = time.perf_counter() - t0
@@ -233,7 +255,9 @@ class Simulation:
             return None
         n_own = prob.pmesh.n_owned_cells
         keys = cell_keys(prob.pmesh.cell_particles[:n_own], len(self.particles.x))
-        return keys, prob.fields.sigma_n.x.array.reshape(-1, 4)[:n_own].copy()
+        state = np.column_stack([prob.fields.sigma_n.x.array.reshape(-1, 4)[:n_own],
+                                 prob.eps_p_n[:n_own]])
+        return keys, state
 
     def _load_particles_into_fields(self, with_stress, old_gauss=None):
         """Particle v, a (and stress, at a remesh) -> the mesh's Functions. Cells that
@@ -244,10 +268,26 @@ class Simulation:
         if with_stress:
             sigma = prob.fields.sigma_n.x.array.reshape(-1, 4)
             sigma[:] = gauss_values_from_particles(prob.pmesh.cell_particles, p.stress)
+            prob.eps_p_n[:] = gauss_values_from_particles(prob.pmesh.cell_particles, p.eps_p)
+            found = np.zeros(len(sigma), bool)
             if old_gauss is not None:
                 keys = cell_keys(prob.pmesh.cell_particles, len(p.x))
                 kept, found = carried_over_values(self.comm, *old_gauss, keys)
-                sigma[found] = kept[found]
+                sigma[found] = kept[found, :4]
+                prob.eps_p_n[found] = kept[found, 4]
+            self._return_transferred_state(prob, ~found)
+
+    def _return_transferred_state(self, prob, transferred):
+        """Interpolated stresses can leave the yield surface: return them (a zero strain
+        increment) before the next step, on plastic cells whose state came from particles."""
+        sigma = prob.fields.sigma_n.x.array.reshape(-1, 4)
+        for group in prob.plastic_groups:
+            c = group.cells[transferred[group.cells]]
+            if len(c):
+                result = group.material.return_mapping(sigma[c], prob.eps_p_n[c], self.dt)
+                sigma[c] = result.stress
+                prob.eps_p_n[c] = result.eps_p
+        prob.eps_p_new[:] = prob.eps_p_n
 
     def _remesh_due(self) -> bool:
         if self._problem is None or self.remesh == "always":
@@ -289,21 +329,22 @@ class Simulation:
         remeshed = self._remesh_due()
         if remeshed:
             self._build_problem(times)
-        dt = self._dt_next
-        for retry in range(self.max_retries + 1):
+        dt, ok, retry, reason = self._dt_next, False, 0, 0
+        while not ok and retry <= self.max_retries and (retry == 0 or dt >= self.min_dt * (1 - 1e-12)):
             t0 = time.perf_counter()
             reason, iterations, ok = self._try_step(dt)
             times["solve"] = times.get("solve", 0.0) + time.perf_counter() - t0
-            if ok:
-                break
-            log.info("step %d at t=%.6g: SNES reason %d with dt=%.3g; halving dt",
-                     self.step_index + 1, self.time, reason, dt)
-            dt *= 0.5
-        else:
+            if not ok:
+                log.info("step %d at t=%.6g: SNES reason %d with dt=%.3g; halving dt",
+                         self.step_index + 1, self.time, reason, dt)
+                dt *= 0.5
+                retry += 1
+        if not ok:
             raise StepFailed(
                 f"step {self.step_index + 1} from t={self.time:.6g} s did not converge after "
-                f"{self.max_retries} dt halvings (last dt={2 * dt:.3g} s, SNES reason {reason}); "
-                "reduce dt, check supports and loads, or raise max_retries")
+                f"{retry} dt halvings (last dt={2 * dt:.3g} s, min_dt={self.min_dt:.3g} s, SNES "
+                f"reason {reason}); reduce dt, check supports and loads (a load above the limit "
+                "load of the structure has no solution), or raise max_retries")
         record = self._commit(dt, iterations, remeshed, retry, times)
         self._dt_next = min(self.dt, 2.0 * dt)
         return record
@@ -316,8 +357,8 @@ class Simulation:
         v = prob.fields.v_n.x.array.reshape(-1, 2)
         a = prob.fields.a_n.x.array.reshape(-1, 2)
         guess = dt * v + (0.0 if self.quasi_static else 0.5 * dt**2) * a
-        reason, iterations = prob.solve(guess, self._absolute_tolerance())
-        du = prob.fields.du.x.array
+        reason, iterations = prob.solve(guess, dt, self._absolute_tolerance())
+        du = prob.du()
         ok = reason > 0 and np.isfinite(du).all() and not self._inverts_cells(prob, du)
         return reason, iterations, bool(self.comm.allreduce(ok, op=MPI.LAND))
 
@@ -335,12 +376,13 @@ class Simulation:
         prob, p = self._problem, self.particles
         dofs = prob.commit_fields(dt, self.beta, self.gamma, self.quasi_static)
         support_force = prob.support_forces_by_body(len(self.scene.bodies)) if self._supports else None
-        work = prob.gravity_work() + prob.support_work(support_force)
-        sigma_new, dsigma, areas_new = prob.end_of_step_stress()
+        work = prob.gravity_work() + prob.support_work()
+        sigma_new, dsigma, deps_p, areas_new = prob.end_of_step_state()
         n_own = prob.pmesh.n_owned_cells
-        increments = self._smooth(prob.pmesh.cell_particles[:n_own], dsigma[:n_own],
-                                  areas_new[:n_own], dofs)
-        p.stress += increments
+        increments = self._smooth(prob.pmesh.cell_particles[:n_own],
+                                  np.column_stack([dsigma, deps_p])[:n_own], areas_new[:n_own], dofs)
+        p.stress += increments[:, :4]
+        p.eps_p += increments[:, 4]
         in_mesh = self._update_particles(dofs, dt)
         prob.advance(sigma_new)
         lmbda, mu = prob.cell_lame
@@ -431,6 +473,23 @@ class Simulation:
     def stresses(self, name) -> np.ndarray:
         """(N, 4) particle Cauchy stress, Mandel [xx, yy, zz, sqrt2 xy] (Pa)."""
         return self.particles.stress[self._body_rows(name)].copy()
+
+    FIELDS = ("stress", "von_mises", "pressure", "eps_p", "displacement", "velocity")
+
+    def field(self, name, field) -> np.ndarray:
+        """Per-particle values of a body: "stress" (N, 4) Mandel (Pa), "von_mises" (Pa),
+        "pressure" (-tr sigma / 3, Pa, positive in compression), "eps_p" (equivalent
+        plastic strain), "displacement" (m), "velocity" (m/s)."""
+        rows = self._body_rows(name)
+        stress = self.particles.stress[rows]
+        values = {"stress": lambda: stress.copy(), "von_mises": lambda: mandel.von_mises(stress),
+                  "pressure": lambda: -mandel.pressure(stress),
+                  "eps_p": lambda: self.particles.eps_p[rows].copy(),
+                  "displacement": lambda: self.displacements(name),
+                  "velocity": lambda: self.velocities(name)}
+        if field not in values:
+            raise ValueError(f"unknown field {field!r}; available: {self.FIELDS}")
+        return values[field]()
 
     def reaction(self, name) -> np.ndarray:
         """Total force (N/m) the supports exert on the body's supported particles at the

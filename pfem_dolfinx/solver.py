@@ -1,7 +1,9 @@
-"""One mesh's nonlinear problem: dof maps, supports, PETSc SNES (newtonls, exact Jacobian).
+"""One mesh's nonlinear problem: dof maps, supports, constitutive update, PETSc SNES.
 
-The residual and Jacobian callbacks are free of physics: they assemble the compiled UFL
-forms and apply the Dirichlet rows; later work adds custom (contact) terms here.
+SNES (newtonls, exact Jacobian) calls the residual before the Jacobian at every iterate;
+the residual callback first returns the trial stresses of plastic cells to their yield
+surfaces (numpy, vectorised per material), so the consistent tangent P_q = D_alg C_el^-1
+the Jacobian reads always belongs to the current iterate.
 """
 from dataclasses import dataclass
 
@@ -13,6 +15,7 @@ from dolfinx.fem.petsc import (apply_lifting, assemble_matrix, assemble_vector, 
 from petsc4py import PETSc
 
 from .compiled_forms import CompiledForms, Fields, Spaces
+from .forms.mandel import elastic_tangent
 from .mesh import ParticleMesh, node_to_dof_block
 
 DEFAULT_PETSC_OPTIONS = {
@@ -25,58 +28,77 @@ DEFAULT_PETSC_OPTIONS = {
     "pc_type": "lu",
     "pc_factor_mat_solver_type": "mumps",
 }
+SNES_CALLBACK_FAILED = -100   # our reason code: a constitutive update raised
 
 
 @dataclass
 class SupportDofs:
-    """Dirichlet data on this rank: blocks fixed in all components with their values
-    (a Function g on V), and component-wise zero supports."""
+    """Dirichlet data on this rank: blocks prescribed in both components (values from
+    the Function g on V) and component-wise zero supports."""
 
-    blocks_all: np.ndarray                 # local dof blocks, both components prescribed
+    blocks_all: np.ndarray                 # local V dof blocks, both components prescribed
     particles_all: np.ndarray              # their particle indices
     blocks_by_component: list[np.ndarray]  # [x-only blocks, y-only blocks], value 0
+
+
+@dataclass
+class PlasticGroup:
+    """The local cells of one plastic body and its material (with return_mapping)."""
+
+    material: object
+    cells: np.ndarray
+    elastic_compliance: np.ndarray         # C_el^{-1} (4, 4), Mandel
 
 
 class StepProblem:
     """Spaces, fields, bound forms, Dirichlet conditions and the SNES of one mesh."""
 
     def __init__(self, forms: CompiledForms, pmesh: ParticleMesh, particle_body: np.ndarray,
-                 cell_material: dict, supports, load_selections, n_particles: int,
-                 petsc_options: dict, prefix: str):
-        self.pmesh = pmesh
-        msh = pmesh.mesh
-        self.comm = msh.comm
-        self.spaces = Spaces.on(msh)
+                 materials: list, supports, load_selections, n_particles: int,
+                 petsc_options: dict, prefix: str, mixed_bodies: np.ndarray):
+        self.pmesh, self.comm = pmesh, pmesh.mesh.comm
+        self.mixed = forms.mixed
+        self.spaces = Spaces.on(pmesh.mesh, forms.mixed)
         self.fields = Fields.on(self.spaces)
         V = self.spaces.V
-        n2d = node_to_dof_block(msh, V)
-        self.n2d = n2d
+        self.n2d = node_to_dof_block(pmesh.mesh, V)
         self.n_owned_blocks = V.dofmap.index_map.size_local
-        self.block_particle = np.empty(len(n2d), np.int64)
-        self.block_particle[n2d] = pmesh.node_particle
-        self._set_cell_material(cell_material, particle_body)
-        self.forms = forms.bind(self.spaces, self.fields,
-                                self._load_facets(load_selections))
+        self.block_particle = np.empty(len(self.n2d), np.int64)
+        self.block_particle[self.n2d] = pmesh.node_particle
+        self.particle_body = particle_body
+        self._set_cell_material(materials, mixed_bodies)
+        self.forms = forms.bind(self.spaces, self.fields, self._load_facets(load_selections))
         self.support_dofs = self._support_dofs(supports, n_particles)
         self.g = fem.Function(V)          # prescribed increments on supported blocks
         self.bcs = self._dirichlet_conditions()
         self.A = create_matrix(self.forms.jacobian)
-        self.b = create_vector(V)
+        self.b = create_vector(self.spaces.U)
         self.x = self.b.duplicate()
         self.snes = self._create_snes(petsc_options, prefix)
+        n_cells = len(pmesh.cell_particles)
+        self.eps_p_n = np.zeros(n_cells)          # equivalent plastic strain, step start
+        self.eps_p_new = np.zeros(n_cells)
+        self.dt = 1.0
+        self._area_n = None
 
     # -- set-up ---------------------------------------------------------------------
-    def _set_cell_material(self, cell_material, particle_body):
-        """Lame constants and density per cell from the body of the cell's particles."""
-        cell_body = particle_body[self.pmesh.cell_particles[:, 0]]
-        dofs = self.spaces.DG0.dofmap.list[:, 0]
+    def _set_cell_material(self, materials, mixed_bodies):
+        """Lame constants, density and switches per cell from the body of its particles."""
+        cell_body = self.particle_body[self.pmesh.cell_particles[:, 0]]
         self.cell_body = cell_body
-        self.particle_body = particle_body
-        for name in ("lmbda", "mu", "rho"):
-            getattr(self.fields, name).x.array[dofs] = cell_material[name][cell_body]
-        self.cell_lame = (cell_material["lmbda"][cell_body], cell_material["mu"][cell_body])
-        self.dg0_dofs = dofs
+        self.dg0_dofs = self.spaces.DG0.dofmap.list[:, 0]
         self.dg4_dofs = self.spaces.DG0_4.dofmap.list[:, 0]
+        lame = np.array([m.lame for m in materials])
+        plastic = np.array([hasattr(m, "return_mapping") for m in materials])
+        values = dict(lmbda=lame[:, 0], mu=lame[:, 1], rho=np.array([m.rho for m in materials]),
+                      elastic=(~plastic).astype(float), mixed=mixed_bodies.astype(float))
+        for name, per_body in values.items():
+            getattr(self.fields, name).x.array[self.dg0_dofs] = per_body[cell_body]
+        self.cell_lame = (lame[cell_body, 0], lame[cell_body, 1])
+        self.plastic_groups = [
+            PlasticGroup(m, np.flatnonzero(cell_body == i).astype(np.int32),
+                         np.linalg.inv(elastic_tangent(m.E, m.nu)))
+            for i, m in enumerate(materials) if plastic[i] and (cell_body == i).any()]
 
     def _load_facets(self, load_selections):
         """Exterior facets whose two particles are both selected by load k."""
@@ -103,10 +125,18 @@ class StepProblem:
         return SupportDofs(blocks_all, self.block_particle[blocks_all], by_component)
 
     def _dirichlet_conditions(self):
-        V = self.spaces.V
-        bcs = [fem.dirichletbc(self.g, self.support_dofs.blocks_all)]
-        for c, blocks in enumerate(self.support_dofs.blocks_by_component):
-            bcs.append(fem.dirichletbc(np.float64(0.0), (2 * blocks + c).astype(np.int32), V.sub(c)))
+        U, V, u_dofs = self.spaces.U, self.spaces.V, self.spaces.u_dofs
+        blocks = self.support_dofs.blocks_all
+        if self.mixed:
+            v_dofs = np.concatenate([2 * blocks, 2 * blocks + 1]).astype(np.int32)
+            bcs = [fem.dirichletbc(self.g, [u_dofs[v_dofs], v_dofs], U.sub(0))]
+            component_space = lambda c: U.sub(0).sub(c)
+        else:
+            bcs = [fem.dirichletbc(self.g, blocks)]
+            component_space = lambda c: V.sub(c)
+        for c, blocks_c in enumerate(self.support_dofs.blocks_by_component):
+            dofs = u_dofs[2 * blocks_c + c].astype(np.int32)
+            bcs.append(fem.dirichletbc(np.float64(0.0), dofs, component_space(c)))
         return bcs
 
     def _create_snes(self, petsc_options, prefix):
@@ -122,14 +152,44 @@ class StepProblem:
             options.delValue(prefix + key)
         return snes
 
+    # -- constitutive update --------------------------------------------------------
+    def _cell_integrals(self, form, bs):
+        """Cell-wise integrals of a DG0 linear form (owned + ghost cells)."""
+        vec = fem.assemble_vector(form)
+        vec.scatter_reverse(la.InsertMode.add)
+        vec.scatter_forward()
+        dofs = self.dg4_dofs if bs == 4 else self.dg0_dofs
+        return vec.array.reshape(-1, bs)[dofs]
+
+    def trial_stress(self) -> np.ndarray:
+        """sigma_tr per local cell at the current unknown (Mandel, Pa)."""
+        if self._area_n is None:
+            self._area_n = self._cell_integrals(self.forms.cell_area, 1).ravel()
+        return self._cell_integrals(self.forms.trial_stress_times_area, 4) / self._area_n[:, None]
+
+    def update_plastic_stress(self, sigma_trial=None):
+        """Return the trial stress of plastic cells (sigma_q, P_q, trial eps_p)."""
+        if not self.plastic_groups:
+            return
+        sigma_trial = self.trial_stress() if sigma_trial is None else sigma_trial
+        sigma_q = self.fields.sigma_q.x.array.reshape(-1, 4)
+        tangent_q = self.fields.tangent_q.x.array.reshape(-1, 4, 4)
+        for group in self.plastic_groups:
+            c = group.cells
+            result = group.material.return_mapping(sigma_trial[c], self.eps_p_n[c], self.dt)
+            sigma_q[c] = result.stress
+            tangent_q[c] = result.tangent @ group.elastic_compliance
+            self.eps_p_new[c] = result.eps_p
+
     # -- SNES callbacks -------------------------------------------------------------
-    def _copy_to_du(self, x):
+    def _copy_to_unknown(self, x):
         x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
-        x.copy(self.fields.du.x.petsc_vec)
-        self.fields.du.x.scatter_forward()
+        x.copy(self.fields.unknown.x.petsc_vec)
+        self.fields.unknown.x.scatter_forward()
 
     def _residual(self, snes, x, b):
-        self._copy_to_du(x)
+        self._copy_to_unknown(x)
+        self.update_plastic_stress()
         with b.localForm() as local:
             local.set(0.0)
         assemble_vector(b, self.forms.residual)
@@ -149,55 +209,58 @@ class StepProblem:
         g[:] = 0.0
         g[self.support_dofs.blocks_all] = particle_increments[self.support_dofs.particles_all]
 
-    def solve(self, initial_guess: np.ndarray, absolute_tolerance: float):
+    def du(self) -> np.ndarray:
+        """The displacement increment per local V dof block (copy), (nblocks, 2)."""
+        return self.fields.unknown.x.array[self.spaces.u_dofs].reshape(-1, 2)
+
+    def solve(self, initial_du: np.ndarray, dt: float, absolute_tolerance: float):
         """Newton from the given du (all local blocks). Returns (reason, iterations)."""
-        du = self.fields.du
-        du.x.array[:] = initial_guess.ravel()
+        self.dt = dt
+        unknown = self.fields.unknown
+        unknown.x.array[:] = 0.0
+        unknown.x.array[self.spaces.u_dofs] = initial_du.ravel()
         for bc in self.bcs:
-            bc.set(du.x.array)
-        du.x.petsc_vec.copy(self.x)
+            bc.set(unknown.x.array)
+        unknown.x.petsc_vec.copy(self.x)
         self.snes.setTolerances(atol=absolute_tolerance)
-        self.snes.solve(None, self.x)
-        self._copy_to_du(self.x)
-        return self.snes.getConvergedReason(), self.snes.getIterationNumber()
+        try:
+            self.snes.solve(None, self.x)
+            reason = self.snes.getConvergedReason()
+        except (PETSc.Error, RuntimeError, FloatingPointError):
+            reason = SNES_CALLBACK_FAILED
+        self._copy_to_unknown(self.x)
+        return reason, self.snes.getIterationNumber()
 
     def support_forces(self) -> np.ndarray:
-        """Residual at the current du without Dirichlet rows, per owned block (N/m):
-        at supported dofs it is the force the supports exert on the body."""
-        r = create_vector(self.spaces.V)
+        """Residual at the current unknown without Dirichlet rows, per owned V block
+        (N/m): at supported dofs it is the force the supports exert on the body."""
+        r = create_vector(self.spaces.U)
         with r.localForm() as local:
             local.set(0.0)
         assemble_vector(r, self.forms.residual)
         r.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
-        values = r.getArray(readonly=True).reshape(-1, 2).copy()
+        with r.localForm() as local:
+            values = local.array[self.spaces.u_dofs].reshape(-1, 2)[: self.n_owned_blocks].copy()
         r.destroy()
         return values
 
     # -- end of step ----------------------------------------------------------------
-    def _node_values(self, array, bs=2):
-        """Per geometry node values of a P1 field stored by dof block."""
-        return array.reshape(-1, bs)[self.n2d]
+    def _node_values(self, block_values):
+        """Per geometry node values of a field stored per V dof block."""
+        return block_values[self.n2d]
 
-    def end_of_step_cell_areas(self, du_array) -> np.ndarray:
+    def end_of_step_cell_areas(self, du_blocks) -> np.ndarray:
         """Signed cell areas at x_n + du, sign-normalised so that step-start cells are
         positive: a value <= 0 means the increment inverts that cell (m^2)."""
         cells = self.pmesh.mesh.geometry.dofmaps[0]
         x = self.pmesh.mesh.geometry.x[:, :2]
-        return _signed_areas(x + self._node_values(du_array), cells) * np.sign(
+        return _signed_areas(x + self._node_values(du_blocks), cells) * np.sign(
             _signed_areas(x, cells))
-
-    def _cell_integrals(self, form, bs):
-        """Cell-wise integrals of a DG0 linear form (owned + ghost cells)."""
-        vec = fem.assemble_vector(form)
-        vec.scatter_reverse(la.InsertMode.add)
-        vec.scatter_forward()
-        dofs = self.dg4_dofs if bs == 4 else self.dg0_dofs
-        return vec.array.reshape(-1, bs)[dofs]
 
     def commit_fields(self, dt, beta, gamma, quasi_static):
         """Newmark a_{n+1}, v_{n+1} at the dofs (kept until `advance`); returns the owned
         (particle ids, du, v_{n+1}, a_{n+1}) for the particle update."""
-        du = self.fields.du.x.array.reshape(-1, 2)
+        du = self.du()
         v = self.fields.v_n.x.array.reshape(-1, 2)
         a = self.fields.a_n.x.array.reshape(-1, 2)
         if quasi_static:
@@ -205,44 +268,43 @@ class StepProblem:
         else:
             a_new = (du - dt * v - dt**2 * (0.5 - beta) * a) / (beta * dt**2)
             v_new = v + dt * ((1.0 - gamma) * a + gamma * a_new)
-        self._v_new, self._a_new = v_new, a_new
+        self._du, self._v_new, self._a_new = du, v_new, a_new
         n = self.n_owned_blocks
         return (self.block_particle[:n].copy(), du[:n].copy(), v_new[:n].copy(), a_new[:n].copy())
 
-    def end_of_step_stress(self):
-        """(sigma_{n+1}, dsigma, end-of-step areas) per local cell, Mandel (Pa, m^2)."""
-        area_n = self._cell_integrals(self.forms.cell_area, 1).ravel()
-        sigma_new = self._cell_integrals(self.forms.stress_times_area, 4) / area_n[:, None]
+    def end_of_step_state(self):
+        """Per local cell: sigma_{n+1} (Mandel, Pa), its increment, the increment of the
+        equivalent plastic strain, and the end-of-step areas (m^2)."""
+        sigma_new = self.trial_stress()
+        if self.plastic_groups:
+            self.update_plastic_stress(sigma_new.copy())
+            plastic = self.fields.elastic.x.array[self.dg0_dofs] < 0.5
+            sigma_new[plastic] = self.fields.sigma_q.x.array.reshape(-1, 4)[plastic]
         dsigma = sigma_new - self.fields.sigma_n.x.array.reshape(-1, 4)
-        areas_new = np.abs(self.end_of_step_cell_areas(self.fields.du.x.array))
-        return sigma_new, dsigma, areas_new
+        deps_p = self.eps_p_new - self.eps_p_n
+        areas_new = np.abs(self.end_of_step_cell_areas(self._du))
+        return sigma_new, dsigma, deps_p, areas_new
 
     def support_forces_by_body(self, n_bodies) -> np.ndarray:
         """(n_bodies, 2) total support force on each body's supported particles (N/m)."""
-        forces = self.support_forces()[: self.n_owned_blocks]
-        mask = np.zeros(self.n_owned_blocks, bool)
-        comp = np.zeros((self.n_owned_blocks, 2), bool)
+        n = self.n_owned_blocks
+        forces = self.support_forces()
+        supported = np.zeros((n, 2), bool)
         blocks = self.support_dofs.blocks_all
-        comp[blocks[blocks < self.n_owned_blocks]] = True
-        for c, blocks in enumerate(self.support_dofs.blocks_by_component):
-            comp[blocks[blocks < self.n_owned_blocks], c] = True
-        mask = comp.any(axis=1)
-        body = self.particle_body[self.block_particle[: self.n_owned_blocks]]
+        supported[blocks[blocks < n]] = True
+        for c, blocks_c in enumerate(self.support_dofs.blocks_by_component):
+            supported[blocks_c[blocks_c < n], c] = True
+        body = self.particle_body[self.block_particle[:n]]
         out = np.zeros((n_bodies, 2))
         for c in range(2):
-            out[:, c] = np.bincount(body[comp[:, c]], weights=forces[comp[:, c], c],
+            out[:, c] = np.bincount(body[supported[:, c]], weights=forces[supported[:, c], c],
                                     minlength=n_bodies)
-        self._support_force_blocks = (comp, forces)
-        del mask
+        self._supported_work = float(np.sum(np.where(supported, forces * self._du[:n], 0.0)))
         return self.comm.allreduce(out)
 
-    def support_work(self, _forces) -> float:
+    def support_work(self) -> float:
         """Work of the support forces over the increment, sum F . du (J/m)."""
-        if not hasattr(self, "_support_force_blocks"):
-            return 0.0
-        comp, forces = self._support_force_blocks
-        du = self.fields.du.x.array.reshape(-1, 2)[: self.n_owned_blocks]
-        return self.comm.allreduce(float(np.sum(np.where(comp, forces * du, 0.0))))
+        return self.comm.allreduce(getattr(self, "_supported_work", 0.0))
 
     def gravity_work(self) -> float:
         """int rho g . du over Omega_n (J/m), exact for constant gravity."""
@@ -250,13 +312,15 @@ class StepProblem:
 
     def advance(self, sigma_new):
         """Make the end of step the new step start on this mesh: move the nodes by du,
-        v_n, a_n <- v_{n+1}, a_{n+1}, sigma_n <- sigma_{n+1}, du <- 0."""
+        v_n, a_n <- v_{n+1}, a_{n+1}, sigma_n <- sigma_{n+1}, eps_p_n <- eps_p_{n+1}."""
         x = self.pmesh.mesh.geometry.x
-        x[:, :2] += self._node_values(self.fields.du.x.array)
+        x[:, :2] += self._node_values(self._du)
         self.fields.v_n.x.array[:] = self._v_new.ravel()
         self.fields.a_n.x.array[:] = self._a_new.ravel()
         self.fields.sigma_n.x.array[:] = sigma_new.ravel()
-        self.fields.du.x.array[:] = 0.0
+        self.eps_p_n[:] = self.eps_p_new
+        self.fields.unknown.x.array[:] = 0.0
+        self._area_n = None
 
     def kinetic_energy(self) -> float:
         """int rho v.v / 2 on the current mesh (J/m)."""

@@ -87,11 +87,16 @@ def test_failed_step_is_rolled_back_and_reported():
 
 
 def test_halved_step_recovers():
-    """A step too large for the allowed Newton iterations is retried with dt/2 and the
-    run goes on, later steps growing back to the requested dt."""
-    beam = cantilever_body()
-    sim = pfem.Simulation(pfem.Scene([beam], gravity=(0.0, -9.81)), dt=0.025, progress=False,
-                          petsc_options={"snes_max_it": 2})
-    sim.run(0.1)
-    assert abs(sim.time - 0.1) < 1e-12
-    assert any(r.retries > 0 for r in sim.history)
+    """The top row of a heavy block is pushed down 1.5 spacings in one step: the first
+    row of cells would invert, so the step is retried with dt/2 (0.75 spacing); the run
+    then goes on to its end time."""
+    material = pfem.LinearElastic(E=1e5, nu=0.3, rho=1e4)
+    block = pfem.Body.rectangle("block", (0.0, 0.0), (1.0, 0.5), 0.1, material)
+    block.fix(lambda x: x[:, 1] < 1e-9)
+    block.prescribe(lambda x: x[:, 1] > 0.5 - 1e-9, velocity=lambda t: (0.0, -1.5 if t < 0.1 else 0.0))
+    sim = pfem.Simulation(pfem.Scene([block]), dt=0.1, progress=False)
+    first = sim.step()
+    assert first.retries >= 1 and first.dt <= 0.05
+    assert np.all(sim.problem.end_of_step_cell_areas(np.zeros_like(sim.problem.du())) > 0)
+    sim.run(0.6)
+    assert abs(sim.time - 0.6) < 1e-12

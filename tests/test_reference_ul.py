@@ -28,19 +28,22 @@ def plain_dolfinx_run(points, cells, lmbda, mu, rho, gravity, fixed):
     comm = MPI.COMM_WORLD
     m = pmesh.create_particle_mesh(comm, pmesh.ufl_domain(), points, cells)
     msh = m.mesh
-    sp = cf.Spaces.on(msh)
+    sp = cf.Spaces.on(msh, mixed=False)
     f = cf.Fields.on(sp)
     for fn, value in ((f.lmbda, lmbda), (f.mu, mu), (f.rho, rho)):
         fn.x.array[:] = value
     const = lambda v: fem.Constant(msh, np.asarray(v, dtype=np.float64))
-    c = momentum.NewmarkCoefficients(f.du, f.v_n, f.a_n, f.sigma_n, f.lmbda, f.mu, f.rho,
-                                     const(DT), const(0.25), const(0.5), const(1.0), const(gravity))
+    f.mixed.x.array[:] = 0.0
+    c = cf.coefficients(f, dict(dt=const(DT), beta=const(0.25), gamma=const(0.5),
+                                inertia=const(1.0), gravity=const(gravity)),
+                        mixed=False, plastic=False)
+    du = f.unknown
     dx_stress, dx_mass = cf.quadrature_measures(msh)
     R = momentum.residual(c, ufl.TestFunction(sp.V), dx_stress, dx_mass)
     clamped = np.flatnonzero(fixed[m.node_particle]).astype(np.int32)
     n2d = pmesh.node_to_dof_block(msh, sp.V)
     bc = fem.dirichletbc(np.zeros(2), n2d[clamped], sp.V)
-    problem = NonlinearProblem(R, f.du, bcs=[bc], petsc_options_prefix="ref_", petsc_options={
+    problem = NonlinearProblem(R, du, bcs=[bc], petsc_options_prefix="ref_", petsc_options={
         "snes_type": "newtonls", "snes_linesearch_type": "basic", "snes_rtol": 1e-10,
         "snes_atol": 1e-12 * 2.1e7 * 0.1, "snes_stol": 0.0, "ksp_type": "preonly",
         "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"})
@@ -50,14 +53,14 @@ def plain_dolfinx_run(points, cells, lmbda, mu, rho, gravity, fixed):
     v_expr = fem.Expression(momentum.newmark_velocity(c), sp.V.element.interpolation_points)
     a_new, v_new, s_new = fem.Function(sp.V), fem.Function(sp.V), fem.Function(sp.Q)
     for _ in range(STEPS):
-        f.du.x.array[:] = (DT * f.v_n.x.array + 0.5 * DT**2 * f.a_n.x.array)
-        bc.set(f.du.x.array)
+        du.x.array[:] = (DT * f.v_n.x.array + 0.5 * DT**2 * f.a_n.x.array)
+        bc.set(du.x.array)
         problem.solve()
         assert problem.solver.getConvergedReason() > 0
         a_new.interpolate(a_expr)
         v_new.interpolate(v_expr)
         s_new.interpolate(sigma_expr)
-        msh.geometry.x[:, :2] += f.du.x.array.reshape(-1, 2)[n2d]
+        msh.geometry.x[:, :2] += du.x.array.reshape(-1, 2)[n2d]
         f.a_n.x.array[:], f.v_n.x.array[:] = a_new.x.array, v_new.x.array
         f.sigma_n.x.array[:] = s_new.x.array
     n_own = msh.geometry.index_map().size_local
