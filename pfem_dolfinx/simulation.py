@@ -74,6 +74,7 @@ class StepRecord:
     remeshed: bool
     retries: int
     times: dict = field(default_factory=dict)
+    residual_norms: np.ndarray = None    # SNES residual norm at each Newton iterate (N/m)
 
     @property
     def total_energy(self) -> float:
@@ -398,7 +399,8 @@ class Simulation:
         self._steps_since_remesh += 1
         times["transfer"] = time.perf_counter() - t0
         record = StepRecord(self.step_index, self.time, dt, kinetic, strain_energy,
-                            self._external_work, int(iterations), remeshed, retries, times)
+                            self._external_work, int(iterations), remeshed, retries, times,
+                            prob.residual_norms.copy())
         self.history.append(record)
         return record
 

@@ -148,6 +148,7 @@ class StepProblem:
         snes.setFunction(self._residual, self.b)
         snes.setJacobian(self._jacobian, self.A)
         snes.setFromOptions()
+        snes.setConvergenceHistory(reset=True)   # one history per solve
         for key in petsc_options:     # keep the global options table clean for other runs
             options.delValue(prefix + key)
         return snes
@@ -229,6 +230,7 @@ class StepProblem:
         except (PETSc.Error, RuntimeError, FloatingPointError):
             reason = SNES_CALLBACK_FAILED
         self._copy_to_unknown(self.x)
+        self.residual_norms = np.array(self.snes.getConvergenceHistory()[0])
         return reason, self.snes.getIterationNumber()
 
     def support_forces(self) -> np.ndarray:
