@@ -6,8 +6,9 @@ mechanics problems", Computational Plasticity, Springer 2007.
 import dolfinx_solver  # noqa: F401  (must be imported before dolfinx: sets up PETSc/MPI libs)
 
 from .bodies import Body  # noqa: E402
-from .materials import DruckerPrager, J2Plastic, LinearElastic  # noqa: E402
+from .contact.config import Contact  # noqa: E402
+from .materials import DruckerPrager, J2Plastic, LinearElastic, Rigid  # noqa: E402
 from .simulation import Scene, Simulation, StepFailed, StepRecord  # noqa: E402
 
-__all__ = ["Body", "DruckerPrager", "J2Plastic", "LinearElastic", "Scene", "Simulation", "StepFailed", "StepRecord"]
+__all__ = ["Body", "Contact", "DruckerPrager", "J2Plastic", "LinearElastic", "Rigid", "Scene", "Simulation", "StepFailed", "StepRecord"]
 __version__ = "0.1.0"

@@ -19,13 +19,17 @@ from .forms import momentum
 
 STRESS_QUADRATURE_DEGREE = 1   # one point per P1 triangle: grad(du) is cell-wise constant
 MASS_QUADRATURE_DEGREE = 2     # exact consistent mass for P1
+BODY_CELLS, CONTACT_CELLS = 1, 2   # cell subdomain ids: bodies' triangles, interface elements
 
 
-def quadrature_measures(msh):
+def quadrature_measures(msh, subdomain=None):
+    """(dx_stress, dx_mass); restricted to a cell subdomain id if given."""
     dx_stress = ufl.Measure("dx", domain=msh, metadata={
         "quadrature_degree": STRESS_QUADRATURE_DEGREE, "quadrature_scheme": "default"})
     dx_mass = ufl.Measure("dx", domain=msh, metadata={"quadrature_degree": MASS_QUADRATURE_DEGREE})
-    return dx_stress, dx_mass
+    if subdomain is None:
+        return dx_stress, dx_mass
+    return dx_stress(subdomain), dx_mass(subdomain)
 
 
 @dataclass
@@ -106,6 +110,8 @@ class BoundForms:
     cell_area: fem.Form                 # int q dx, q in DG0
     kinetic_energy: fem.Form
     gravity_work: fem.Form
+    momentum_x: fem.Form                # int rho v dx: linear momentum (N s/m)
+    momentum_y: fem.Form
 
 
 class CompiledForms:
@@ -128,7 +134,10 @@ class CompiledForms:
                             for kind in self.load_kinds]
         f = self.fields
         c = coefficients(f, self.constants, self.mixed, self.plastic)
-        dx_stress, dx_mass = quadrature_measures(template)
+        # Bulk integrals run over the bodies' cells only: interface elements are cells of
+        # the mesh too (for partitioning and sparsity) but may be flat (touching bodies).
+        dx_stress, dx_mass = quadrature_measures(template, BODY_CELLS)
+        self.zero = fem.Constant(template, 0.0)
         ds = ufl.Measure("ds", domain=template)
         loads = [(kind, value, ds(k + 1))
                  for k, (kind, value) in enumerate(zip(self.load_kinds, self.load_values))]
@@ -136,34 +145,48 @@ class CompiledForms:
         w, q = ufl.split(test) if self.mixed else (test, None)
         R = momentum.residual(c, w, dx_stress, dx_mass, loads, q)
         J = momentum.jacobian(R, c, f.unknown, w, dx_stress)
+        # couplings of the interface elements in the sparsity pattern (assembles to 0;
+        # the contact terms themselves are added by hand, contact/assembly.py)
+        J += self.zero * ufl.inner(ufl.TrialFunction(self.spaces.U), test) * \
+            quadrature_measures(template, CONTACT_CELLS)[1]
         q4, q0 = ufl.TestFunction(self.spaces.DG0_4), ufl.TestFunction(self.spaces.DG0)
         ufl_forms = dict(
             residual=R, jacobian=J,
             trial_stress_times_area=ufl.dot(momentum.trial_stress(c), q4) * dx_stress,
             cell_area=q0 * dx_stress,
             kinetic_energy=momentum.kinetic_energy(f.rho, f.v_n, dx_mass),
-            gravity_work=momentum.gravity_work_increment(f.rho, c.gravity, c.du, dx_mass))
+            gravity_work=momentum.gravity_work_increment(f.rho, c.gravity, c.du, dx_mass),
+            momentum_x=f.rho * f.v_n[0] * dx_mass, momentum_y=f.rho * f.v_n[1] * dx_mass)
         self.compiled = {name: fem.compile_form(comm, form, jit_options=jit_options)
                          for name, form in ufl_forms.items()}
         self.arguments = dict(residual=["U"], jacobian=["U", "U"],
                               trial_stress_times_area=["DG0_4"], cell_area=["DG0"],
-                              kinetic_energy=[], gravity_work=[])
+                              kinetic_energy=[], gravity_work=[], momentum_x=[], momentum_y=[])
 
-    def bind(self, spaces: Spaces, target: Fields, load_facets: list[np.ndarray]) -> BoundForms:
-        """Forms on a new mesh; load_facets[k]: exterior facets (local indices) of load k."""
+    def bind(self, spaces: Spaces, target: Fields, body_cells: np.ndarray,
+             contact_cells: np.ndarray, load_facets: list[np.ndarray]) -> BoundForms:
+        """Forms on a new mesh. body_cells / contact_cells: owned cells of each kind;
+        load_facets[k]: (cell, local facet) pairs, flattened, of load k's segments."""
         msh = spaces.V.mesh
         coefficient_map = {getattr(self.fields, fl.name): getattr(target, fl.name)
                            for fl in dataclass_fields(Fields)}
-        constant_map = {c: c for c in list(self.constants.values()) + self.load_values}
-        msh.topology.create_connectivity(1, 2)
-        facet_domains = [(k + 1, fem.compute_integration_domains(
-            fem.IntegralType.exterior_facet, msh.topology, facets.astype(np.int32)))
-            for k, facets in enumerate(load_facets)]
-        subdomains = {fem.IntegralType.exterior_facet: facet_domains} if facet_domains else {}
+        constant_map = {c: c for c in list(self.constants.values()) + self.load_values
+                        + [self.zero]}
+        subdomains = {fem.IntegralType.cell: [(BODY_CELLS, body_cells.astype(np.int32)),
+                                              (CONTACT_CELLS, contact_cells.astype(np.int32))]}
+        if load_facets:
+            subdomains[fem.IntegralType.exterior_facet] = [
+                (k + 1, entities.astype(np.int32)) for k, entities in enumerate(load_facets)]
         bound = {}
         for name, compiled in self.compiled.items():
             args = [getattr(spaces, s) for s in self.arguments[name]]
-            has_ds = name in ("residual", "jacobian")
-            bound[name] = fem.create_form(compiled, args, msh, subdomains if has_ds else {},
-                                          coefficient_map, constant_map)
+            ids = {t: [(i, e) for i, e in pairs if i in compiled_ids(compiled, t)]
+                   for t, pairs in subdomains.items()}
+            bound[name] = fem.create_form(compiled, args, msh, ids, coefficient_map, constant_map)
         return BoundForms(**bound)
+
+
+def compiled_ids(compiled, integral_type):
+    """Subdomain ids of one integral type that a compiled form integrates over."""
+    kind = {fem.IntegralType.cell: "cell", fem.IntegralType.exterior_facet: "exterior_facet"}
+    return {i.subdomain_id() for i in compiled.ufl_form.integrals_by_type(kind[integral_type])}

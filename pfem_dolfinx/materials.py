@@ -148,3 +148,22 @@ class DruckerPrager:
             dilatancy_angle=self.dilatancy_angle, hardening=self.hardening,
             viscosity=self.viscosity, rate_exponent=self.rate_exponent,
             dt=dt if self.viscosity > 0 else None)
+
+
+@dataclass(frozen=True)
+class Rigid:
+    """A rigid body or tool: its particles move only as prescribed
+    (`body.prescribe(velocity=...)` on all of them) or stay where they are. It has no
+    deformation dofs and no mass in the solved system; its boundary enters contact."""
+
+    rho: float = 0.0
+    E: float = 0.0
+    nu: float = 0.0
+
+    @property
+    def lame(self) -> tuple[float, float]:
+        return 0.0, 0.0
+
+
+def is_rigid(material) -> bool:
+    return isinstance(material, Rigid)

@@ -43,7 +43,8 @@ def create_particle_mesh(comm, domain, points, cells) -> ParticleMesh:
     """
     if comm.rank != 0:
         points, cells = np.empty((0, 2)), np.empty((0, 3), np.int64)
-    partitioner = dmesh.create_cell_partitioner(dmesh.GhostMode.shared_facet, 2)
+    # up to 8 cells per facet: interface elements of several slaves share a master face
+    partitioner = dmesh.create_cell_partitioner(dmesh.GhostMode.shared_facet, 8)
     msh = dmesh.create_mesh(comm, np.asarray(cells, np.int64), domain,
                             np.ascontiguousarray(points, np.float64), partitioner=partitioner)
     node_particle = np.asarray(msh.geometry.input_global_indices, dtype=np.int64)

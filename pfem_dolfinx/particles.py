@@ -15,7 +15,7 @@ class ParticleState:
     x0: initial positions (m); x: current positions (m); v: velocities (m/s);
     a: accelerations (m/s^2); stress: Cauchy stress, Mandel [xx, yy, zz, sqrt2 xy] (Pa);
     body: body index of each particle; h: nominal spacing (m) for the alpha-shape test;
-    eps_p: equivalent plastic strain.
+    eps_p: equivalent plastic strain; rho: mass density (kg/m^3), Lagrangian.
     """
 
     x0: np.ndarray
@@ -26,6 +26,7 @@ class ParticleState:
     body: np.ndarray
     h: np.ndarray
     eps_p: np.ndarray = None
+    rho: np.ndarray = None
     offsets: np.ndarray = field(default_factory=lambda: np.zeros(1, np.int64))
 
     @classmethod
@@ -40,6 +41,7 @@ class ParticleState:
             body=np.repeat(np.arange(len(bodies)), counts),
             h=np.repeat([b.spacing for b in bodies], counts).astype(np.float64),
             eps_p=np.zeros(n),
+            rho=np.repeat([b.material.rho for b in bodies], counts).astype(np.float64),
             offsets=np.concatenate([[0], np.cumsum(counts)]),
         )
 

@@ -12,7 +12,11 @@ import numpy as np
 from mpi4py import MPI
 
 from . import mesh as pmesh
-from .bodies import Body
+from .bodies import Body, Support
+from .contact.assembly import InterfaceData
+from .contact.config import Contact
+from .contact.interface import interface_elements
+from .materials import is_rigid
 from .compiled_forms import CompiledForms
 from .particles import ParticleState
 from .remesh import alpha_shape_triangles
@@ -42,8 +46,12 @@ class Scene:
 
     bodies: list[Body]
     gravity: tuple = (0.0, 0.0)
+    contact: Contact = field(default_factory=Contact)
+    pair_contacts: dict = field(default_factory=dict)
 
     def __post_init__(self):
+        if not isinstance(self.contact, Contact):
+            raise ValueError(f"contact must be a pfem.Contact, got {self.contact!r}")
         self.bodies = list(self.bodies)
         if not self.bodies or not all(isinstance(b, Body) for b in self.bodies):
             raise ValueError("Scene needs a non-empty list of pfem.Body objects")
@@ -52,6 +60,17 @@ class Scene:
         if duplicates:
             raise ValueError(f"body names must be unique; repeated: {duplicates}")
         self.gravity = tuple(finite_vector("gravity", self.gravity))
+
+    def contact_between(self, a: str, b: str, **law):
+        """Override the contact law of one pair of bodies (friction=, penalty=, ...)."""
+        i, j = sorted((self.body_index(a), self.body_index(b)))
+        if i == j:
+            raise ValueError(f"contact_between needs two different bodies, got {a!r} twice")
+        self.pair_contacts[(i, j)] = self.contact.with_(**law)
+        return self
+
+    def contact_law(self, i: int, j: int) -> Contact:
+        return self.pair_contacts.get(tuple(sorted((int(i), int(j)))), self.contact)
 
     def body_index(self, name: str) -> int:
         for i, body in enumerate(self.bodies):
@@ -75,11 +94,15 @@ class StepRecord:
     retries: int
     times: dict = field(default_factory=dict)
     residual_norms: np.ndarray = None    # SNES residual norm at each Newton iterate (N/m)
+    contact_energy: float = 0.0           # stored penalty energy of the interface (J/m)
+    momentum: np.ndarray = None           # total linear momentum int rho v (N s/m)
 
     @property
     def total_energy(self) -> float:
-        """Kinetic + strain energy - work done on the system (conserved if no dissipation)."""
-        return self.kinetic_energy + self.strain_energy - self.external_work
+        """Kinetic + strain + contact energy - work done on the system (conserved if
+        nothing dissipates)."""
+        return (self.kinetic_energy + self.strain_energy + self.contact_energy
+                - self.external_work)
 
 
 class StepFailed(RuntimeError):
@@ -136,6 +159,7 @@ class Simulation:
                                  f"{body.material!r}")
         self.particles = ParticleState.from_bodies(scene.bodies)
         self._materials = [b.material for b in scene.bodies]
+        self._hold_rigid_bodies()
         self._mixed_bodies = self._choose_formulation(formulation)
         self._supports = self._global_supports()
         self._loads = [(i, load) for i, b in enumerate(scene.bodies) for load in b.loads]
@@ -151,9 +175,30 @@ class Simulation:
         self._dt_next = self.dt
         self._reactions = np.zeros((len(scene.bodies), 2))
         self._triangulation = None
+        self._friction_history = None
+        self._contact_forces = {}
         self._check_initial_overlap()
 
     # -- set-up ---------------------------------------------------------------------
+    def _hold_rigid_bodies(self):
+        """A rigid body moves as a whole as prescribed, or not at all."""
+        for body in self.scene.bodies:
+            if not is_rigid(body.material):
+                continue
+            moving = [s for s in body.supports if s.velocity is not None]
+            if any(len(s.particles) != len(body.points) for s in moving) or len(moving) > 1:
+                raise ValueError(f"rigid body {body.name!r}: prescribe one velocity for all its "
+                                 "particles, body.prescribe(velocity=lambda t: (vx, vy))")
+            if not moving:
+                body.supports[:] = [Support(np.arange(len(body.points)), (0, 1))]
+
+    def _contact_pairs(self) -> np.ndarray:
+        """Body pairs that take part in contact (two rigid bodies never do)."""
+        n = len(self.scene.bodies)
+        pairs = [(i, j) for i in range(n) for j in range(i + 1, n)
+                 if not (is_rigid(self._materials[i]) and is_rigid(self._materials[j]))]
+        return np.array(pairs, np.int64).reshape(-1, 2)
+
     def _choose_formulation(self, formulation):
         """Per body: True where the u-theta (mixed) formulation is used. "auto" picks it
         for plastic and near-incompressible (nu > 0.45) bodies, where P1 locks."""
@@ -163,7 +208,8 @@ class Simulation:
             return np.zeros(len(self._materials), bool)
         if formulation == "mixed":
             return np.ones(len(self._materials), bool)
-        return np.array([_is_plastic(m) or m.nu > 0.45 for m in self._materials])
+        return np.array([_is_plastic(m) or (not is_rigid(m) and m.nu > 0.45)
+                         for m in self._materials])
 
     def _global_supports(self):
         """(global particle ids, components, velocity fn, body index) of every support."""
@@ -220,12 +266,13 @@ class Simulation:
     # -- Step I: mesh ---------------------------------------------------------------
     def _build_problem(self, times):
         t0 = time.perf_counter()
-        tris = self._triangulate() if self.comm.rank == 0 else None
+        cells, interface = None, None
         if self.comm.rank == 0:
-            self._triangulation = tris
-            cells = np.concatenate([t.cells + off for t, off in tris])
-        else:
-            cells = None
+            self._triangulation = self._triangulate()
+            cells = np.concatenate([t.cells + off for t, off in self._triangulation])
+            interface = self._interface_elements()
+            cells = np.concatenate([cells, interface.nodes])
+        interface = self.comm.bcast(interface, root=0)
         times["delaunay_alpha"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         old_gauss = self._owned_gauss_stress()
@@ -239,10 +286,59 @@ class Simulation:
         self._problem = StepProblem(self.forms, mesh, self.particles.body, self._materials,
                                     supports, selections, len(self.particles.x),
                                     self.petsc_options, prefix=f"pfem{id(self)}_",
-                                    mixed_bodies=self._mixed_bodies)
+                                    mixed_bodies=self._mixed_bodies, interface=interface,
+                                    x_start=self.particles.x)
         self._load_particles_into_fields(with_stress=True, old_gauss=old_gauss)
         self._steps_since_remesh = 0
         times["form_creation"] = time.perf_counter() - t0
+
+    def _interface_elements(self) -> InterfaceData:
+        """Rank 0: the anticipating interface mesh between bodies that can touch, with
+        each element's law (penalty, friction) and its friction history."""
+        pairs = self._contact_pairs()
+        if len(pairs) == 0:
+            return InterfaceData.empty()
+        p = self.particles
+        edges = np.concatenate([t.boundary_edges + off for t, off in self._triangulation])
+        normals = np.concatenate([t.edge_normals for t, _ in self._triangulation])
+        mesh = interface_elements(p.x, p.body, edges, normals, p.h, self.scene.contact.alpha,
+                                  pairs)
+        nodes = mesh.nodes
+        _, first = np.unique(cell_keys(nodes, len(p.x)), return_index=True)   # one per triangle
+        nodes, pair = nodes[np.sort(first)], mesh.pair[np.sort(first)]
+        laws = {(i, j): self.scene.contact_law(i, j) for i, j in pairs}
+        E = np.array([m.E for m in self._materials])
+        penalty, friction, tangential = (np.empty(len(nodes)) for _ in range(3))
+        for (i, j), law in laws.items():
+            on = (np.minimum(pair[:, 0], pair[:, 1]) == i) & (np.maximum(pair[:, 0], pair[:, 1]) == j)
+            penalty[on] = law.normal_penalty(E[i], E[j])
+            friction[on] = law.friction
+            tangential[on] = law.tangential_ratio * penalty[on]
+        data = InterfaceData(nodes, pair, penalty, friction, tangential, np.zeros(len(nodes)),
+                             *self._interface_lengths(nodes, pair, edges))
+        if self._friction_history is not None and len(nodes):
+            keys, tractions = self._friction_history
+            new = data.face_keys(len(p.x))
+            pos = np.clip(np.searchsorted(keys, new), 0, max(len(keys) - 1, 0))
+            found = (keys[pos] == new) if len(keys) else np.zeros(len(new), bool)
+            data.traction_start[found] = tractions[pos[found]]
+        return data
+
+    def _interface_lengths(self, nodes, pair, edges):
+        """(h_c, L_c) per interface element. The interface strain g / h_c uses the mean
+        nominal spacing of the two bodies (uniform along an interface, so a uniform
+        pressure means a uniform penetration). The force acts on the slave's share of
+        boundary: half its tributary length (each interface is tiled from both sides,
+        two-pass), split among the elements that share that slave."""
+        p = self.particles
+        length = np.linalg.norm(p.x[edges[:, 1]] - p.x[edges[:, 0]], axis=1)
+        tributary = np.zeros(len(p.x))
+        np.add.at(tributary, edges.ravel(), np.repeat(0.5 * length, 2))
+        slave = nodes[:, 0]
+        count = np.bincount(slave, minlength=len(p.x))
+        spacing = np.array([b.spacing for b in self.scene.bodies])
+        h_c = 0.5 * (spacing[pair[:, 0]] + spacing[pair[:, 1]])
+        return h_c, 0.5 * tributary[slave] / np.maximum(count[slave], 1)
 
     def _global_mask(self, body_index, body_mask):
         mask = np.zeros(len(self.particles.x), bool)
@@ -257,7 +353,8 @@ class Simulation:
         n_own = prob.pmesh.n_owned_cells
         keys = cell_keys(prob.pmesh.cell_particles[:n_own], len(self.particles.x))
         state = np.column_stack([prob.fields.sigma_n.x.array.reshape(-1, 4)[:n_own],
-                                 prob.eps_p_n[:n_own]])
+                                 prob.eps_p_n[:n_own],
+                                 prob.fields.rho.x.array[prob.dg0_dofs][:n_own]])
         return keys, state
 
     def _load_particles_into_fields(self, with_stress, old_gauss=None):
@@ -270,12 +367,16 @@ class Simulation:
             sigma = prob.fields.sigma_n.x.array.reshape(-1, 4)
             sigma[:] = gauss_values_from_particles(prob.pmesh.cell_particles, p.stress)
             prob.eps_p_n[:] = gauss_values_from_particles(prob.pmesh.cell_particles, p.eps_p)
+            rho = gauss_values_from_particles(prob.pmesh.cell_particles, p.rho)
             found = np.zeros(len(sigma), bool)
             if old_gauss is not None:
                 keys = cell_keys(prob.pmesh.cell_particles, len(p.x))
                 kept, found = carried_over_values(self.comm, *old_gauss, keys)
+                found &= prob.body_cell
                 sigma[found] = kept[found, :4]
                 prob.eps_p_n[found] = kept[found, 4]
+                rho[found] = kept[found, 5]
+            prob.fields.rho.x.array[prob.dg0_dofs] = np.where(prob.body_cell, rho, 0.0)
             self._return_transferred_state(prob, ~found)
 
     def _return_transferred_state(self, prob, transferred):
@@ -379,18 +480,31 @@ class Simulation:
         support_force = prob.support_forces_by_body(len(self.scene.bodies)) if self._supports else None
         work = prob.gravity_work() + prob.support_work()
         sigma_new, dsigma, deps_p, areas_new = prob.end_of_step_state()
-        n_own = prob.pmesh.n_owned_cells
-        increments = self._smooth(prob.pmesh.cell_particles[:n_own],
-                                  np.column_stack([dsigma, deps_p])[:n_own], areas_new[:n_own], dofs)
+        own = prob.owned_body_cells
+        drho = prob.cell_density_new - prob.fields.rho.x.array[prob.dg0_dofs]
+        increments = self._smooth(prob.pmesh.cell_particles[own],
+                                  np.column_stack([dsigma, deps_p, drho])[own], areas_new[own],
+                                  dofs)
         p.stress += increments[:, :4]
         p.eps_p += increments[:, 4]
+        p.rho += increments[:, 5]
+        contact_energy = 0.0
+        if prob.contact is not None:
+            contact_energy = prob.contact.energy(self.comm)
+            self._contact_forces = self._pair_forces(prob)
+            elements, tractions = prob.contact.tangential_tractions(self.comm)
+            keys = prob.contact.interface.face_keys(len(p.x))[elements]
+            order = np.argsort(keys)
+            self._friction_history = (keys[order], tractions[order])
+        else:
+            self._contact_forces, self._friction_history = {}, None
         in_mesh = self._update_particles(dofs, dt)
         prob.advance(sigma_new)
         lmbda, mu = prob.cell_lame
         strain_energy = self.comm.allreduce(float(np.sum(
-            complementary_energy_density(sigma_new[:n_own], lmbda[:n_own], mu[:n_own])
-            * areas_new[:n_own])))
+            complementary_energy_density(sigma_new[own], lmbda[own], mu[own]) * areas_new[own])))
         kinetic = prob.kinetic_energy()
+        momentum = prob.linear_momentum()
         self._external_work += work
         if support_force is not None:
             self._reactions = support_force
@@ -400,7 +514,7 @@ class Simulation:
         times["transfer"] = time.perf_counter() - t0
         record = StepRecord(self.step_index, self.time, dt, kinetic, strain_energy,
                             self._external_work, int(iterations), remeshed, retries, times,
-                            prob.residual_norms.copy())
+                            prob.residual_norms.copy(), contact_energy, momentum)
         self.history.append(record)
         return record
 
@@ -497,6 +611,35 @@ class Simulation:
         """Total force (N/m) the supports exert on the body's supported particles at the
         end of the last step."""
         return self._reactions[self.scene.body_index(name)].copy()
+
+    def _pair_forces(self, prob) -> dict:
+        """Contact force on body i from body j for every pair (N/m), all ranks."""
+        n = len(self.scene.bodies)
+        return {(i, j): prob.contact.force_between(self.comm, i, j)
+                for i in range(n) for j in range(n) if i != j}
+
+    def contact_state(self) -> dict:
+        """The last step's interface elements (all ranks): slave particle, master face,
+        body pair, normal gap (m), normal and tangential traction (Pa), active mask, and
+        the contact force on every particle (N, 2) (N/m)."""
+        prob = self._problem
+        c = prob.contact if prob is not None else None
+        if c is None or c.last is None:
+            return {k: np.zeros(0) for k in ("slave", "gap", "normal_traction")}
+        parts = self.comm.allgather((c.elements, c.last.normal_gap, c.last.normal_traction,
+                                     c.last.tangential_traction, c.last.active, c.last.residual))
+        cols = [np.concatenate([part[k] for part in parts]) for k in range(6)]
+        nodes = c.interface.nodes[cols[0]]
+        forces = np.zeros_like(self.particles.x)        # contact force on each particle
+        np.add.at(forces, nodes.ravel(), -cols[5].reshape(-1, 2))
+        return dict(slave=nodes[:, 0], master_edge=nodes[:, 1:], pair=c.interface.pair[cols[0]],
+                    gap=cols[1], normal_traction=cols[2], tangential_traction=cols[3],
+                    active=cols[4].astype(bool), particle_forces=forces)
+
+    def contact_force(self, on: str, by: str) -> np.ndarray:
+        """Total contact force (N/m) that body `by` exerts on body `on` in the last step."""
+        i, j = self.scene.body_index(on), self.scene.body_index(by)
+        return self._contact_forces.get((i, j), np.zeros(2)).copy()
 
     def mesh_area(self) -> float:
         """Area of the current mesh (m^2), all bodies."""

@@ -16,7 +16,9 @@ from petsc4py import PETSc
 
 from .compiled_forms import CompiledForms, Fields, Spaces
 from .forms.mandel import elastic_tangent
+from .contact.assembly import ContactAssembler, InterfaceData
 from .mesh import ParticleMesh, node_to_dof_block
+from .transfer import cell_keys
 
 DEFAULT_PETSC_OPTIONS = {
     "snes_type": "newtonls",
@@ -55,7 +57,9 @@ class StepProblem:
 
     def __init__(self, forms: CompiledForms, pmesh: ParticleMesh, particle_body: np.ndarray,
                  materials: list, supports, load_selections, n_particles: int,
-                 petsc_options: dict, prefix: str, mixed_bodies: np.ndarray):
+                 petsc_options: dict, prefix: str, mixed_bodies: np.ndarray,
+                 interface: InterfaceData | None = None, x_start: np.ndarray | None = None,
+                 cell_density: np.ndarray | None = None):
         self.pmesh, self.comm = pmesh, pmesh.mesh.comm
         self.mixed = forms.mixed
         self.spaces = Spaces.on(pmesh.mesh, forms.mixed)
@@ -66,11 +70,20 @@ class StepProblem:
         self.block_particle = np.empty(len(self.n2d), np.int64)
         self.block_particle[self.n2d] = pmesh.node_particle
         self.particle_body = particle_body
-        self._set_cell_material(materials, mixed_bodies)
-        self.forms = forms.bind(self.spaces, self.fields, self._load_facets(load_selections))
+        cell_bodies = particle_body[pmesh.cell_particles]
+        self.body_cell = (cell_bodies == cell_bodies[:, :1]).all(axis=1)   # else interface
+        n_own = pmesh.n_owned_cells
+        self.owned_body_cells = np.flatnonzero(self.body_cell[:n_own]).astype(np.int32)
+        self._set_cell_material(materials, mixed_bodies, cell_density)
+        self.forms = forms.bind(self.spaces, self.fields, self.owned_body_cells,
+                                np.flatnonzero(~self.body_cell[:n_own]).astype(np.int32),
+                                self._load_facets(load_selections))
         self.support_dofs = self._support_dofs(supports, n_particles)
         self.g = fem.Function(V)          # prescribed increments on supported blocks
         self.bcs = self._dirichlet_conditions()
+        self.particle_block = np.full(n_particles, -1, np.int64)
+        self.particle_block[self.block_particle] = np.arange(len(self.block_particle))
+        self.contact = self._contact_assembler(interface, x_start, n_particles)
         self.A = create_matrix(self.forms.jacobian)
         self.b = create_vector(self.spaces.U)
         self.x = self.b.duplicate()
@@ -82,9 +95,11 @@ class StepProblem:
         self._area_n = None
 
     # -- set-up ---------------------------------------------------------------------
-    def _set_cell_material(self, materials, mixed_bodies):
-        """Lame constants, density and switches per cell from the body of its particles."""
-        cell_body = self.particle_body[self.pmesh.cell_particles[:, 0]]
+    def _set_cell_material(self, materials, mixed_bodies, cell_density):
+        """Lame constants, density and switches per cell from the body of its particles
+        (interface cells: body -1, all zero). cell_density: Lagrangian density per local
+        cell (kg/m^3), default the material's."""
+        cell_body = np.where(self.body_cell, self.particle_body[self.pmesh.cell_particles[:, 0]], -1)
         self.cell_body = cell_body
         self.dg0_dofs = self.spaces.DG0.dofmap.list[:, 0]
         self.dg4_dofs = self.spaces.DG0_4.dofmap.list[:, 0]
@@ -92,22 +107,44 @@ class StepProblem:
         plastic = np.array([hasattr(m, "return_mapping") for m in materials])
         values = dict(lmbda=lame[:, 0], mu=lame[:, 1], rho=np.array([m.rho for m in materials]),
                       elastic=(~plastic).astype(float), mixed=mixed_bodies.astype(float))
-        for name, per_body in values.items():
-            getattr(self.fields, name).x.array[self.dg0_dofs] = per_body[cell_body]
-        self.cell_lame = (lame[cell_body, 0], lame[cell_body, 1])
+        for name, per_body in values.items():     # index -1 (interface cells) -> 0
+            getattr(self.fields, name).x.array[self.dg0_dofs] = np.append(per_body, 0.0)[cell_body]
+        if cell_density is not None:
+            self.fields.rho.x.array[self.dg0_dofs] = np.where(self.body_cell, cell_density, 0.0)
+        # interface and rigid cells carry no stress: unit moduli keep energies finite
+        lame0 = np.vstack([np.where(lame[:, 1:] > 0.0, lame, 1.0), [1.0, 1.0]])
+        self.cell_lame = (lame0[cell_body, 0], lame0[cell_body, 1])
         self.plastic_groups = [
             PlasticGroup(m, np.flatnonzero(cell_body == i).astype(np.int32),
                          np.linalg.inv(elastic_tangent(m.E, m.nu)))
             for i, m in enumerate(materials) if plastic[i] and (cell_body == i).any()]
 
     def _load_facets(self, load_selections):
-        """Exterior facets whose two particles are both selected by load k."""
+        """Per load: (owned body cell, local facet) pairs, flattened, of the bodies'
+        boundary segments whose two particles are both selected. A boundary segment is a
+        facet of exactly one body cell (interface cells may share it)."""
+        if not load_selections:
+            return []
         msh = self.pmesh.mesh
         msh.topology.create_connectivity(1, 2)
-        boundary = dmesh.exterior_facet_indices(msh.topology)
-        facet_nodes = dmesh.entities_to_geometry(msh, 1, boundary)
-        facet_particles = self.pmesh.node_particle[facet_nodes]
-        return [boundary[selected[facet_particles].all(axis=1)] for selected in load_selections]
+        msh.topology.create_connectivity(2, 1)
+        c2f = msh.topology.connectivity(2, 1).array.reshape(-1, 3)
+        n_facets = msh.topology.index_map(1).size_local + msh.topology.index_map(1).num_ghosts
+        body_cells = np.flatnonzero(self.body_cell)
+        count = np.bincount(c2f[body_cells].ravel(), minlength=n_facets)
+        owned = body_cells[body_cells < self.pmesh.n_owned_cells]
+        cell = np.repeat(owned, 3)
+        local = np.tile(np.arange(3), len(owned))
+        facet = c2f[owned].ravel()
+        on_boundary = count[facet] == 1
+        cell, local, facet = cell[on_boundary], local[on_boundary], facet[on_boundary]
+        facet_particles = self.pmesh.node_particle[
+            dmesh.entities_to_geometry(msh, 1, facet.astype(np.int32))]
+        out = []
+        for selected in load_selections:
+            keep = selected[facet_particles].all(axis=1)
+            out.append(np.column_stack([cell[keep], local[keep]]).ravel())
+        return out
 
     def _support_dofs(self, supports, n_particles) -> SupportDofs:
         """supports: list of (particle indices, components) over global particle ids."""
@@ -153,6 +190,32 @@ class StepProblem:
             options.delValue(prefix + key)
         return snes
 
+    def _contact_assembler(self, interface, x_start, n_particles):
+        """Match this rank's owned interface cells to the interface elements."""
+        if interface is None or len(interface) == 0:
+            return None
+        n_own = self.pmesh.n_owned_cells
+        contact_cells = np.flatnonzero(~self.body_cell[:n_own])
+        element_keys = cell_keys(interface.nodes, n_particles)
+        order = np.argsort(element_keys)
+        keys = cell_keys(self.pmesh.cell_particles[contact_cells], n_particles)
+        pos = np.clip(np.searchsorted(element_keys[order], keys), 0, len(order) - 1)
+        elements = order[pos]
+        assert np.array_equal(element_keys[elements], keys), "interface cell without element"
+        u_dofs = self.spaces.u_dofs.reshape(-1, 2)
+        particle_dofs = np.full((n_particles, 2), -1, np.int64)
+        particle_dofs[self.block_particle] = u_dofs
+        constrained = np.zeros(len(self.fields.unknown.x.array), bool)
+        for bc in self.bcs:
+            constrained[bc.dof_indices()[0]] = True
+        return ContactAssembler(interface, elements, particle_dofs, x_start, constrained)
+
+    def _contact_response(self):
+        """Contact law at the current unknown (elements owned by this rank)."""
+        nodes = self.contact.nodes
+        du = self.du()[self.particle_block[nodes]].reshape(-1, 6)
+        return self.contact.response(du)
+
     # -- constitutive update --------------------------------------------------------
     def _cell_integrals(self, form, bs):
         """Cell-wise integrals of a DG0 linear form (owned + ghost cells)."""
@@ -165,7 +228,8 @@ class StepProblem:
     def trial_stress(self) -> np.ndarray:
         """sigma_tr per local cell at the current unknown (Mandel, Pa)."""
         if self._area_n is None:
-            self._area_n = self._cell_integrals(self.forms.cell_area, 1).ravel()
+            area = self._cell_integrals(self.forms.cell_area, 1).ravel()
+            self._area_n = np.where(self.body_cell, area, 1.0)     # interface cells: unused
         return self._cell_integrals(self.forms.trial_stress_times_area, 4) / self._area_n[:, None]
 
     def update_plastic_stress(self, sigma_trial=None):
@@ -195,12 +259,20 @@ class StepProblem:
             local.set(0.0)
         assemble_vector(b, self.forms.residual)
         apply_lifting(b, [self.forms.jacobian], bcs=[self.bcs], x0=[x], alpha=-1.0)
+        if self.contact is not None:
+            self._contact_response()
+            with b.localForm() as local:
+                self.contact.add_residual(local.array)
         b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         set_bc(b, self.bcs, x, -1.0)
 
     def _jacobian(self, snes, x, A, P):
         A.zeroEntries()
         assemble_matrix(A, self.forms.jacobian, bcs=self.bcs, diag=1.0)
+        if self.contact is not None:     # the response of the residual at this iterate
+            A.assemblyBegin(PETSc.Mat.AssemblyType.FLUSH)
+            A.assemblyEnd(PETSc.Mat.AssemblyType.FLUSH)
+            self.contact.add_jacobian(A)
         A.assemble()
 
     # -- one solve ------------------------------------------------------------------
@@ -240,6 +312,10 @@ class StepProblem:
         with r.localForm() as local:
             local.set(0.0)
         assemble_vector(r, self.forms.residual)
+        if self.contact is not None:
+            self._contact_response()
+            with r.localForm() as local:
+                self.contact.add_residual(local.array)
         r.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         with r.localForm() as local:
             values = local.array[self.spaces.u_dofs].reshape(-1, 2)[: self.n_owned_blocks].copy()
@@ -254,7 +330,7 @@ class StepProblem:
     def end_of_step_cell_areas(self, du_blocks) -> np.ndarray:
         """Signed cell areas at x_n + du, sign-normalised so that step-start cells are
         positive: a value <= 0 means the increment inverts that cell (m^2)."""
-        cells = self.pmesh.mesh.geometry.dofmaps[0]
+        cells = self.pmesh.mesh.geometry.dofmaps[0][self.body_cell]
         x = self.pmesh.mesh.geometry.x[:, :2]
         return _signed_areas(x + self._node_values(du_blocks), cells) * np.sign(
             _signed_areas(x, cells))
@@ -284,7 +360,11 @@ class StepProblem:
             sigma_new[plastic] = self.fields.sigma_q.x.array.reshape(-1, 4)[plastic]
         dsigma = sigma_new - self.fields.sigma_n.x.array.reshape(-1, 4)
         deps_p = self.eps_p_new - self.eps_p_n
-        areas_new = np.abs(self.end_of_step_cell_areas(self._du))
+        areas_new = np.ones(len(sigma_new))
+        areas_new[self.body_cell] = np.abs(self.end_of_step_cell_areas(self._du))
+        # Lagrangian density: rho_{n+1} A_{n+1} = rho_n A_n on every (affine) cell
+        rho = self.fields.rho.x.array[self.dg0_dofs]
+        self.cell_density_new = np.where(self.body_cell, rho * self._area_n / areas_new, 0.0)
         return sigma_new, dsigma, deps_p, areas_new
 
     def support_forces_by_body(self, n_bodies) -> np.ndarray:
@@ -321,6 +401,7 @@ class StepProblem:
         self.fields.a_n.x.array[:] = self._a_new.ravel()
         self.fields.sigma_n.x.array[:] = sigma_new.ravel()
         self.eps_p_n[:] = self.eps_p_new
+        self.fields.rho.x.array[self.dg0_dofs] = self.cell_density_new
         self.fields.unknown.x.array[:] = 0.0
         self._area_n = None
 
@@ -330,9 +411,14 @@ class StepProblem:
 
     def mesh_area(self) -> float:
         """Total area of the owned cells over all ranks (m^2)."""
-        cells = self.pmesh.mesh.geometry.dofmaps[0][: self.pmesh.n_owned_cells]
+        cells = self.pmesh.mesh.geometry.dofmaps[0][self.owned_body_cells]
         x = self.pmesh.mesh.geometry.x[:, :2]
         return self.comm.allreduce(float(np.abs(_signed_areas(x, cells)).sum()))
+
+    def linear_momentum(self) -> np.ndarray:
+        """int rho v dx over the bodies (N s/m)."""
+        return np.array([self.comm.allreduce(fem.assemble_scalar(f))
+                         for f in (self.forms.momentum_x, self.forms.momentum_y)])
 
     def destroy(self):
         for obj in (self.snes, self.A, self.b, self.x):

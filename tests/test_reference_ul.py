@@ -1,7 +1,8 @@
 """With remeshing off, the PFEM loop is a plain dolfinx updated-Lagrangian run.
 
 The reference below uses only dolfinx (NonlinearProblem, Expression interpolation, mesh
-motion) and the physics of pfem_dolfinx.forms on the same triangles; the PFEM loop adds
+motion) and the physics of pfem_dolfinx.forms on the same triangles (with the Lagrangian density update rho_{n+1} = rho_n / det f); the
+PFEM loop adds
 particles, SNES callbacks, numpy Newmark updates and the particle gather. Both solve to
 the same Newton tolerance, so they must agree to roundoff (1e-10 relative to the tip
 displacement after 50 steps; the displacement is O(0.5 m), roundoff O(1e-15 m)).
@@ -51,7 +52,11 @@ def plain_dolfinx_run(points, cells, lmbda, mu, rho, gravity, fixed):
     sigma_expr = fem.Expression(momentum.end_of_step_stress(c), X)
     a_expr = fem.Expression(momentum.newmark_acceleration(c), sp.V.element.interpolation_points)
     v_expr = fem.Expression(momentum.newmark_velocity(c), sp.V.element.interpolation_points)
+    # Lagrangian mass: rho_{n+1} = rho_n / det(f) on each (affine) cell
+    rho_expr = fem.Expression(f.rho / ufl.det(ufl.Identity(2) + ufl.grad(du)),
+                              sp.DG0.element.interpolation_points)
     a_new, v_new, s_new = fem.Function(sp.V), fem.Function(sp.V), fem.Function(sp.Q)
+    rho_new = fem.Function(sp.DG0)
     for _ in range(STEPS):
         du.x.array[:] = (DT * f.v_n.x.array + 0.5 * DT**2 * f.a_n.x.array)
         bc.set(du.x.array)
@@ -60,6 +65,8 @@ def plain_dolfinx_run(points, cells, lmbda, mu, rho, gravity, fixed):
         a_new.interpolate(a_expr)
         v_new.interpolate(v_expr)
         s_new.interpolate(sigma_expr)
+        rho_new.interpolate(rho_expr)
+        f.rho.x.array[:] = rho_new.x.array
         msh.geometry.x[:, :2] += du.x.array.reshape(-1, 2)[n2d]
         f.a_n.x.array[:], f.v_n.x.array[:] = a_new.x.array, v_new.x.array
         f.sigma_n.x.array[:] = s_new.x.array

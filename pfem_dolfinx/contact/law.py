@@ -248,7 +248,9 @@ def contact_response(
         )
 
     gap, grad_n, hess_n = normal_gap_derivatives(x)
-    active = gap < 0.0
+    # g = 0 counts as closed: touching bodies get the penalty stiffness at once (a
+    # quasi-static body held only by contact would otherwise be singular)
+    active = gap <= 0.0
     penetration = np.where(active, -gap, 0.0)
     stiffness = e_p * l_c / h_c  # d2W_N/dg_N^2 where active [Pa]
     t_n = e_p * penetration / h_c
