@@ -18,7 +18,7 @@ class Contact:
     friction: float = 0.0
     penalty: float | None = None
     penalty_factor: float = 100.0
-    tangential_ratio: float = 1.0
+    tangential_ratio: float = 0.1
     alpha: float = 1.4
 
     def __post_init__(self):
