@@ -1,0 +1,106 @@
+"""Wall time per PFEM step, split by stage, for the foundation cantilever (issue 6, issue 2).
+
+Measured: the cantilever of the foundation issue (5 x 1 m, clamped at x = 0, E = 2.1e7 Pa,
+nu = 0.3, rho = 800 kg/m^3, sudden gravity (0, -9.81), dt = 0.01 s) with remesh="always",
+at particle spacing 0.1, 0.05 and 0.025 m (561, 2121, 8241 particles), N steps each
+(--steps, default 50; --quick: 10 steps at 0.1 and 0.05). Per step, from
+Simulation.history[k].times (max over ranks, then mean over steps 2..N; step 1 carries
+the one-off PETSc/first-assembly costs and is reported on its own):
+
+    Delaunay+alpha   alpha shape of the particles (rank 0)       times["delaunay_alpha"]
+    mesh creation    dolfinx create_mesh + partition              times["mesh_creation"]
+    form creation    spaces, create_form, Dirichlet, SNES, fields times["form_creation"]
+    assembly+solve   SNES Newton: assembly and MUMPS LU           times["solve"]
+    transfer         Step II-III: smoothing, particle update, energies  times["transfer"]
+    other            wall time of sim.step() minus the stages above
+
+plus the total per step and the cost per particle per step (us). Reference (issue 6): the
+remeshing stages (Delaunay + alpha + mesh creation + transfer) should be <= 30 % of a step
+at 5e4 particles. Runs on 1 or 2 ranks (mpiexec -n 2); prints on rank 0. Writes
+results/cantilever_stages.{json,md} (with _np<N> on N > 1 ranks, _quick with --quick).
+"""
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE / "drivers"))
+import cantilever as cl  # noqa: E402
+
+import pfem_dolfinx as pfem  # noqa: E402
+from mpi4py import MPI  # noqa: E402
+
+STAGES = {"delaunay_alpha": "Delaunay+alpha", "mesh_creation": "mesh creation",
+          "form_creation": "form creation", "solve": "assembly+solve", "transfer": "transfer"}
+
+
+def measure(spacing, steps, comm):
+    """(particles, set-up s, per-step array [stages..., other, total] max over ranks, Newton)."""
+    body, _ = cl.beam(spacing)
+    t0 = time.perf_counter()
+    sim = pfem.Simulation(pfem.Scene([body], gravity=(0.0, -cl.G)), dt=cl.DT, remesh="always",
+                          progress=False, comm=comm)
+    setup = time.perf_counter() - t0
+    rows = np.zeros((steps, len(STAGES) + 2))
+    for k in range(steps):
+        t0 = time.perf_counter()
+        rec = sim.step()
+        rows[k, -1] = time.perf_counter() - t0
+        rows[k, :len(STAGES)] = [rec.times.get(s, 0.0) for s in STAGES]
+        rows[k, -2] = rows[k, -1] - rows[k, :len(STAGES)].sum()
+    comm.Allreduce(MPI.IN_PLACE, rows, op=MPI.MAX)
+    newton = np.mean([r.newton_iterations for r in sim.history])
+    return len(body.points), comm.allreduce(setup, op=MPI.MAX), rows, newton
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--steps", type=int, default=50)
+    p.add_argument("--spacings", type=float, nargs="+", default=[0.1, 0.05, 0.025])
+    p.add_argument("--quick", action="store_true", help="10 steps, spacings 0.1 and 0.05")
+    a = p.parse_args()
+    if a.quick:
+        a.steps, a.spacings = 10, [0.1, 0.05]
+    comm = MPI.COMM_WORLD
+    names = list(STAGES.values()) + ["other"]
+    results = []
+    for h in a.spacings:
+        n, setup, rows, newton = measure(h, a.steps, comm)
+        mean = rows[1:].mean(axis=0) if len(rows) > 1 else rows[0]
+        results.append(dict(spacing=h, particles=n, steps=a.steps, setup_s=setup,
+                            first_step_s=rows[0, -1], newton_per_step=newton,
+                            ms_per_step={k: 1e3 * v for k, v in zip(names, mean[:-1])},
+                            total_ms_per_step=1e3 * mean[-1],
+                            us_per_particle_step=1e6 * mean[-1] / n))
+    if comm.rank != 0:
+        return
+    header = ["spacing", "particles"] + [f"{s} ms (%)" for s in names] + [
+        "total ms/step", "us/particle/step", "Newton it/step", "step 1 s", "set-up s"]
+    table = [[r["spacing"], r["particles"]]
+             + [f"{v:.2f} ({100 * v / r['total_ms_per_step']:.0f}%)" for v in r["ms_per_step"].values()]
+             + [f"{r['total_ms_per_step']:.2f}", f"{r['us_per_particle_step']:.2f}",
+                f"{r['newton_per_step']:.2f}", f"{r['first_step_s']:.3f}", f"{r['setup_s']:.3f}"]
+             for r in results]
+    md = cl.markdown_table(header, table)
+    info = (f"remesh='always', {a.steps} steps (mean over steps 2..{a.steps}, max over "
+            f"{comm.size} rank(s)), OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}, "
+            f"load average at end {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    print(md + "\n" + info)
+    out = HERE / "results"
+    out.mkdir(exist_ok=True)
+    stem = ("cantilever_stages" + (f"_np{comm.size}" if comm.size > 1 else "")
+            + ("_quick" if a.quick else ""))
+    (out / f"{stem}.json").write_text(json.dumps(dict(ranks=comm.size, info=info,
+                                                      results=results), indent=2))
+    (out / f"{stem}.md").write_text(f"# PFEM cantilever: wall time per step by stage\n\n"
+                                    f"{md}\n\n{info}\n\nStages: see the docstring of "
+                                    f"benchmarks/cantilever_stages.py.\n")
+
+
+if __name__ == "__main__":
+    main()
