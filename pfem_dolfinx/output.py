@@ -2,7 +2,8 @@
 
 ParaView: dolfinx's VTKFile writes one .pvd collection whose mesh may change at every
 write (PFEM remeshes); particle fields are written as P1 point data on the current mesh
-(nodes = particles), the body index as cell data.
+(nodes = particles) in pfem.pvd, the body index (-1: contact interface elements) as cell
+data in pfem_cells.pvd (VTKFile writes point and cell data to separate series).
 """
 import csv
 from dataclasses import asdict
@@ -30,6 +31,7 @@ class ParaViewSeries:
             self.folder.mkdir(parents=True, exist_ok=True)
         comm.Barrier()
         self.file = io.VTKFile(comm, str(self.folder / "pfem.pvd"), "w")
+        self.cells_file = io.VTKFile(comm, str(self.folder / "pfem_cells.pvd"), "w")
 
     def write(self, sim):
         prob, p = sim.problem, sim.particles
@@ -54,9 +56,13 @@ class ParaViewSeries:
         stress.x.array.reshape(-1, 4)[:] = np.column_stack([s[:, 0], r2 * s[:, 3], r2 * s[:, 3], s[:, 1]])
         out.append(stress)
         self.file.write_function(out, sim.time)
+        body = fem.Function(prob.spaces.DG0, name="body")    # cell data: body index
+        body.x.array[prob.dg0_dofs] = prob.cell_body
+        self.cells_file.write_function(body, sim.time)
 
     def close(self):
         self.file.close()
+        self.cells_file.close()
 
 
 def _node_particles(space, prob):

@@ -175,6 +175,7 @@ class Simulation:
         self._dt_next = self.dt
         self._reactions = np.zeros((len(scene.bodies), 2))
         self._triangulation = None
+        self._mesh_keys = None
         self._friction_history = None
         self._contact_forces = {}
         self._check_initial_overlap()
@@ -265,15 +266,27 @@ class Simulation:
 
     # -- Step I: mesh ---------------------------------------------------------------
     def _build_problem(self, times):
+        """Step I: triangulate (rank 0) and build the step's mesh and problem. When the
+        new triangulation has exactly the cells of the current mesh (no interface
+        elements, history kept per cell), the current mesh, forms and matrix already are
+        that mesh: they are kept (the usual case between element flips)."""
         t0 = time.perf_counter()
-        cells, interface = None, None
+        cells, interface, unchanged = None, None, False
         if self.comm.rank == 0:
             self._triangulation = self._triangulate()
             cells = np.concatenate([t.cells + off for t, off in self._triangulation])
             interface = self._interface_elements()
             cells = np.concatenate([cells, interface.nodes])
-        interface = self.comm.bcast(interface, root=0)
+            keys = np.sort(cell_keys(cells, len(self.particles.x)))
+            unchanged = (self._problem is not None and self.transfer == "persist"
+                         and len(interface) == 0 and self._problem.contact is None
+                         and np.array_equal(keys, self._mesh_keys))
+            self._mesh_keys = keys
+        unchanged, interface = self.comm.bcast((unchanged, None if unchanged else interface), root=0)
         times["delaunay_alpha"] = time.perf_counter() - t0
+        if unchanged:
+            self._steps_since_remesh = 0
+            return
         t0 = time.perf_counter()
         old_gauss = self._owned_gauss_stress()
         if self._problem is not None:

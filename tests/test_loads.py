@@ -1,0 +1,24 @@
+"""Boundary loads: a traction on a free edge is carried to the supports."""
+import numpy as np
+
+import pfem_dolfinx as pfem
+
+
+def test_uniform_traction_reaches_the_supports():
+    """A 1 x 0.5 block, x = 0 on rollers (x fixed) with one pinned corner, pulled by a
+    uniform traction t = (1e3, 0) Pa on x = 1 (quasi-static, small strain): the supports
+    carry the applied force t * 0.5 m, and the stress is uniform sigma_xx = t (patch
+    test of the boundary integral)."""
+    material = pfem.LinearElastic(E=1e8, nu=0.3, rho=1.0)
+    block = pfem.Body.rectangle("block", (0.0, 0.0), (1.0, 0.5), 0.1, material)
+    block.fix(lambda x: x[:, 0] < 1e-9, components=(0,))
+    block.fix(lambda x: (x[:, 0] < 1e-9) & (x[:, 1] < 1e-9), components=(1,))
+    block.traction(lambda x: x[:, 0] > 1.0 - 1e-9, value=lambda t: (1e3, 0.0))
+    sim = pfem.Simulation(pfem.Scene([block]), dt=1.0, quasi_static=True, progress=False)
+    sim.step()
+    # traction acts per current length: the edge shortens by the Poisson strain
+    # (~ nu/(1-nu) * 1e-5), so the force is 500 N/m to within 1e-5 relative
+    np.testing.assert_allclose(sim.reaction("block"), [-500.0, 0.0], rtol=1e-5, atol=1e-6)
+    stress = sim.field("block", "stress")
+    np.testing.assert_allclose(stress[:, 0], 1e3, rtol=1e-3)       # sigma_xx = t
+    np.testing.assert_allclose(stress[:, [1, 3]], 0.0, atol=1.0)    # no sigma_yy, shear
