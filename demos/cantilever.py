@@ -41,7 +41,10 @@ def main(argv=None):
                                spacing=args.spacing, material=material)
     beam.fix(lambda x: x[:, 0] < 1e-9)
     sim = pfem.Simulation(pfem.Scene([beam], gravity=(0.0, -9.81)), dt=args.dt,
-                          progress=not args.quiet)
+                          progress=not args.quiet, checkpoint_every=args.checkpoint_every,
+                          checkpoint_dir=out)
+    if args.restart:
+        sim.restart(args.restart)
     tip = int(np.argmin(np.linalg.norm(beam.points - [5.0, 0.5], axis=1)))
 
     series = ParaViewSeries(out, comm) if args.output_every else None

@@ -2,6 +2,7 @@
 import argparse
 import logging
 import sys
+from pathlib import Path
 
 from mpi4py import MPI
 
@@ -16,6 +17,10 @@ def demo_parser(description: str, **defaults) -> argparse.ArgumentParser:
     parser.add_argument("--output-every", type=int, default=defaults.get("output_every", 5),
                         help="write the ParaView series every N steps (0: never)")
     parser.add_argument("--log-level", default="WARNING", help="Python logging level")
+    parser.add_argument("--checkpoint-every", type=int, default=0,
+                        help="write a restartable checkpoint into --out every N steps (0: never)")
+    parser.add_argument("--restart", default=None, metavar="FOLDER",
+                        help="resume from the checkpoint in FOLDER")
     return parser
 
 
@@ -23,6 +28,9 @@ def parse(parser: argparse.ArgumentParser, argv=None, checks=()):
     """Parse arguments; a bad value exits with code 2 and a readable message (argparse's
     own convention), on every rank alike. `checks`: (predicate(args), message) pairs."""
     args = parser.parse_args(argv)
+    checks = [(lambda a: a.checkpoint_every >= 0, "--checkpoint-every must be >= 0"),
+              (lambda a: a.restart is None or Path(a.restart).exists(),
+               "--restart: no such checkpoint folder or file"), *checks]
     for ok, message in checks:
         if not ok(args):
             parser.error(message)

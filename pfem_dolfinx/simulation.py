@@ -115,6 +115,8 @@ class Simulation:
     dt (s): time step; beta, gamma: Newmark parameters; alpha: alpha-shape parameter
     (> 1); remesh: "always" (the method: every step), "auto" (on element quality or every
     `remesh_interval` steps) or "never" (the first mesh moves with the particles);
+    checkpoint_every, checkpoint_dir: write a restartable checkpoint every N steps
+    (`Simulation.restart(path)` resumes);
     quasi_static: drop inertia; petsc_options: SNES/KSP options (override the defaults:
     newtonls, MUMPS LU); max_retries, min_dt: a step that does not converge is retried
     with dt/2 up to max_retries times, never below min_dt (default dt / 2**max_retries);
@@ -128,7 +130,8 @@ class Simulation:
     def __init__(self, scene: Scene, dt: float, *, beta=0.25, gamma=0.5, alpha=1.3,
                  remesh="always", remesh_interval=10, quasi_static=False, petsc_options=None,
                  transfer="persist", smoothing="patch", formulation="auto", max_retries=4,
-                 min_dt=None, progress=True, comm=MPI.COMM_WORLD):
+                 min_dt=None, checkpoint_every=0, checkpoint_dir=None, progress=True,
+                 comm=MPI.COMM_WORLD):
         self.scene, self.comm = scene, comm
         self.dt = positive_number("dt", dt, "s")
         self.beta, self.gamma = finite_number("beta", beta), finite_number("gamma", gamma)
@@ -149,6 +152,11 @@ class Simulation:
         self.smoothing = smoothing
         self.quasi_static, self.progress = bool(quasi_static), bool(progress)
         self.max_retries = int(max_retries)
+        self.checkpoint_every = int(checkpoint_every)
+        if self.checkpoint_every < 0 or (self.checkpoint_every and checkpoint_dir is None):
+            raise ValueError("checkpoint_every must be >= 0, and > 0 needs a checkpoint_dir")
+        self.checkpoint_dir = checkpoint_dir
+        self._restart_gauss = None
         self.min_dt = (self.dt * 0.5**self.max_retries if min_dt is None
                        else positive_number("min_dt", min_dt, "s"))
         self.petsc_options = {**DEFAULT_PETSC_OPTIONS, **(petsc_options or {})}
@@ -359,8 +367,15 @@ class Simulation:
         return mask
 
     def _owned_gauss_stress(self):
-        """(keys, stress) of the current mesh's owned cells, for carrying history over."""
+        """(keys, state) of the current mesh's owned cells, for carrying history over
+        (after a restart: the checkpoint's, on rank 0)."""
         prob = self._problem
+        if prob is None and self._restart_gauss is not None:
+            keys, values = self._restart_gauss
+            self._restart_gauss = None
+            if self.comm.rank != 0:
+                keys, values = keys[:0], values[:0]
+            return keys, values
         if prob is None or self.transfer != "persist":
             return None
         n_own = prob.pmesh.n_owned_cells
@@ -462,7 +477,30 @@ class Simulation:
                 "load of the structure has no solution), or raise max_retries")
         record = self._commit(dt, iterations, remeshed, retry, times)
         self._dt_next = min(self.dt, 2.0 * dt)
+        if self.checkpoint_every and self.step_index % self.checkpoint_every == 0:
+            self.checkpoint(self.checkpoint_dir)
         return record
+
+    def checkpoint(self, folder):
+        """Write the restartable state to folder/checkpoint.pkl, atomically (collective)."""
+        from . import checkpoint
+        return checkpoint.write(self, folder)
+
+    def restart(self, path):
+        """Continue from a checkpoint (file or folder) of a simulation of the same scene:
+        the run then goes on exactly as the one that wrote it."""
+        from . import checkpoint
+        state = checkpoint.read(self, path)
+        self.particles = state.pop("particles")
+        self._restart_gauss = state.pop("gauss")
+        for key in ("format", "bodies"):
+            state.pop(key)
+        for name, value in state.items():
+            setattr(self, name, value)
+        if self._problem is not None:
+            self._problem.destroy()
+        self._problem, self._mesh_keys = None, None
+        return self
 
     def _try_step(self, dt):
         prob = self.problem
@@ -568,7 +606,7 @@ class Simulation:
         bar = None
         if self.progress and self.comm.rank == 0:
             from tqdm import tqdm
-            bar = tqdm(total=t_end, unit="s", desc="pfem", leave=False,
+            bar = tqdm(total=t_end, initial=self.time, unit="s", desc="pfem", leave=False,
                        bar_format="{l_bar}{bar}| t={n:.4g}/{total:.4g} s [{elapsed}<{remaining}]")
         while self.time < t_end - 1e-12 * max(1.0, t_end):
             self._dt_next = min(self._dt_next, t_end - self.time)
