@@ -579,7 +579,8 @@ class Simulation:
                                                             self.comm.allgather(dofs[:2])]))
         x_end[pid] += du
         return patch_recovered_increments(self.comm, cell_particles, increments, areas,
-                                          x_end, self.particles.h, n)
+                                          x_end, self.particles.h, n,
+                                          cache=self._problem.transfer_cache)
 
     def _update_particles(self, dofs, dt):
         """Gather owned (particle, du, v, a) from all ranks into the replicated state.

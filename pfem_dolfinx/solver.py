@@ -93,6 +93,7 @@ class StepProblem:
         self.eps_p_new = np.zeros(n_cells)
         self.dt = 1.0
         self._area_n = None
+        self.transfer_cache = {}     # Step II patches of this mesh (transfer.py)
 
     # -- set-up ---------------------------------------------------------------------
     def _set_cell_material(self, materials, mixed_bodies, cell_density):

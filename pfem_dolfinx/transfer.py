@@ -67,8 +67,21 @@ def carried_over_values(comm, old_keys, old_values, new_keys):
     return out, found
 
 
+def patch_pairs(cells, n_particles):
+    """(particle, cell) pairs of the two-ring patches: the cells touching a particle or
+    any of its neighbours (sparse incidence products)."""
+    import scipy.sparse as sp
+
+    m = len(cells)
+    incidence = sp.csr_matrix((np.ones(3 * m), (np.repeat(np.arange(m), 3), cells.ravel())),
+                              shape=(m, n_particles))
+    neighbours = (incidence.T @ incidence).astype(bool).astype(np.float64)
+    patch = (neighbours @ incidence.T).tocoo()
+    return patch.row, patch.col
+
+
 def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas, x, h,
-                               n_particles):
+                               n_particles, cache=None):
     """Step II with a linearly exact smoother: superconvergent-patch-style recovery.
 
     For each particle I, fit dsigma(y) ~ c0 + c1 (y - x_I) by area-weighted least squares
@@ -78,21 +91,19 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
     so softens bending; elsewhere it agrees with the lumped projection to O(h^2).
     Particles whose patch cannot fix a plane (fewer than 3 non-collinear centroids) take
     the lumped projection. Inputs are this rank's owned cells; the fit runs on the
-    gathered cells (every rank gets the same result). Returns (n_particles, k).
+    gathered cells (every rank gets the same result). `cache`, a dict living as long as
+    the mesh, keeps the gathered cells and patches between steps. Returns (n_particles, k).
     """
-    import scipy.sparse as sp
-
     lumped, mass = smoothed_increments(comm, cell_particles, cell_increments, cell_areas,
                                        n_particles)
-    cells = np.concatenate(comm.allgather(cell_particles))
+    cache = {} if cache is None else cache
+    if "pairs" not in cache:
+        cache["cells"] = np.concatenate(comm.allgather(cell_particles))
+        cache["pairs"] = patch_pairs(cache["cells"], n_particles)
+    cells = cache["cells"]
+    node, cell = cache["pairs"]
     incs = np.concatenate(comm.allgather(cell_increments))
     areas = np.concatenate(comm.allgather(cell_areas))
-    m = len(cells)
-    incidence = sp.csr_matrix((np.ones(3 * m), (np.repeat(np.arange(m), 3), cells.ravel())),
-                              shape=(m, n_particles))
-    neighbours = (incidence.T @ incidence).astype(bool).astype(np.float64)
-    patch = (neighbours @ incidence.T).tocoo()           # (particle, cell) pairs
-    node, cell = patch.row, patch.col
     centroids = x[cells].mean(axis=1)
     d = (centroids[cell] - x[node]) / h[node, None]        # scaled offsets, O(1)
     basis = np.column_stack([np.ones(len(node)), d])       # (nnz, 3)
