@@ -66,6 +66,7 @@ def main(argv=None):
     write_history_csv(out / "history.csv", sim.history, comm)
     plot_von_mises(out / "von_mises.png", sim, title=f"cantilever, t = {sim.time:.2f} s")
     if comm.rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
         with open(out / "tip.csv", "w", newline="") as fh:
             csv.writer(fh).writerows([("t", "ux", "uy"), *tip_history.tolist()])
         print(f"first peak u_y(5, 0.5) = {tip_history[i, 2]:.4f} m at t = {tip_history[i, 0]:.2f} s "

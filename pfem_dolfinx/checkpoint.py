@@ -24,8 +24,9 @@ def state_of(sim) -> dict:
         gauss = (keys, values)
     fields = ("time", "step_index", "_dt_next", "_external_work", "history", "_reactions",
               "_contact_forces", "_friction_history", "_steps_since_remesh")
+    # the last triangulation (rank 0) seeds the next one's kept diagonals (hysteresis.py)
     return dict(format=FORMAT, bodies=[(b.name, len(b.points)) for b in sim.scene.bodies],
-                particles=sim.particles.copy(), gauss=gauss,
+                particles=sim.particles.copy(), gauss=gauss, triangulation=sim._triangulation,
                 **{name: getattr(sim, name) for name in fields})
 
 

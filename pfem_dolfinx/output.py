@@ -78,15 +78,18 @@ def write_history_csv(path, history, comm=MPI.COMM_WORLD):
     if comm.rank != 0 or not history:
         return
     stages = sorted({k for r in history for k in r.times})
-    fields = ["step", "t", "dt", "kinetic_energy", "strain_energy", "external_work",
-              "total_energy", "newton_iterations", "remeshed", "retries"]
+    fields = ["step", "t", "dt", "kinetic_energy", "strain_energy", "contact_energy",
+              "external_work", "total_energy", "newton_iterations", "remeshed", "retries"]
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w", newline="") as fh:
         writer = csv.writer(fh)
-        writer.writerow(fields + [f"time_{s}" for s in stages])
+        writer.writerow(fields + ["momentum_x", "momentum_y"] + [f"time_{s}" for s in stages])
         for r in history:
             row = asdict(r)
             row["total_energy"] = r.total_energy
-            writer.writerow([row[f] for f in fields] + [r.times.get(s, 0.0) for s in stages])
+            momentum = list(r.momentum) if r.momentum is not None else [0.0, 0.0]
+            writer.writerow([row[f] for f in fields] + momentum
+                            + [r.times.get(s, 0.0) for s in stages])
 
 
 def plot_von_mises(path, sim, title=""):
@@ -94,6 +97,7 @@ def plot_von_mises(path, sim, title=""):
     cells = sim.comm.bcast(sim.current_cells() if sim.comm.rank == 0 else None, root=0)
     if sim.comm.rank != 0:
         return
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -4,6 +4,7 @@ Each step: (I) triangulate every body's particles (Delaunay + alpha shape, rank 
 build one dolfinx mesh of them; solve the Newmark step with SNES; (II) smooth the
 Gauss-point increments back to the particles; (III) move the particles.
 """
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass, field
@@ -20,6 +21,7 @@ from .materials import is_rigid
 from .compiled_forms import CompiledForms
 from .particles import ParticleState
 from .remesh import alpha_shape_triangles
+from .remesh.hysteresis import keep_previous_diagonals
 from .remesh.quality import needs_remesh
 from .scene_checks import overlapping_bodies
 from .solver import DEFAULT_PETSC_OPTIONS, StepProblem
@@ -147,6 +149,7 @@ class Simulation:
         if transfer not in TRANSFERS:
             raise ValueError(f"transfer must be one of {TRANSFERS}, got {transfer!r}")
         self.transfer = transfer
+        self.flip_tolerance = 0.05   # rad: keep a previous diagonal this close to Delaunay
         if smoothing not in SMOOTHINGS:
             raise ValueError(f"smoothing must be one of {SMOOTHINGS}, got {smoothing!r}")
         self.smoothing = smoothing
@@ -259,6 +262,10 @@ class Simulation:
                 tri = alpha_shape_triangles(p.x[sl], p.h[sl], self.alpha)
             except ValueError as exc:
                 raise ValueError(f"body {body.name!r}: {exc}") from None
+            if self._triangulation is not None and self.transfer == "persist":
+                previous = self._triangulation[i][0].cells
+                tri = dataclasses.replace(tri, cells=keep_previous_diagonals(
+                    p.x[sl], tri.cells, previous, self.flip_tolerance))
             tris.append((tri, sl.start))
         return tris
 
@@ -470,6 +477,8 @@ class Simulation:
                 dt *= 0.5
                 retry += 1
         if not ok:
+            if reason > 0:     # SNES converged, but the increment was not acceptable
+                reason = f"{reason} (converged, but the increment inverts a cell or is not finite)"
             raise StepFailed(
                 f"step {self.step_index + 1} from t={self.time:.6g} s did not converge after "
                 f"{retry} dt halvings (last dt={2 * dt:.3g} s, min_dt={self.min_dt:.3g} s, SNES "
@@ -493,6 +502,8 @@ class Simulation:
         state = checkpoint.read(self, path)
         self.particles = state.pop("particles")
         self._restart_gauss = state.pop("gauss")
+        triangulation = state.pop("triangulation")
+        self._triangulation = triangulation if self.comm.rank == 0 else None
         for key in ("format", "bodies"):
             state.pop(key)
         for name, value in state.items():
@@ -507,9 +518,10 @@ class Simulation:
         self.forms.constants["dt"].value = dt
         self._set_loads(self.time + dt)
         prob.set_prescribed_increments(self._prescribed_increments(self.time, dt))
-        v = prob.fields.v_n.x.array.reshape(-1, 2)
-        a = prob.fields.a_n.x.array.reshape(-1, 2)
-        guess = dt * v + (0.0 if self.quasi_static else 0.5 * dt**2) * a
+        # Predictor du = dt v_n. (Adding dt^2 a_n / 2 is worse: trapezoidal Newmark keeps
+        # high-frequency noise in a_n, which raised the first residual 60-fold and the
+        # Newton count from 3 to 7 on the fine cantilever.)
+        guess = dt * prob.fields.v_n.x.array.reshape(-1, 2)
         reason, iterations = prob.solve(guess, dt, self._absolute_tolerance())
         du = prob.du()
         ok = reason > 0 and np.isfinite(du).all() and not self._inverts_cells(prob, du)

@@ -26,4 +26,4 @@ def test_cantilever_demo_quick(shared_tmp):
     for name in ("pfem.pvd", "von_mises.png", "history.csv", "tip.csv"):
         assert (out / name).stat().st_size > 0
     rows = (out / "history.csv").read_text().splitlines()
-    assert len(rows) == 61 and rows[0].startswith("step,t,dt,kinetic_energy")
+    assert len(rows) == 61 and rows[0].startswith("step,t,dt,kinetic_energy,strain_energy")
