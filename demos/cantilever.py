@@ -22,6 +22,12 @@ from pfem_dolfinx.cli import demo_parser, parse
 from pfem_dolfinx.output import ParaViewSeries, plot_von_mises, write_history_csv
 
 
+def first_trough(values):
+    """Index of the first local minimum (the first peak of the downward swing)."""
+    falling_then_rising = np.flatnonzero((values[1:-1] <= values[:-2]) & (values[1:-1] < values[2:]))
+    return int(falling_then_rising[0] + 1) if len(falling_then_rising) else int(np.argmin(values))
+
+
 def main(argv=None):
     parser = demo_parser(__doc__.splitlines()[0], out="results/cantilever")
     parser.add_argument("--spacing", type=float, default=0.1, help="particle spacing (m)")
@@ -62,7 +68,7 @@ def main(argv=None):
         series.close()
 
     tip_history = np.array(tip_history)
-    i = int(np.argmin(tip_history[:, 2]))
+    i = first_trough(tip_history[:, 2])
     write_history_csv(out / "history.csv", sim.history, comm)
     plot_von_mises(out / "von_mises.png", sim, title=f"cantilever, t = {sim.time:.2f} s")
     if comm.rank == 0:
