@@ -22,7 +22,7 @@ from .transfer import cell_keys
 
 DEFAULT_PETSC_OPTIONS = {
     "snes_type": "newtonls",
-    "snes_linesearch_type": "bt",      # backtracking: stick-slip switches need it
+    "snes_linesearch_type": "l2",      # secant line search: stick-slip switches and stiff contact need one
     "snes_rtol": 1e-10,
     "snes_stol": 0.0,
     "snes_max_it": 25,
