@@ -58,7 +58,7 @@ def plain_dolfinx_run(points, cells, lmbda, mu, rho, gravity, fixed):
     a_new, v_new, s_new = fem.Function(sp.V), fem.Function(sp.V), fem.Function(sp.Q)
     rho_new = fem.Function(sp.DG0)
     for _ in range(STEPS):
-        du.x.array[:] = (DT * f.v_n.x.array + 0.5 * DT**2 * f.a_n.x.array)
+        du.x.array[:] = DT * f.v_n.x.array          # the same predictor as the PFEM loop
         bc.set(du.x.array)
         problem.solve()
         assert problem.solver.getConvergedReason() > 0
