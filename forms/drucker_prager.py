@@ -85,6 +85,7 @@ from pfem_dolfinx.forms.mandel import (
     ONE,
     SQRT2,
     ReturnMapResult,
+    as_points,
     bulk_shear_moduli,
     deviatoric,
     elastic_tangent,
@@ -186,15 +187,7 @@ def drucker_prager_return_mapping(
             "non-dilatant Drucker-Prager (dilatancy_angle = 0) has no apex return; "
             "use tension_cutoff=True or a positive dilatancy_angle"
         )
-    sigma_n = np.asarray(sigma_n, dtype=float)
-    deps = np.asarray(deps, dtype=float)
-    eps_p_n = np.asarray(eps_p_n, dtype=float)
-    if sigma_n.ndim != 2 or sigma_n.shape[1] != 4 or deps.shape != sigma_n.shape:
-        raise ValueError(
-            f"sigma_n and deps must both be (n, 4) Mandel arrays, got {sigma_n.shape}, {deps.shape}"
-        )
-    if eps_p_n.shape != (sigma_n.shape[0],):
-        raise ValueError(f"eps_p_n must be ({sigma_n.shape[0]},), got {eps_p_n.shape}")
+    sigma_n, deps, eps_p_n = as_points(sigma_n, deps, eps_p_n)
 
     K, G = bulk_shear_moduli(E, nu)
     C_el = elastic_tangent(E, nu)

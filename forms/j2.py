@@ -48,6 +48,7 @@ import numpy.typing as npt
 from pfem_dolfinx.forms.mandel import (
     I_DEV,
     ReturnMapResult,
+    as_points,
     bulk_shear_moduli,
     deviatoric,
     elastic_tangent,
@@ -105,17 +106,6 @@ def _check(yield_stress, hardening, saturation_stress, saturation_rate, viscosit
             raise ValueError(f"rate_exponent must be positive, got {rate_exponent}")
 
 
-def _as_points(sigma_n, deps, eps_p_n):
-    sigma_n = np.asarray(sigma_n, dtype=float)
-    deps = np.asarray(deps, dtype=float)
-    eps_p_n = np.asarray(eps_p_n, dtype=float)
-    if sigma_n.ndim != 2 or sigma_n.shape[1] != 4 or deps.shape != sigma_n.shape:
-        raise ValueError(
-            f"sigma_n and deps must both be (n, 4) Mandel arrays, got {sigma_n.shape}, {deps.shape}"
-        )
-    if eps_p_n.shape != (sigma_n.shape[0],):
-        raise ValueError(f"eps_p_n must be ({sigma_n.shape[0]},), got {eps_p_n.shape}")
-    return sigma_n, deps, eps_p_n
 
 
 def j2_return_mapping(
@@ -159,7 +149,7 @@ def j2_return_mapping(
     """
     _check(yield_stress, hardening, saturation_stress, saturation_rate, viscosity,
            rate_exponent, dt)
-    sigma_n, deps, eps_p_n = _as_points(sigma_n, deps, eps_p_n)
+    sigma_n, deps, eps_p_n = as_points(sigma_n, deps, eps_p_n)
     hard = dict(yield_stress=yield_stress, hardening=hardening,
                 saturation_stress=saturation_stress, saturation_rate=saturation_rate)
     _, G = bulk_shear_moduli(E, nu)

@@ -236,3 +236,17 @@ def solve_decreasing(
         f"{x.size} plastic points after {maxiter} iterations "
         f"(max |r|/scale = {np.max(np.abs(r) / scale[active]):.3e}, rtol = {rtol:g})"
     )
+
+
+def as_points(sigma_n, deps, eps_p_n):
+    """Validated float arrays (n, 4), (n, 4), (n,) of a return mapping's inputs."""
+    sigma_n = np.asarray(sigma_n, dtype=float)
+    deps = np.asarray(deps, dtype=float)
+    eps_p_n = np.asarray(eps_p_n, dtype=float)
+    if sigma_n.ndim != 2 or sigma_n.shape[1] != 4 or deps.shape != sigma_n.shape:
+        raise ValueError(
+            f"sigma_n and deps must both be (n, 4) Mandel arrays, got {sigma_n.shape}, {deps.shape}"
+        )
+    if eps_p_n.shape != (sigma_n.shape[0],):
+        raise ValueError(f"eps_p_n must be ({sigma_n.shape[0]},), got {eps_p_n.shape}")
+    return sigma_n, deps, eps_p_n
