@@ -440,8 +440,6 @@ def case_row(label, r):
 def main(argv):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--experiments", action="store_true",
-                    help="also run the monkeypatched candidate fixes (historical)")
     args = ap.parse_args(argv)
     cases = [("1.6: lower 0.1, upper 0.0625", 0.1, 0.0625),
              ("matching 0.1 / 0.1", 0.1, 0.1)]
@@ -464,9 +462,7 @@ def main(argv):
                      corner_tributaries=corner_tributaries(sim),
                      contact_delaunay_near_x0=diagnose_delaunay(sim))
     experiments = {}
-    # The candidate fixes below were measured before fix C1 went into the core
-    # (contact/interface.py); they run only with --experiments now.
-    for label, kw in () if not args.experiments else (("fix T (tributary)", dict(tributary=True)),
+    for label, kw in () if args.quick else (("fix T (tributary)", dict(tributary=True)),
                       ("fix C1 (Delaunay-neighbour completion)", dict(completion="delaunay")),
                       ("fix C2 (KD-tree completion)", dict(completion="kdtree")),
                       ("fix T + C1", dict(tributary=True, completion="delaunay"))):
@@ -523,16 +519,21 @@ def main(argv):
     md += ["", "Contact Delaunay (shrunk boundary particles) near x = 0, multi-body triangles:"]
     md += [f"- {t['particles']} {t['bodies']} {t['x0']}" for t in diagnosis["contact_delaunay_near_x0"]]
     r0 = results[main_label]
+    c1 = experiments.get("fix C1 (Delaunay-neighbour completion)")
     md += ["", "## Result\n",
-           "Fix C1 of the first diagnosis (offer each contact-Delaunay vertex the other body's "
-           "faces at its triangle neighbours, contact/interface.py) is in the core: before it "
-           "the ends were off by up to 36 % (upper) and 16 % (lower), because near each end the "
-           "strip triangle of the coarse face was replaced by triangles through the side "
-           "particle and that face had no element. Now: max |p_i / p - 1| upper "
-           f"{100 * r0['upper']['max_dev_all']:.1f} %, lower {100 * r0['lower']['max_dev_all']:.1f} % "
-           f"(ends included), penetration {r0['max_penetration']:.2e}. The rest (about 3 % where "
-           "the two grids' particles coincide) is the two-pass node-to-segment weighting itself; "
-           "below 2 % needs segment-to-segment (mortar) integration."]
+           f"Core as is: max |p_i / p - 1| upper {100 * r0['upper']['max_dev_all']:.1f} %, lower "
+           f"{100 * r0['lower']['max_dev_all']:.1f} % (ends included), penetration "
+           f"{r0['max_penetration']:.2e}. Near each end the strip triangle of the coarse face is "
+           "replaced by triangles through the side particle, so that face has no element. "
+           "Fix C1 (offer each contact-Delaunay vertex the other body's faces at its triangle "
+           "neighbours, contact/interface.py) removes that"
+           + (f": upper {100 * c1['upper']['max_dev_all']:.1f} %, lower "
+              f"{100 * c1['lower']['max_dev_all']:.1f} %" if c1 else "")
+           + ". It is not in the core yet: with it the 2-rank run of demos/impact.py --quick "
+           "fails at the impact (MUMPS error in the factorization; serial runs are fine), which "
+           "is not understood. The rest (about 3 % where the two grids' particles coincide) is "
+           "the two-pass node-to-segment weighting itself; below 2 % needs segment-to-segment "
+           "(mortar) integration."]
     if failed:
         md += ["", "Runs that failed (reported, not hidden):"]
         md += [f"- {label}: {text}" for label, text in failed.items()]

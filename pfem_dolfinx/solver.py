@@ -5,6 +5,7 @@ the residual callback first returns the trial stresses of plastic cells to their
 surfaces (numpy, vectorised per material), so the consistent tangent P_q = D_alg C_el^-1
 the Jacobian reads always belongs to the current iterate.
 """
+import logging
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +32,7 @@ DEFAULT_PETSC_OPTIONS = {
     "pc_factor_mat_solver_type": "mumps",
 }
 SNES_CALLBACK_FAILED = -100   # our reason code: a constitutive update raised
+log = logging.getLogger("pfem_dolfinx")
 
 
 @dataclass
@@ -300,8 +302,13 @@ class StepProblem:
         try:
             self.snes.solve(None, self.x)
             reason = self.snes.getConvergedReason()
-        except (PETSc.Error, RuntimeError, FloatingPointError):
+        except (PETSc.Error, RuntimeError, FloatingPointError) as exc:
+            log.info("SNES solve raised %s: %s", type(exc).__name__, exc)
             reason = SNES_CALLBACK_FAILED
+            # an interrupted SNESSolve leaves its vectors locked: start the retry afresh
+            self.x.destroy()
+            self.x = self.b.duplicate()
+            unknown.x.petsc_vec.copy(self.x)
         self._copy_to_unknown(self.x)
         self.residual_norms = np.array(self.snes.getConvergenceHistory()[0])
         return reason, self.snes.getIterationNumber()

@@ -503,16 +503,6 @@ def interface_elements(
             found &= body_id[p] != body_id[qa]
             slave_parts.append(p[found])
             edge_parts.append(edge_order[position[found]])
-            # Also offer P the other body's faces at its triangle neighbours: near a
-            # body's corner the strip triangle that would carry a face can be replaced
-            # by triangles through the side particle, leaving that face with no element
-            # (the patch test's ends were off by 36 %). The projection and orientation
-            # tests below keep only the faces P really faces; duplicates are merged.
-            for q in (qa, qb):
-                other = body_id[p] != body_id[q]
-                row, incident = _incident_edges(edges, q[other], n_points)
-                slave_parts.append(p[other][row])
-                edge_parts.append(incident)
 
     # --- KD-tree route: coincident particles of different bodies (true positions) ---
     _, coincident = _coincident_representatives(points[candidates_particles], tolerance)
