@@ -276,3 +276,14 @@ def test_needs_remesh_reasons():
 
     with pytest.raises(ValueError, match="q_min"):
         needs_remesh(points, cells, q_min=1.5)
+
+
+def test_triangle_hanging_by_a_vertex_is_dropped():
+    """A triangle that shares only a vertex with the body (a stiffness-free hinge) is
+    left out; its two other particles become isolated (they fly free)."""
+    x, y = np.meshgrid(np.arange(3.0), np.arange(3.0))
+    grid = np.column_stack([x.ravel(), y.ravel()])
+    points = np.vstack([grid, [[3.0, 2.9], [2.9, 3.0]]])   # a sliver fan off corner (2, 2)
+    tri = alpha_shape_triangles(points, 1.0, 1.3)
+    assert len(tri.cells) == 8                     # the 2 x 2 squares only
+    assert set(tri.isolated.tolist()) == {9, 10}

@@ -298,6 +298,14 @@ def alpha_shape_triangles(points: npt.ArrayLike, h: npt.ArrayLike, alpha: float)
     cells[clockwise] = cells[clockwise][:, [0, 2, 1]]
 
     edges, owner = _boundary_edges(cells, n_points)
+    # A triangle whose three edges are all boundary edges shares at most vertices with
+    # the rest: a hinge with no stiffness against rotating about them (a near-singular
+    # tangent). Drop it, unless it is the whole body; its particles fly free until they
+    # meet the body again.
+    lonely = np.bincount(owner, minlength=len(cells)) == 3
+    if lonely.any() and not lonely.all():
+        cells = cells[~lonely]
+        edges, owner = _boundary_edges(cells, n_points)
     in_mesh = np.zeros(n_points, dtype=bool)
     in_mesh[cells.ravel()] = True
     return Triangulation(
