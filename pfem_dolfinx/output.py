@@ -46,7 +46,7 @@ class ParaViewSeries:
             f.x.array.reshape(-1, 2)[:] = values[ids]
             out.append(f)
         scalar_ids = _node_particles(S, prob)
-        for name, values in particle_fields(p.stress).items():
+        for name, values in {**particle_fields(p.stress), "eps_p": p.eps_p}.items():
             f = fem.Function(S, name=name)
             f.x.array[:] = values[scalar_ids]
             out.append(f)

@@ -549,8 +549,12 @@ class Simulation:
                                   np.column_stack([dsigma, deps_p, drho])[own], areas_new[own],
                                   dofs)
         p.stress += increments[:, :4]
-        p.eps_p += increments[:, 4]
         p.rho += increments[:, 5]
+        # the equivalent plastic strain only grows: its increments take the lumped
+        # projection (a positive average), as the linear patch fit can undershoot zero
+        p.eps_p += (increments[:, 4] if self.smoothing == "lumped" else smoothed_increments(
+            self.comm, prob.pmesh.cell_particles[own], deps_p[own, None], areas_new[own],
+            len(p.x))[0][:, 0])
         contact_energy = 0.0
         if prob.contact is not None:
             contact_energy = prob.contact.energy(self.comm)
