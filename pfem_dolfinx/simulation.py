@@ -185,6 +185,7 @@ class Simulation:
         self._steps_since_remesh = 0
         self._dt_next = self.dt
         self._reactions = np.zeros((len(scene.bodies), 2))
+        self._particle_reactions = np.zeros_like(self.particles.x)
         self._triangulation = None
         self._mesh_keys = None
         self._friction_history = None
@@ -575,6 +576,10 @@ class Simulation:
         self._external_work += work
         if support_force is not None:
             self._reactions = support_force
+            ids, forces = (np.concatenate(part) for part in
+                           zip(*self.comm.allgather(prob.particle_support_forces)))
+            self._particle_reactions = np.zeros_like(p.x)
+            self._particle_reactions[ids] = forces
         self.time += dt
         self.step_index += 1
         self._steps_since_remesh += 1
@@ -675,10 +680,16 @@ class Simulation:
             raise ValueError(f"unknown field {field!r}; available: {self.FIELDS}")
         return values[field]()
 
-    def reaction(self, name) -> np.ndarray:
+    def reaction(self, name, where=None) -> np.ndarray:
         """Total force (N/m) the supports exert on the body's supported particles at the
-        end of the last step."""
-        return self._reactions[self.scene.body_index(name)].copy()
+        end of the last step; `where(x)`, a mask over the body's initial positions, keeps
+        only some of them (one platen of two, the punch but not the base)."""
+        index = self.scene.body_index(name)
+        if where is None:
+            return self._reactions[index].copy()
+        body = self.scene.bodies[index]
+        mask = body.select(where, "reaction")
+        return self._particle_reactions[self.particles.body_slice(index)][mask].sum(axis=0)
 
     def _pair_forces(self, prob) -> dict:
         """Contact force on body i from body j for every pair (N/m), all ranks."""

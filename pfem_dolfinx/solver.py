@@ -390,6 +390,8 @@ class StepProblem:
             out[:, c] = np.bincount(body[supported[:, c]], weights=forces[supported[:, c], c],
                                     minlength=n_bodies)
         self._supported_work = float(np.sum(np.where(supported, forces * self._du[:n], 0.0)))
+        self.particle_support_forces = (self.block_particle[:n],
+                                        np.where(supported, forces, 0.0))   # owned blocks
         return self.comm.allreduce(out)
 
     def support_work(self) -> float:

@@ -22,3 +22,20 @@ def test_uniform_traction_reaches_the_supports():
     stress = sim.field("block", "stress")
     np.testing.assert_allclose(stress[:, 0], 1e3, rtol=1e-3)       # sigma_xx = t
     np.testing.assert_allclose(stress[:, [1, 3]], 0.0, atol=1.0)    # no sigma_yy, shear
+
+
+def test_reaction_of_one_support_among_several():
+    """Squeezed between a fixed base and a pushed top row, a block's two supports carry
+    equal and opposite forces: the total reaction is ~0, each one is not."""
+    material = pfem.LinearElastic(E=1e6, nu=0.3, rho=1.0)
+    block = pfem.Body.rectangle("block", (0.0, 0.0), (1.0, 1.0), 0.1, material)
+    block.fix(lambda x: x[:, 1] < 1e-9)
+    block.prescribe(lambda x: x[:, 1] > 1.0 - 1e-9, velocity=lambda t: (0.0, -0.01))
+    sim = pfem.Simulation(pfem.Scene([block]), dt=1.0, quasi_static=True, progress=False)
+    sim.step()
+    top = sim.reaction("block", where=lambda x: x[:, 1] > 1.0 - 1e-9)
+    base = sim.reaction("block", where=lambda x: x[:, 1] < 1e-9)
+    assert top[1] < -1e3                          # the top row pushes the block down
+    np.testing.assert_allclose(top + base, sim.reaction("block"), atol=-1e-9 * top[1])
+    np.testing.assert_allclose(top + base, 0.0, atol=-1e-9 * top[1])   # quasi-static balance
+
