@@ -53,12 +53,13 @@ def _on_rank0_then_broadcast(make_points, comm=MPI.COMM_WORLD):
 @dataclass
 class Body:
     """A deformable body: particles (initial positions, m), a material, a nominal
-    particle spacing h (m) used by the alpha-shape test, supports and loads."""
+    particle spacing h (m) used by the alpha-shape test (a number, or one value per
+    particle for graded clouds), supports and loads."""
 
     name: str
     points: np.ndarray
     material: object
-    spacing: float
+    spacing: float | np.ndarray
     supports: list[Support] = field(default_factory=list)
     loads: list[BoundaryLoad] = field(default_factory=list)
 
@@ -69,7 +70,7 @@ class Body:
         if len(self.points) < 3:
             raise ValueError(f"body {self.name!r} has {len(self.points)} particle(s); "
                              "a body needs at least 3 particles to be triangulated")
-        self.spacing = positive_number(f"body {self.name!r}: spacing", self.spacing, "m")
+        self.spacing = _spacing(self.name, self.spacing, len(self.points))
 
     # -- initial clouds ---------------------------------------------------------------
     @classmethod
@@ -98,7 +99,8 @@ class Body:
 
     @classmethod
     def from_points(cls, name, points, material, spacing=None):
-        """Any cloud; spacing defaults to the median nearest-neighbour distance."""
+        """Any cloud; spacing defaults to the median nearest-neighbour distance; give an
+        (N,) array for a graded cloud (the alpha test then uses each particle's own)."""
         points = finite_points(f"body {name!r}", points)
         if spacing is None:
             if len(points) < 3:
@@ -156,3 +158,15 @@ class Body:
 
 def _as_callable(value):
     return value if callable(value) else (lambda t, v=value: v)
+
+
+def _spacing(name, spacing, n_points):
+    """A positive spacing (m): one number, or one finite positive value per particle."""
+    if np.ndim(spacing) == 0:
+        return positive_number(f"body {name!r}: spacing", spacing, "m")
+    array = np.asarray(spacing, dtype=np.float64)
+    if array.shape != (n_points,) or not np.isfinite(array).all() or (array <= 0).any():
+        raise ValueError(f"body {name!r}: spacing must be a positive number or {n_points} "
+                         f"finite positive values (one per particle), got shape {array.shape}")
+    return array
+

@@ -39,7 +39,8 @@ class ParticleState:
             x0=x0, x=x0.copy(), v=np.zeros((n, 2)), a=np.zeros((n, 2)),
             stress=np.zeros((n, 4)),
             body=np.repeat(np.arange(len(bodies)), counts),
-            h=np.repeat([b.spacing for b in bodies], counts).astype(np.float64),
+            h=np.concatenate([np.broadcast_to(np.asarray(b.spacing, np.float64), (len(b.points),))
+                              for b in bodies]),
             eps_p=np.zeros(n),
             rho=np.repeat([b.material.rho for b in bodies], counts).astype(np.float64),
             offsets=np.concatenate([[0], np.cumsum(counts)]),

@@ -365,7 +365,7 @@ class Simulation:
         np.add.at(tributary, edges.ravel(), np.repeat(0.5 * length, 2))
         slave = nodes[:, 0]
         count = np.bincount(slave, minlength=len(p.x))
-        spacing = np.array([b.spacing for b in self.scene.bodies])
+        spacing = np.array([np.mean(b.spacing) for b in self.scene.bodies])
         h_c = 0.5 * (spacing[pair[:, 0]] + spacing[pair[:, 1]])
         return h_c, 0.5 * tributary[slave] / np.maximum(count[slave], 1)
 

@@ -32,6 +32,12 @@ def test_particle_clouds():
         pfem.Body.rectangle("b", (0, 0), (1, 1), spacing=0.0, material=GOOD)
     with pytest.raises(ValueError, match="spacing"):
         pfem.Body.rectangle("b", (0, 0), (1, 1), spacing=-0.1, material=GOOD)
+    with pytest.raises(ValueError, match="one per particle"):
+        pfem.Body.from_points("b", [[0, 0], [1, 0], [0, 1]], GOOD, spacing=[0.5, 0.5])
+    graded = pfem.Body.from_points("b", [[0, 0], [1, 0], [0, 1]], GOOD, spacing=[0.5, 0.6, 0.7])
+    assert graded.spacing.shape == (3,)
+    sim = pfem.Simulation(pfem.Scene([graded]), dt=0.01, progress=False)
+    np.testing.assert_array_equal(sim.particles.h, [0.5, 0.6, 0.7])    # per-particle h
     duplicated = pfem.Body.from_points("b", [[0, 0], [1, 0], [0, 1], [1, 0]], GOOD, spacing=1.0)
     with pytest.raises(ValueError, match="duplicate"):
         pfem.Simulation(pfem.Scene([duplicated]), dt=0.01, progress=False)
