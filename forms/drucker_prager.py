@@ -86,6 +86,7 @@ from pfem_dolfinx.forms.mandel import (
     SQRT2,
     ReturnMapResult,
     as_points,
+    check_viscosity,
     bulk_shear_moduli,
     deviatoric,
     elastic_tangent,
@@ -175,13 +176,7 @@ def drucker_prager_return_mapping(
         raise ValueError(f"cohesion must be >= 0, got {cohesion}")
     if hardening < 0.0:
         raise ValueError(f"softening (hardening < 0) is not supported, got {hardening}")
-    if viscosity < 0.0:
-        raise ValueError(f"viscosity must be >= 0, got {viscosity}")
-    if viscosity > 0.0:
-        if dt is None or not dt > 0.0:
-            raise ValueError("viscoplastic update (viscosity > 0) needs a time step dt > 0")
-        if not rate_exponent > 0.0:
-            raise ValueError(f"rate_exponent must be positive, got {rate_exponent}")
+    check_viscosity(viscosity, rate_exponent, dt)
     if not tension_cutoff and eta > 0.0 and eta_bar == 0.0:
         raise ValueError(
             "non-dilatant Drucker-Prager (dilatancy_angle = 0) has no apex return; "

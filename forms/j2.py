@@ -49,6 +49,7 @@ from pfem_dolfinx.forms.mandel import (
     I_DEV,
     ReturnMapResult,
     as_points,
+    check_viscosity,
     bulk_shear_moduli,
     deviatoric,
     elastic_tangent,
@@ -97,13 +98,7 @@ def _check(yield_stress, hardening, saturation_stress, saturation_rate, viscosit
             raise ValueError("saturation_stress must be >= yield_stress (no softening)")
         if not saturation_rate > 0.0:
             raise ValueError(f"saturation_rate must be positive, got {saturation_rate}")
-    if viscosity < 0.0:
-        raise ValueError(f"viscosity must be >= 0, got {viscosity}")
-    if viscosity > 0.0:
-        if dt is None or not dt > 0.0:
-            raise ValueError("viscoplastic update (viscosity > 0) needs a time step dt > 0")
-        if not rate_exponent > 0.0:
-            raise ValueError(f"rate_exponent must be positive, got {rate_exponent}")
+    check_viscosity(viscosity, rate_exponent, dt)
 
 
 

@@ -250,3 +250,14 @@ def as_points(sigma_n, deps, eps_p_n):
     if eps_p_n.shape != (sigma_n.shape[0],):
         raise ValueError(f"eps_p_n must be ({sigma_n.shape[0]},), got {eps_p_n.shape}")
     return sigma_n, deps, eps_p_n
+
+
+def check_viscosity(viscosity, rate_exponent, dt):
+    """Raise a clear ValueError for an unusable viscoplastic regularisation."""
+    if viscosity < 0.0:
+        raise ValueError(f"viscosity must be >= 0, got {viscosity}")
+    if viscosity > 0.0:
+        if dt is None or not dt > 0.0:
+            raise ValueError("viscoplastic update (viscosity > 0) needs a time step dt > 0")
+        if not rate_exponent > 0.0:
+            raise ValueError(f"rate_exponent must be positive, got {rate_exponent}")
