@@ -83,16 +83,18 @@ def internal_virtual_work(stress_mandel, du, w, dx):
     return ufl.inner(sigma, ufl.grad(w) * ufl.inv(f)) * ufl.det(f) * dx
 
 
-def residual(c: NewmarkCoefficients, w, dx_stress, dx_mass, loads=(), q=None):
+def residual(c: NewmarkCoefficients, w, dx_stress, dx_mass, loads=(), q=None, dynamic=True):
     """Newmark residual R(du; w) (+ R_theta(theta; q) if mixed) (N/m).
 
     dx_stress: measure whose rule matches the stress quadrature space; dx_mass: a rule
     exact for the consistent mass (degree 2 for P1). loads: iterable of
     (kind, value, ds) with kind "traction" (value a vector Constant, N/m^2) or
     "pressure" (value a scalar Constant, Pa), ds the measure restricted to its segments.
+    dynamic=False leaves the inertia term out (quasi-static).
     """
-    R = c.inertia * c.rho * ufl.dot(newmark_acceleration(c), w) * dx_mass
-    R += internal_virtual_work(end_of_step_stress(c), c.du, w, dx_stress)
+    R = internal_virtual_work(end_of_step_stress(c), c.du, w, dx_stress)
+    if dynamic:     # a quasi-static run compiles no inertia term at all
+        R += c.inertia * c.rho * ufl.dot(newmark_acceleration(c), w) * dx_mass
     R -= c.rho * ufl.dot(c.gravity, w) * dx_mass
     f = kinematics.incremental_deformation_gradient(c.du)
     cofactor = ufl.det(f) * ufl.inv(f).T

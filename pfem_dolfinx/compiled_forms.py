@@ -117,9 +117,9 @@ class BoundForms:
 class CompiledForms:
     """Compile the run's forms once; `bind` them to the Fields of a new mesh."""
 
-    def __init__(self, comm, load_kinds: list[str], mixed=False, plastic=False,
+    def __init__(self, comm, load_kinds: list[str], mixed=False, plastic=False, dynamic=True,
                  jit_options=None):
-        self.mixed, self.plastic = bool(mixed), bool(plastic)
+        self.mixed, self.plastic, self.dynamic = bool(mixed), bool(plastic), bool(dynamic)
         template = pmesh.create_particle_mesh(
             comm, pmesh.ufl_domain(), np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]),
             np.array([[0, 1, 2]])).mesh
@@ -143,7 +143,7 @@ class CompiledForms:
                  for k, (kind, value) in enumerate(zip(self.load_kinds, self.load_values))]
         test = ufl.TestFunction(self.spaces.U)
         w, q = ufl.split(test) if self.mixed else (test, None)
-        R = momentum.residual(c, w, dx_stress, dx_mass, loads, q)
+        R = momentum.residual(c, w, dx_stress, dx_mass, loads, q, dynamic=self.dynamic)
         J = momentum.jacobian(R, c, f.unknown, w, dx_stress)
         # couplings of the interface elements in the sparsity pattern (assembles to 0;
         # the contact terms themselves are added by hand, contact/assembly.py)

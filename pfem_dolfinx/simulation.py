@@ -176,7 +176,8 @@ class Simulation:
         self._loads = [(i, load) for i, b in enumerate(scene.bodies) for load in b.loads]
         self.forms = CompiledForms(comm, [load.kind for _, load in self._loads],
                                    mixed=self._mixed_bodies.any(),
-                                   plastic=any(map(_is_plastic, self._materials)))
+                                   plastic=any(map(_is_plastic, self._materials)),
+                                   dynamic=not self.quasi_static)
         self._set_constants()
         self.time, self.step_index = 0.0, 0
         self.history: list[StepRecord] = []
