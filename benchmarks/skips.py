@@ -177,7 +177,10 @@ def main():
     parser.add_argument("--steps", type=int, default=100)
     parser.add_argument("--contact-steps", type=int, default=30)
     parser.add_argument("--only", type=str, default="1234567")
+    parser.add_argument("--quick", action="store_true", help="1 repeat, 20 steps (make bench-quick)")
     args = parser.parse_args()
+    if args.quick:
+        args.repeats, args.steps, args.contact_steps = 1, 20, 10
     n, nc, R = args.steps, args.contact_steps, args.repeats
     rows, raw = [], {}
 
@@ -370,8 +373,9 @@ def main():
           "jobs: differences of a few % are noise.\n\n" + table +
           "\n## Skips the issue asks for that the code does not have (or has only in part)\n\n"
           + "".join(f"- {m}\n" for m in missing) + notes(raw))
-    (RESULTS / "skips.md").write_text(md)
-    (RESULTS / "skips.json").write_text(json.dumps(dict(
+    stem = "skips_quick" if args.quick else "skips"
+    (RESULTS / f"{stem}.md").write_text(md)
+    (RESULTS / f"{stem}.json").write_text(json.dumps(dict(
         repeats=R, steps=n, contact_steps=nc, rows=rows, raw=raw, missing=missing),
         indent=1, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
 
