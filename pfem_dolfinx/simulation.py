@@ -630,7 +630,7 @@ class Simulation:
         if self.progress and self.comm.rank == 0:
             from tqdm import tqdm
             bar = tqdm(total=t_end, initial=self.time, unit="s", desc="pfem", leave=False,
-                       bar_format="{l_bar}{bar}| t={n:.4g}/{total:.4g} s [{elapsed}<{remaining}]")
+                       bar_format="{l_bar}{bar}| t={n:.4g}/{total:.4g} s [{elapsed}<{remaining}{postfix}]")
         while self.time < t_end - 1e-12 * max(1.0, t_end):
             self._dt_next = min(self._dt_next, t_end - self.time)
             record = self.step()
