@@ -53,7 +53,7 @@ rho = 800 kg/m^3, clamped at x = 0, sudden gravity, tip (5, 0.5)):
 Findings on the core are written at the end of the markdown (findings() below).
 
 Usage: python benchmarks/stability.py [--quick] [--only 1 5 ...] [--long-spacing 0.1]
-Writes benchmarks/results/stability.{md,json} (also with --quick; the header says which),
+Writes benchmarks/results/stability.{md,json} (stability_quick.* with --quick),
 with a fingerprint of the pfem_dolfinx sources. One rank.
 """
 import argparse
@@ -760,7 +760,7 @@ def main(argv=None):
         rows.append(run_row(case, label, fn))
     total = time.perf_counter() - t0
     postprocess(rows)
-    stem = Path(a.out) if a.out else RESULTS / "stability"
+    stem = Path(a.out) if a.out else RESULTS / ("stability_quick" if a.quick else "stability")
     stem.parent.mkdir(parents=True, exist_ok=True)
     meta = dict(quick=a.quick, only=a.only, long_spacing=a.long_spacing, total_wall_s=total,
                 load_average=os.getloadavg(), ranks=1, core=core_fingerprint(),
