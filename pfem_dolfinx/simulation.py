@@ -16,7 +16,7 @@ from . import mesh as pmesh
 from .bodies import Body, Support
 from .contact.assembly import InterfaceData
 from .contact.config import Contact
-from .contact.interface import interface_elements
+from .contact.setup import interface_data
 from .materials import is_rigid
 from .compiled_forms import CompiledForms
 from .particles import ParticleState
@@ -323,52 +323,10 @@ class Simulation:
         times["form_creation"] = time.perf_counter() - t0
 
     def _interface_elements(self) -> InterfaceData:
-        """Rank 0: the anticipating interface mesh between bodies that can touch, with
-        each element's law (penalty, friction) and its friction history."""
-        pairs = self._contact_pairs()
-        if len(pairs) == 0:
-            return InterfaceData.empty()
+        """Rank 0: the interface elements of this step (contact/setup.py)."""
         p = self.particles
-        edges = np.concatenate([t.boundary_edges + off for t, off in self._triangulation])
-        normals = np.concatenate([t.edge_normals for t, _ in self._triangulation])
-        mesh = interface_elements(p.x, p.body, edges, normals, p.h, self.scene.contact.alpha,
-                                  pairs)
-        nodes = mesh.nodes
-        _, first = np.unique(cell_keys(nodes, len(p.x)), return_index=True)   # one per triangle
-        nodes, pair = nodes[np.sort(first)], mesh.pair[np.sort(first)]
-        laws = {(i, j): self.scene.contact_law(i, j) for i, j in pairs}
-        E = np.array([m.E for m in self._materials])
-        penalty, friction, tangential = (np.empty(len(nodes)) for _ in range(3))
-        for (i, j), law in laws.items():
-            on = (np.minimum(pair[:, 0], pair[:, 1]) == i) & (np.maximum(pair[:, 0], pair[:, 1]) == j)
-            penalty[on] = law.normal_penalty(E[i], E[j])
-            friction[on] = law.friction
-            tangential[on] = law.tangential_ratio * penalty[on]
-        data = InterfaceData(nodes, pair, penalty, friction, tangential, np.zeros(len(nodes)),
-                             *self._interface_lengths(nodes, pair, edges))
-        if self._friction_history is not None and len(nodes):
-            keys, tractions = self._friction_history
-            new = data.face_keys(len(p.x))
-            pos = np.clip(np.searchsorted(keys, new), 0, max(len(keys) - 1, 0))
-            found = (keys[pos] == new) if len(keys) else np.zeros(len(new), bool)
-            data.traction_start[found] = tractions[pos[found]]
-        return data
-
-    def _interface_lengths(self, nodes, pair, edges):
-        """(h_c, L_c) per interface element. The interface strain g / h_c uses the mean
-        nominal spacing of the two bodies (uniform along an interface, so a uniform
-        pressure means a uniform penetration). The force acts on the slave's share of
-        boundary: half its tributary length (each interface is tiled from both sides,
-        two-pass), split among the elements that share that slave."""
-        p = self.particles
-        length = np.linalg.norm(p.x[edges[:, 1]] - p.x[edges[:, 0]], axis=1)
-        tributary = np.zeros(len(p.x))
-        np.add.at(tributary, edges.ravel(), np.repeat(0.5 * length, 2))
-        slave = nodes[:, 0]
-        count = np.bincount(slave, minlength=len(p.x))
-        spacing = np.array([np.mean(b.spacing) for b in self.scene.bodies])
-        h_c = 0.5 * (spacing[pair[:, 0]] + spacing[pair[:, 1]])
-        return h_c, 0.5 * tributary[slave] / np.maximum(count[slave], 1)
+        return interface_data(p.x, p.body, p.h, self._triangulation, self._contact_pairs(),
+                              self.scene, self._materials, self._friction_history)
 
     def _global_mask(self, body_index, body_mask):
         mask = np.zeros(len(self.particles.x), bool)

@@ -1,0 +1,58 @@
+"""The step's interface elements with their law, built on rank 0 from the alpha shapes."""
+import numpy as np
+
+from ..transfer import cell_keys
+from .assembly import InterfaceData
+from .interface import interface_elements
+
+
+def interface_data(x, body, h, triangulations, pairs, scene, materials, friction_history):
+    """Rank 0: the anticipating interface mesh between the body `pairs` that can touch,
+    each element's penalty and friction from the scene's laws, and the tangential
+    traction carried over from the last step (matched by slave and master face).
+
+    x, body, h: particle positions (m), body index, nominal spacing (m);
+    triangulations: per body (Triangulation, offset of its particles);
+    friction_history: (sorted face keys, tractions) of the last step, or None.
+    """
+    if len(pairs) == 0:
+        return InterfaceData.empty()
+    edges = np.concatenate([t.boundary_edges + off for t, off in triangulations])
+    normals = np.concatenate([t.edge_normals for t, _ in triangulations])
+    mesh = interface_elements(x, body, edges, normals, h, scene.contact.alpha, pairs)
+    _, first = np.unique(cell_keys(mesh.nodes, len(x)), return_index=True)  # one per triangle
+    nodes, pair = mesh.nodes[np.sort(first)], mesh.pair[np.sort(first)]
+    E = np.array([m.E for m in materials])
+    penalty, friction, tangential = (np.empty(len(nodes)) for _ in range(3))
+    low, high = np.minimum(pair[:, 0], pair[:, 1]), np.maximum(pair[:, 0], pair[:, 1])
+    for i, j in pairs:          # a loop over body pairs, not elements
+        law = scene.contact_law(i, j)
+        on = (low == i) & (high == j)
+        penalty[on] = law.normal_penalty(E[i], E[j])
+        friction[on] = law.friction
+        tangential[on] = law.tangential_ratio * penalty[on]
+    spacing = np.array([np.mean(b.spacing) for b in scene.bodies])
+    data = InterfaceData(nodes, pair, penalty, friction, tangential, np.zeros(len(nodes)),
+                         *interface_lengths(x, nodes, pair, edges, spacing))
+    if friction_history is not None and len(nodes):
+        keys, tractions = friction_history
+        new = data.face_keys(len(x))
+        pos = np.clip(np.searchsorted(keys, new), 0, max(len(keys) - 1, 0))
+        found = (keys[pos] == new) if len(keys) else np.zeros(len(new), bool)
+        data.traction_start[found] = tractions[pos[found]]
+    return data
+
+
+def interface_lengths(x, nodes, pair, edges, spacing):
+    """(h_c, L_c) per interface element (m). The interface strain g / h_c uses the mean
+    nominal spacing of the two bodies (uniform along an interface, so a uniform pressure
+    means a uniform penetration). The force acts on the slave's share of boundary: half
+    its tributary length (each interface is tiled from both sides, two-pass), split among
+    the elements that share that slave."""
+    length = np.linalg.norm(x[edges[:, 1]] - x[edges[:, 0]], axis=1)
+    tributary = np.zeros(len(x))
+    np.add.at(tributary, edges.ravel(), np.repeat(0.5 * length, 2))
+    slave = nodes[:, 0]
+    count = np.bincount(slave, minlength=len(x))
+    h_c = 0.5 * (spacing[pair[:, 0]] + spacing[pair[:, 1]])
+    return h_c, 0.5 * tributary[slave] / np.maximum(count[slave], 1)
