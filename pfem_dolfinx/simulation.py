@@ -505,16 +505,16 @@ class Simulation:
         sigma_new, dsigma, deps_p, areas_new = prob.end_of_step_state()
         own = prob.owned_body_cells
         drho = prob.cell_density_new - prob.fields.rho.x.array[prob.dg0_dofs]
-        increments = self._smooth(prob.pmesh.cell_particles[own],
-                                  np.column_stack([dsigma, deps_p, drho])[own], areas_new[own],
-                                  dofs)
+        # owned (particle, du, v_{n+1}, a_{n+1}) of every rank, gathered once
+        gathered = [np.concatenate(part) for part in zip(*self.comm.allgather(dofs))]
+        increments, lumped = self._smooth(prob.pmesh.cell_particles[own],
+                                          np.column_stack([dsigma, deps_p, drho])[own],
+                                          areas_new[own], gathered)
         p.stress += increments[:, :4]
         p.rho += increments[:, 5]
         # the equivalent plastic strain only grows: its increments take the lumped
         # projection (a positive average), as the linear patch fit can undershoot zero
-        p.eps_p += (increments[:, 4] if self.smoothing == "lumped" else smoothed_increments(
-            self.comm, prob.pmesh.cell_particles[own], deps_p[own, None], areas_new[own],
-            len(p.x))[0][:, 0])
+        p.eps_p += lumped[:, 4]
         contact_energy = 0.0
         if prob.contact is not None:
             contact_energy = prob.contact.energy(self.comm)
@@ -525,7 +525,7 @@ class Simulation:
             self._friction_history = (keys[order], tractions[order])
         else:
             self._contact_forces, self._friction_history = {}, None
-        in_mesh = self._update_particles(dofs, dt)
+        self._update_particles(gathered, dt)
         prob.advance(sigma_new)
         lmbda, mu = prob.cell_lame
         strain_energy = self.comm.allreduce(float(np.sum(
@@ -549,23 +549,24 @@ class Simulation:
         self.history.append(record)
         return record
 
-    def _smooth(self, cell_particles, increments, areas, dofs):
-        """Gauss-point increments -> particles (Step II), lumped or patch recovery."""
+    def _smooth(self, cell_particles, increments, areas, gathered):
+        """Gauss-point increments -> particles (Step II): (smoothed, lumped), where
+        smoothed is the lumped projection or the patch recovery."""
         n = len(self.particles.x)
         if self.smoothing == "lumped":
-            return smoothed_increments(self.comm, cell_particles, increments, areas, n)[0]
+            lumped = smoothed_increments(self.comm, cell_particles, increments, areas, n)[0]
+            return lumped, lumped
+        pid, du = gathered[:2]
         x_end = self.particles.x.copy()
-        pid, du = (np.concatenate(parts) for parts in zip(*[(d[0], d[1]) for d in
-                                                            self.comm.allgather(dofs[:2])]))
         x_end[pid] += du
         return patch_recovered_increments(self.comm, cell_particles, increments, areas,
                                           x_end, self.particles.h, n,
                                           cache=self._problem.transfer_cache)
 
-    def _update_particles(self, dofs, dt):
-        """Gather owned (particle, du, v, a) from all ranks into the replicated state.
+    def _update_particles(self, gathered, dt):
+        """The gathered (particle, du, v, a) of all ranks into the replicated state.
         Particles in no cell (cut loose by the alpha shape) fly under gravity."""
-        pid, du, v, a = (np.concatenate(parts) for parts in zip(*self.comm.allgather(dofs)))
+        pid, du, v, a = gathered
         p = self.particles
         in_mesh = np.zeros(len(p.x), bool)
         in_mesh[pid] = True
@@ -577,7 +578,6 @@ class Simulation:
         p.x[pid] += du
         p.v[pid] = v
         p.a[pid] = a
-        return in_mesh
 
     # -- the loop and queries -------------------------------------------------------
     def run(self, t_end: float, callback=None):

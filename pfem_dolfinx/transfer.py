@@ -92,7 +92,8 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
     Particles whose patch cannot fix a plane (fewer than 3 non-collinear centroids) take
     the lumped projection. Inputs are this rank's owned cells; the fit runs on the
     gathered cells (every rank gets the same result). `cache`, a dict living as long as
-    the mesh, keeps the gathered cells and patches between steps. Returns (n_particles, k).
+    the mesh, keeps the gathered cells and patches between steps. Returns the recovered
+    (n_particles, k) increments and, computed on the way, the lumped projection.
     """
     lumped, mass = smoothed_increments(comm, cell_particles, cell_increments, cell_areas,
                                        n_particles)
@@ -124,4 +125,4 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
         coef = np.linalg.solve(normal[well_posed], rhs[well_posed])
         out[well_posed] = coef[:, 0, :]
     out[mass <= 0.0] = 0.0
-    return out
+    return out, lumped
