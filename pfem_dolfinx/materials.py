@@ -36,9 +36,16 @@ class LinearElastic:
         return ((lmbda + 2.0 * mu) / self.rho) ** 0.5
 
 
-def _validated_elastic(name, E, nu, rho):
-    base = LinearElastic(E, nu, rho)
-    return base.E, base.nu, base.rho
+def _validate_plastic_common(material):
+    """Check and normalise the parameters every plastic law shares: E, nu, rho (as
+    LinearElastic does), hardening and viscosity (>= 0), rate exponent (> 0)."""
+    base = LinearElastic(material.E, material.nu, material.rho)
+    checked = dict(E=base.E, nu=base.nu, rho=base.rho,
+                   hardening=_non_negative("hardening", material.hardening),
+                   viscosity=_non_negative("viscosity", material.viscosity),
+                   rate_exponent=positive_number("rate_exponent", material.rate_exponent))
+    for name, value in checked.items():
+        object.__setattr__(material, name, value)
 
 
 def _non_negative(name, value):
@@ -68,16 +75,9 @@ class J2Plastic:
     rate_exponent: float = 1.0
 
     def __post_init__(self):
-        E, nu, rho = _validated_elastic("J2Plastic", self.E, self.nu, self.rho)
-        object.__setattr__(self, "E", E)
-        object.__setattr__(self, "nu", nu)
-        object.__setattr__(self, "rho", rho)
+        _validate_plastic_common(self)
         object.__setattr__(self, "yield_stress",
                            positive_number("yield_stress", self.yield_stress, "Pa"))
-        object.__setattr__(self, "hardening", _non_negative("hardening", self.hardening))
-        object.__setattr__(self, "viscosity", _non_negative("viscosity", self.viscosity))
-        object.__setattr__(self, "rate_exponent",
-                           positive_number("rate_exponent", self.rate_exponent))
         if (self.saturation_stress is None) != (self.saturation_rate is None):
             raise ValueError("give both saturation_stress and saturation_rate (Voce), or neither")
 
@@ -118,10 +118,7 @@ class DruckerPrager:
     rate_exponent: float = 1.0
 
     def __post_init__(self):
-        E, nu, rho = _validated_elastic("DruckerPrager", self.E, self.nu, self.rho)
-        object.__setattr__(self, "E", E)
-        object.__setattr__(self, "nu", nu)
-        object.__setattr__(self, "rho", rho)
+        _validate_plastic_common(self)
         object.__setattr__(self, "cohesion", _non_negative("cohesion", self.cohesion))
         phi = finite_number("friction_angle", self.friction_angle)
         psi = finite_number("dilatancy_angle", self.dilatancy_angle)
@@ -130,10 +127,6 @@ class DruckerPrager:
                              f"friction_angle={phi}, dilatancy_angle={psi}")
         object.__setattr__(self, "friction_angle", phi)
         object.__setattr__(self, "dilatancy_angle", psi)
-        object.__setattr__(self, "hardening", _non_negative("hardening", self.hardening))
-        object.__setattr__(self, "viscosity", _non_negative("viscosity", self.viscosity))
-        object.__setattr__(self, "rate_exponent",
-                           positive_number("rate_exponent", self.rate_exponent))
 
     lame = LinearElastic.lame
     dilatational_wave_speed = LinearElastic.dilatational_wave_speed
