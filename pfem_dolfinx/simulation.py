@@ -504,17 +504,23 @@ class Simulation:
         work = prob.gravity_work() + prob.support_work()
         sigma_new, dsigma, deps_p, areas_new = prob.end_of_step_state()
         own = prob.owned_body_cells
-        drho = prob.cell_density_new - prob.fields.rho.x.array[prob.dg0_dofs]
         # owned (particle, du, v_{n+1}, a_{n+1}) of every rank, gathered once
         gathered = [np.concatenate(part) for part in zip(*self.comm.allgather(dofs))]
         increments, lumped = self._smooth(prob.pmesh.cell_particles[own],
-                                          np.column_stack([dsigma, deps_p, drho])[own],
+                                          np.column_stack([dsigma, deps_p, prob.cell_density_new])[own],
                                           areas_new[own], gathered)
         p.stress += increments[:, :4]
-        p.rho += increments[:, 5]
         # the equivalent plastic strain only grows: its increments take the lumped
         # projection (a positive average), as the linear patch fit can undershoot zero
         p.eps_p += lumped[:, 4]
+        # The density takes the lumped projection of the cells' end-of-step *values*
+        # (rho_I = sum_c rho_c A_c / sum_c A_c, the particle's mass over its tributary
+        # area): bounded by its cells' densities, so it can neither drift nor reach zero
+        # as averaged increments did through thousands of remeshes. Particles in no
+        # cell (flying free) keep theirs.
+        meshed = np.zeros(len(p.x), bool)
+        meshed[gathered[0]] = True
+        p.rho[meshed] = lumped[meshed, 5]
         contact_energy = 0.0
         if prob.contact is not None:
             contact_energy = prob.contact.energy(self.comm)

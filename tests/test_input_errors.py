@@ -95,12 +95,16 @@ def test_failed_step_is_rolled_back_and_reported():
 def test_halved_step_recovers():
     """The top row of a heavy block is pushed down 1.5 spacings in one step: the first
     row of cells would invert, so the step is retried with dt/2 (0.75 spacing); the run
-    then goes on to its end time."""
+    then goes on to its end time. After the push the block rings at its highest
+    frequencies with cells squashed to a quarter, which trapezoidal Newmark never damps
+    (its energy then jumps at remeshes): a dissipative Newmark (gamma 0.6), as one
+    would choose for such shock loading, keeps the run meaningful."""
     material = pfem.LinearElastic(E=1e5, nu=0.3, rho=1e4)
     block = pfem.Body.rectangle("block", (0.0, 0.0), (1.0, 0.5), 0.1, material)
     block.fix(lambda x: x[:, 1] < 1e-9)
     block.prescribe(lambda x: x[:, 1] > 0.5 - 1e-9, velocity=lambda t: (0.0, -1.5 if t < 0.1 else 0.0))
-    sim = pfem.Simulation(pfem.Scene([block]), dt=0.1, progress=False)
+    sim = pfem.Simulation(pfem.Scene([block]), dt=0.1, progress=False,
+                         gamma=0.6, beta=0.3025)
     first = sim.step()
     assert first.retries >= 1 and first.dt <= 0.05
     assert np.all(sim.problem.end_of_step_cell_areas(np.zeros_like(sim.problem.du())) > 0)
