@@ -23,6 +23,8 @@ from .particles import ParticleState
 from .remesh import alpha_shape_triangles
 from .remesh.hysteresis import keep_previous_diagonals
 from .remesh.quality import needs_remesh
+from .remesh.triggers import cells_failing_alpha, non_delaunay_edges, surface_would_close
+from .contact.interface import anticipation_distance, bounding_boxes_overlap
 from .scene_checks import overlapping_bodies
 from .solver import DEFAULT_PETSC_OPTIONS, StepProblem
 from .transfer import (carried_over_values, cell_keys, gauss_values_from_particles,
@@ -115,8 +117,11 @@ class Simulation:
     """The PFEM time loop for a Scene.
 
     dt (s): time step; beta, gamma: Newmark parameters; alpha: alpha-shape parameter
-    (> 1); remesh: "always" (the method: every step), "auto" (on element quality or every
-    `remesh_interval` steps) or "never" (the first mesh moves with the particles);
+    (> 1); remesh: "auto" (default: when the moved mesh is no longer the alpha shape
+    Step I would build - an inverted or poor cell, a cell failing the alpha test, a
+    surface about to close, bodies within contact range - or every `remesh_interval`
+    steps; otherwise the connectivity is kept and moved), "always" (the method: every
+    step) or "never" (the first mesh moves with the particles);
     checkpoint_every, checkpoint_dir: write a restartable checkpoint every N steps
     (`Simulation.restart(path)` resumes);
     quasi_static: drop inertia; petsc_options: SNES/KSP options (override the defaults:
@@ -130,7 +135,7 @@ class Simulation:
     """
 
     def __init__(self, scene: Scene, dt: float, *, beta=0.25, gamma=0.5, alpha=1.3,
-                 remesh="always", remesh_interval=10, quasi_static=False, petsc_options=None,
+                 remesh="auto", remesh_interval=10, quasi_static=False, petsc_options=None,
                  transfer="persist", smoothing="patch", formulation="auto", max_retries=4,
                  min_dt=None, checkpoint_every=0, checkpoint_dir=None, progress=True,
                  comm=MPI.COMM_WORLD):
@@ -393,10 +398,27 @@ class Simulation:
             return False
         if self._steps_since_remesh >= self.remesh_interval:
             return True
-        def check():
-            cells = np.concatenate([t.cells + off for t, off in self._triangulation])
-            return needs_remesh(self.particles.x, cells)[0]
-        return bool(self._on_rank0(check))
+        return bool(self._on_rank0(self._alpha_shape_outdated))
+
+    def _alpha_shape_outdated(self) -> bool:
+        """Rank 0, remesh="auto": whether the moved mesh is no longer what Step I would
+        build: an inverted or poor cell (quality.py), an edge Delaunay would flip, a cell
+        failing the alpha test or a surface about to close (triggers.py), or two bodies close enough for contact
+        (the interface mesh is rebuilt with the triangulation)."""
+        p = self.particles
+        cells = np.concatenate([t.cells + off for t, off in self._triangulation])
+        if (needs_remesh(p.x, cells)[0] or cells_failing_alpha(p.x, cells, p.h, self.alpha).any()
+                or non_delaunay_edges(p.x, cells, self.flip_tolerance).any()):
+            return True
+        edges = np.concatenate([t.boundary_edges + off for t, off in self._triangulation])
+        free = np.concatenate([t.isolated + off for t, off in self._triangulation])
+        if surface_would_close(p.x, edges, free, p.body, p.h, self.alpha):
+            return True
+        pairs = self._contact_pairs()
+        if len(pairs) == 0:
+            return False
+        grow = anticipation_distance(p.h, self.scene.contact.alpha)
+        return bool(bounding_boxes_overlap(p.x, p.body, np.unique(edges), pairs, grow).any())
 
     # -- the step -------------------------------------------------------------------
     def _prescribed_increments(self, t, dt):
@@ -431,6 +453,13 @@ class Simulation:
             t0 = time.perf_counter()
             reason, iterations, ok = self._try_step(dt)
             times["solve"] = times.get("solve", 0.0) + time.perf_counter() - t0
+            if not ok and not remeshed and self.remesh == "auto":
+                # the moved mesh may be what failed: rebuild it before cutting dt
+                log.info("step %d at t=%.6g: SNES reason %d on the moved mesh; remeshing",
+                         self.step_index + 1, self.time, reason)
+                remeshed = True
+                self._build_problem(times)
+                continue
             if not ok:
                 log.info("step %d at t=%.6g: SNES reason %d with dt=%.3g; halving dt",
                          self.step_index + 1, self.time, reason, dt)

@@ -15,6 +15,7 @@ KRATOS_PEAK, KRATOS_PEAK_TIME = -0.634, 0.48
 
 def run_cantilever(steps, comm=MPI.COMM_WORLD, **options):
     beam = cantilever_body(0.1)
+    options.setdefault("remesh", "always")      # the foundation issue's checks
     sim = pfem.Simulation(pfem.Scene([beam], gravity=(0.0, -9.81)), dt=0.01,
                           progress=False, comm=comm, **options)
     tip = tip_index(beam)

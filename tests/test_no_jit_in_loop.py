@@ -18,7 +18,7 @@ def test_time_loop_never_compiles(monkeypatch):
 
     monkeypatch.setattr(dolfinx.jit, "ffcx_jit", counting_jit)
     sim = pfem.Simulation(pfem.Scene([cantilever_body()], gravity=(0.0, -9.81)), dt=0.01,
-                          progress=False)
+                          progress=False, remesh="always")
     compiled_at_setup = len(calls)
     assert compiled_at_setup >= 6            # residual, Jacobian, projections, energies
     for _ in range(5):

@@ -1,0 +1,108 @@
+"""remesh="auto": the triggers that tell when the alpha shape of the moved particles
+differs from the mesh they carry (pfem_dolfinx/remesh/triggers.py)."""
+import numpy as np
+
+import pfem_dolfinx as pfem
+from pfem_dolfinx.remesh import alpha_shape_triangles
+from pfem_dolfinx.remesh.triggers import cells_failing_alpha, non_delaunay_edges, surface_would_close
+
+ALPHA = 1.3
+
+
+def grid(nx, ny, h=1.0, origin=(0.0, 0.0)):
+    x, y = np.meshgrid(np.arange(nx) * h, np.arange(ny) * h)
+    return np.column_stack([x.ravel(), y.ravel()]) + origin
+
+
+def surface_closes(points, moved=None, h=1.0):
+    """Triangulate `points`, then ask whether that surface, carried to `moved`, closes."""
+    tri = alpha_shape_triangles(points, np.full(len(points), h), ALPHA)
+    moved = points if moved is None else moved
+    return surface_would_close(moved, tri.boundary_edges, tri.isolated,
+                               np.zeros(len(points), int), np.full(len(points), h), ALPHA)
+
+
+def test_stretched_cell_fails_the_alpha_test():
+    points = grid(4, 3)
+    h = np.ones(len(points))
+    tri = alpha_shape_triangles(points, h, ALPHA)
+    assert not cells_failing_alpha(points, tri.cells, h, ALPHA).any()
+    pulled = points.copy()
+    pulled[pulled[:, 0] > 2.5, 0] += 1.5           # the last column moves 1.5 h away
+    failing = cells_failing_alpha(pulled, tri.cells, h, ALPHA)
+    # exactly the cells joining the last column to the rest are now too large
+    spans = (pulled[tri.cells, 0].max(axis=1) > 3.5) & (pulled[tri.cells, 0].min(axis=1) < 2.5)
+    np.testing.assert_array_equal(failing, spans)
+
+
+def test_a_sheared_grid_has_edges_delaunay_would_flip():
+    points = grid(3, 3)
+    h = np.ones(len(points))
+    cells = alpha_shape_triangles(points, h, ALPHA).cells
+    assert not non_delaunay_edges(points, cells, 0.05).any()
+    sheared = points + np.column_stack([0.8 * points[:, 1], np.zeros(len(points))])
+    flips = non_delaunay_edges(sheared, cells, 0.05)
+    fresh = alpha_shape_triangles(sheared, h, ALPHA).cells
+    same = np.array_equal(np.sort(np.sort(fresh, axis=1), axis=0), np.sort(np.sort(cells, axis=1), axis=0))
+    # the trigger fires exactly when a fresh Delaunay gives other cells
+    assert flips.any() and not same
+    # sheared the other way, the diagonals are the short ones: nothing to flip
+    sheared = points - np.column_stack([0.8 * points[:, 1], np.zeros(len(points))])
+    fresh = alpha_shape_triangles(sheared, h, ALPHA).cells
+    same = np.array_equal(np.sort(np.sort(fresh, axis=1), axis=0), np.sort(np.sort(cells, axis=1), axis=0))
+    assert non_delaunay_edges(sheared, cells, 0.05).any() != same
+
+
+def test_straight_and_curved_surfaces_do_not_close():
+    assert not surface_closes(grid(20, 3))
+    angle = np.linspace(0.0, 2 * np.pi, 40, endpoint=False)
+    ring = np.concatenate([r * np.column_stack([np.cos(angle), np.sin(angle)])
+                           for r in (40 / (2 * np.pi), 40 / (2 * np.pi) - 1.0)])
+    assert not surface_closes(ring)
+
+
+def test_notch_closing_and_free_particle_landing_are_seen():
+    # a U: two prongs 3 spacings high on a base 9 wide; the right prong moves left
+    base, left, right = grid(9, 2), grid(2, 3, origin=(0.0, 2.0)), grid(2, 3, origin=(7.0, 2.0))
+    points = np.concatenate([base, left, right])
+    assert not surface_closes(points)
+    for gap in (4.0, 2.0):                 # gap between the prongs' facing sides
+        shift = 6.0 - gap                  # the right part moves left, the base between
+        x = points[:, 0]                   # the prongs is squeezed uniformly
+        moved = points.copy()
+        moved[:, 0] = np.where(x <= 1.0, x, np.where(x >= 7.0, x - shift,
+                                                      1.0 + (x - 1.0) * gap / 6.0))
+        closes = surface_closes(points, moved)
+        print(f"gap {gap}: closes {closes}")
+        assert closes == (gap < 2 * ALPHA)
+    # a free drop falling onto a flat surface: seen within 2 alpha h, not further away
+    drop = np.vstack([grid(10, 2), [[4.5, 1.0 + 3 * ALPHA]]])
+    assert not surface_closes(drop)
+    landing = drop.copy()
+    landing[-1, 1] = 2.5
+    assert surface_closes(drop, landing)
+
+
+def test_auto_remeshes_when_a_body_tears():
+    """A soft bar (wave speed 1 m/s) whose ends are pulled at 2 m/s tears near its ends.
+    With remesh="auto" and no interval, the mesh is rebuilt when cells stretch past the
+    alpha test, so new surface appears; a bar that does not tear is never remeshed."""
+    mat = pfem.LinearElastic(E=1e3, nu=0.3, rho=1e3)
+
+    def pulled_bar(speed):
+        bar = pfem.Body.rectangle("bar", (0.0, 0.0), (2.0, 0.2), 0.1, mat)
+        bar.prescribe(lambda x: x[:, 0] < 1e-9, velocity=lambda t: (-speed, 0.0))
+        bar.prescribe(lambda x: x[:, 0] > 2.0 - 1e-9, velocity=lambda t: (speed, 0.0))
+        sim = pfem.Simulation(pfem.Scene([bar]), dt=0.01, progress=False, remesh="auto",
+                              remesh_interval=10**6, gamma=0.6, beta=0.3025)
+        sim.step()
+        surface = len(sim.boundary_particles("bar"))
+        sim.run(0.3)
+        return sum(r.remeshed for r in sim.history[1:]), surface, len(sim.boundary_particles("bar"))
+
+    remeshes, before, after = pulled_bar(2.0)
+    print(f"torn bar: {remeshes} remeshes in 29 steps, surface particles {before} -> {after}")
+    assert remeshes >= 1 and after > before
+    remeshes, before, after = pulled_bar(0.02)
+    print(f"slowly pulled bar: {remeshes} remeshes, surface particles {before} -> {after}")
+    assert remeshes == 0 and after == before
