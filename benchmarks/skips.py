@@ -21,6 +21,8 @@ Skips measured (those that exist in the code):
  5  no friction work at mu = 0: mu = 0 against mu = 1e-9 (forces the friction code)
  6  no output work when no output is asked: ParaViewSeries written every step against none
  7  forms compiled once: dolfinx.jit.ffcx_jit calls during 20 steps
+ 8  quasi-static scenes compile no inertia term: against the same forms with the term
+    (times a zero constant), an elastic block under a growing traction
 
 python benchmarks/skips.py [--repeats 3] [--steps 100]
 -> benchmarks/results/skips.md, skips.json
@@ -150,6 +152,28 @@ def run_block(steps, friction=0.0, far_body=False, box_filter=True):
                          block_displacement=u, mean_dx=float(u[:, 0].mean()))
 
 
+def run_quasi_static(steps, force_inertia=False):
+    """An elastic block (1 x 0.5 m, h 0.05) on rollers pulled by a traction growing with
+    t, quasi-static. force_inertia compiles the forms with the inertia term (multiplied
+    by the constant 0) as a dynamic run would: what the skip saves."""
+    block = pfem.Body.rectangle("block", (0.0, 0.0), (1.0, 0.5), 0.05,
+                                pfem.LinearElastic(E=1e6, nu=0.3, rho=1000.0))
+    block.fix(lambda x: x[:, 1] < 1e-9, components=(1,))
+    block.fix(lambda x: x[:, 0] < 1e-9, components=(0,))
+    block.traction(lambda x: x[:, 0] > 1.0 - 1e-9, value=lambda t: (2e4 * t, 0.0))
+    original = simulation_module.CompiledForms
+    if force_inertia:
+        simulation_module.CompiledForms = lambda *a, **k: original(*a, **{**k, "dynamic": True})
+    try:
+        sim = pfem.Simulation(pfem.Scene([block]), dt=1.0 / steps, quasi_static=True,
+                              remesh="always", progress=False)
+    finally:
+        simulation_module.CompiledForms = original
+    t0 = time.perf_counter()
+    sim.run(1.0)
+    return time.perf_counter() - t0, sim.displacements("block")
+
+
 # -- pairs ------------------------------------------------------------------------------
 def paired(without, with_, repeats):
     """Run both side by side, alternating the order; median times and first results."""
@@ -176,7 +200,7 @@ def main():
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--steps", type=int, default=100)
     parser.add_argument("--contact-steps", type=int, default=30)
-    parser.add_argument("--only", type=str, default="1234567")
+    parser.add_argument("--only", type=str, default="12345678")
     parser.add_argument("--quick", action="store_true", help="1 repeat, 20 steps (make bench-quick)")
     args = parser.parse_args()
     if args.quick:
@@ -338,14 +362,17 @@ def main():
             f"{setup} JIT calls at set-up, {in_loop} in 20 steps ({rebuilt} new meshes bound)",
             "0 in the loop", in_loop == 0)
 
+    if "8" in args.only:
+        t0, t1, times, res = paired(lambda: run_quasi_static(n, force_inertia=True),
+                                    lambda: run_quasi_static(n, force_inertia=False), R)
+        a, b = res["without"], res["with"]
+        d = rel_diff(a, b, np.abs(b).max())
+        raw["8"] = dict(times=times)
+        add("quasi-static scenes skip inertia (mass term compiled with factor 0 vs not at all)",
+            f"elastic block under a growing traction, quasi-static, remesh=\"always\", {n} steps",
+            t0, t1, f"positions {d:.1e} of max |u|", "1e-10 of max |u| (roundoff)", d < 1e-10)
+
     missing = [
-        "quasi_static=True still assembles the mass term: the residual is "
-        "`inertia * rho * a(du) . w * dx_mass` with the fem.Constant inertia = 0 "
-        "(compiled_forms.py / forms/momentum.py residual); the form is the same, the kernel "
-        "evaluates and assembles it with a zero factor, and its Jacobian contribution too.",
-        "remesh='auto' triggers on inverted cells, element quality (q < 0.3) and every "
-        "remesh_interval steps only (remesh/quality.py needs_remesh); there is no trigger on a "
-        "boundary change (the issue asks for one).",
         "Plastic return mapping only where the trial exceeds the yield surface: it exists "
         "inside the kernel (forms/j2.py: the closed form / Newton runs on the plastic subset "
         "only), but the trial stress of every cell of a plastic body is still projected "
@@ -397,8 +424,11 @@ def notes(raw):
         out.append(
             "- Row 2: with the default transfer=\"persist\", remesh=\"always\" already keeps the "
             f"mesh ({raw['2']['without']['meshes_built']} mesh built in {raw['2']['without']['steps']} "
-            "steps), so \"auto\" saves only the per-step Delaunay + alpha shape + cell-key "
-            "comparison; the results are bitwise identical.\n")
+            "steps), so \"auto\" (the default) saves the per-step Delaunay + alpha shape + "
+            "cell-key comparison; its triggers (remesh/triggers.py: an edge a fresh Delaunay "
+            "would flip, a cell failing the alpha test, a closing surface, contact range, "
+            "poor cells, every 10 steps) fire exactly when Step I would build other cells, so "
+            "the results agree with \"always\".\n")
     if "4" in raw:
         r = raw["4"]
         out.append(
