@@ -6,7 +6,7 @@ the run and its error against a reference value:
 | problem | quantity | reference | expected order |
 |---|---|---|---|
 | cantilever, h ladder (dt 0.01) | first peak of u_y(5, 0.5) | Richardson extrapolation of the ladder | 2 (P1, smooth) |
-| cantilever, dt ladder (h 0.1) | time of the first peak of u_y(5, 0.5) | Richardson extrapolation | 2 (trapezoidal Newmark: period error O(dt^2)) |
+| cantilever, dt ladder (h 0.2, 3 s) | mean period of the tip's bending swing | Richardson extrapolation | 2 (trapezoidal Newmark: period error (omega dt)^2 / 12) |
 | vibration energy, dt ladder (h 0.2, 2 s) | max abs(K + U - W) / max W | 0 (conservation) | 2 |
 | thick cylinder (J2, quasi-static) | last carried pressure / (2/sqrt(3) sigma_y ln(b/a)), a, b the current radii | 1 | 1 |
 | Prandtl punch (J2, mixed) | plateau punch pressure | (2 + pi) k | 1 |
@@ -44,11 +44,14 @@ def timed(fn, *args, **kwargs):
     return value, time.perf_counter() - t0
 
 
-def parabolic_minimum(t, y):
-    """(time, value) of the vertex of the parabola through the sampled minimum and its
-    two neighbours: the peak of a smooth signal without the sampling error of min(y)."""
-    i = int(np.clip(np.argmin(y), 1, len(y) - 2))
-    c = np.polyfit(t[i - 1:i + 2], y[i - 1:i + 2], 2)
+def parabolic_minimum(t, y, window=0.04):
+    """(time, value) of the vertex of the parabola fitted to the samples within
+    `window` (s) of the sampled minimum: the peak of the slow bending swing without the
+    sampling error of min(y) and without following the high-frequency ripple that the
+    sudden load sets off (a 3-point fit at small dt does)."""
+    i = int(np.argmin(y))
+    near = np.abs(t - t[i]) <= window + 1e-12
+    c = np.polyfit(t[near], y[near], 2)
     t_peak = -c[1] / (2 * c[0])
     return float(t_peak), float(np.polyval(c, t_peak))
 
@@ -66,6 +69,49 @@ def cantilever_peak(spacing, dt, t_end=0.75, what="value"):
         uy.append(sim.displacements("beam")[tip, 1])
     t_peak, peak = parabolic_minimum(np.array(t), np.array(uy))
     return t_peak if what == "time" else peak
+
+
+def cantilever_period(dt, spacing=0.2, t_end=3.0, gravity=0.01 * G):
+    """Mean period (s) of the bending swing of the tip about its mean, under 1 % of g
+    (small deflection: the period does not depend on the amplitude, so Newmark's
+    period error is all that dt changes), from a two-mode fit of u_y(t)."""
+    beam = cantilever_body(spacing)
+    sim = pfem.Simulation(pfem.Scene([beam], gravity=(0.0, -gravity)), dt=dt, progress=False,
+                          comm=MPI.COMM_SELF)
+    tip = tip_index(beam)
+    t, uy = [0.0], [0.0]
+    while sim.time < t_end - 1e-12:
+        sim.step()
+        t.append(sim.time)
+        uy.append(sim.displacements("beam")[tip, 1])
+    return fitted_period(np.array(t), np.array(uy))
+
+
+def fitted_period(t, u):
+    """Period 2 pi / omega_1 (s) of a least-squares fit of the first two bending modes,
+    u = c + sum_k a_k cos(omega_k t) + b_k sin(omega_k t), k = 1, 2 (the sudden load
+    excites both; fitting only the first lets the second bias the period by an amount
+    that depends on how dt resolves it). Start: omega_1 from the upward crossings of
+    u - mean(u), omega_2 = 6.27 omega_1 (the Euler-Bernoulli cantilever's ratio)."""
+    from scipy.optimize import least_squares
+    v = u - u.mean()
+    up = np.flatnonzero((v[:-1] < 0.0) & (v[1:] >= 0.0))
+    crossings = t[up] - v[up] * (t[up + 1] - t[up]) / (v[up + 1] - v[up])
+    omega0 = 2.0 * np.pi / np.diff(crossings).mean()
+
+    def linear_part(omegas):
+        columns = [np.ones_like(t)]
+        for w in omegas:
+            columns += [np.cos(w * t), np.sin(w * t)]
+        basis = np.column_stack(columns)
+        return basis, np.linalg.lstsq(basis, u, rcond=None)[0]
+
+    def residual(omegas):
+        basis, coef = linear_part(omegas)
+        return basis @ coef - u
+
+    fit = least_squares(residual, [omega0, 6.27 * omega0], x_scale="jac")
+    return float(2.0 * np.pi / fit.x[0])
 
 
 def vibration_drift(dt, spacing=0.2, t_end=2.0):
@@ -151,8 +197,9 @@ def problems(quick):
     out.append(ladder("cantilever (h)", "h", hs, lambda h: cantilever_peak(h, 0.01),
                       expected="2"))
     dts = (0.04, 0.02, 0.01) if quick else (0.04, 0.02, 0.01, 0.005)
-    out.append(ladder("cantilever peak time (dt)", "dt", dts,
-                      lambda dt: cantilever_peak(0.1, dt, what="time"), expected="2"))
+    period_dts = (0.08, 0.04, 0.02) if quick else (0.08, 0.04, 0.02, 0.01)
+    out.append(ladder("cantilever period (dt)", "dt", period_dts, cantilever_period,
+                      expected="2"))
     out.append(ladder("vibration energy (dt)", "dt", dts, vibration_drift, reference=0.0,
                       relative=False, expected="2"))
     rings = (2, 4) if quick else (2, 4, 8)
