@@ -459,10 +459,6 @@ def interface_elements(
     in_pairs = np.isin(body_local, pair_rows.ravel())
     candidates_particles = boundary[in_pairs[boundary]]
 
-    edge_keys = _pair_keys(edges[:, 0], edges[:, 1], n_points)
-    edge_order = np.argsort(edge_keys, kind="stable")
-    sorted_edge_keys = edge_keys[edge_order]
-
     def allowed(a, b):
         return _lookup(allowed_keys, _pair_keys(body_local[a], body_local[b], bodies.size))[1]
 
@@ -495,14 +491,19 @@ def interface_elements(
         bt = body_id[triangles]
         multi_body = (bt[:, 0] != bt[:, 1]) | (bt[:, 1] != bt[:, 2])
         triangles = triangles[multi_body & (size < contact_alpha * h_mean)]
-        # Edge opposite vertex k: (k+1, k+2); the slave candidate is vertex k.
-        for k in range(3):  # the three edges of every triangle, not a loop over elements
-            p = triangles[:, k]
-            qa, qb = triangles[:, (k + 1) % 3], triangles[:, (k + 2) % 3]
-            position, found = _lookup(sorted_edge_keys, _pair_keys(qa, qb, n_points))
-            found &= body_id[p] != body_id[qa]
-            slave_parts.append(p[found])
-            edge_parts.append(edge_order[position[found]])
+        # Slave candidate vertex k against every boundary edge of the other body incident
+        # to its other-body vertices in the triangle (rule 3 extended): besides the edge
+        # opposite P this offers the faces next to it, which the strip needs where the
+        # Delaunay joins P to a face's end particle only (next to a corner of the facing
+        # body the coarse face's own strip triangle is replaced by triangles through the
+        # side particle, and that face got no element). Tests 4, 5 keep the right ones.
+        for k in range(3):  # the vertices of every triangle, not a loop over elements
+            for m in (1, 2):
+                p, q = triangles[:, k], triangles[:, (k + m) % 3]
+                other = body_id[p] != body_id[q]
+                row, edge_index = _incident_edges(edges, q[other], n_points)
+                slave_parts.append(p[other][row])
+                edge_parts.append(edge_index)
 
     # --- KD-tree route: coincident particles of different bodies (true positions) ---
     _, coincident = _coincident_representatives(points[candidates_particles], tolerance)

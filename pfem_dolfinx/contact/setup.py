@@ -4,6 +4,7 @@ import numpy as np
 from ..transfer import cell_keys
 from .assembly import InterfaceData
 from .interface import interface_elements
+from .tributary import merged_tributary_lengths
 
 
 def interface_data(x, body, h, triangulations, pairs, scene, materials, friction_history):
@@ -21,7 +22,11 @@ def interface_data(x, body, h, triangulations, pairs, scene, materials, friction
     normals = np.concatenate([t.edge_normals for t, _ in triangulations])
     mesh = interface_elements(x, body, edges, normals, h, scene.contact.alpha, pairs)
     _, first = np.unique(cell_keys(mesh.nodes, len(x)), return_index=True)  # one per triangle
-    nodes, pair = mesh.nodes[np.sort(first)], mesh.pair[np.sort(first)]
+    first = np.sort(first)
+    tributary = merged_tributary_lengths(mesh, x, h)[first]
+    # a slave on a segment it only touches at an end carries nothing there: no element
+    first, tributary = first[tributary > 0.0], tributary[tributary > 0.0]
+    nodes, pair = mesh.nodes[first], mesh.pair[first]
     E = np.array([m.E for m in materials])
     penalty, friction, tangential = (np.empty(len(nodes)) for _ in range(3))
     low, high = np.minimum(pair[:, 0], pair[:, 1]), np.maximum(pair[:, 0], pair[:, 1])
@@ -33,7 +38,7 @@ def interface_data(x, body, h, triangulations, pairs, scene, materials, friction
         tangential[on] = law.tangential_ratio * penalty[on]
     spacing = np.array([np.mean(b.spacing) for b in scene.bodies])
     data = InterfaceData(nodes, pair, penalty, friction, tangential, np.zeros(len(nodes)),
-                         *interface_lengths(x, nodes, pair, edges, spacing))
+                         characteristic_lengths(pair, spacing), tributary)
     if friction_history is not None and len(nodes):
         keys, tractions = friction_history
         new = data.face_keys(len(x))
@@ -43,16 +48,10 @@ def interface_data(x, body, h, triangulations, pairs, scene, materials, friction
     return data
 
 
-def interface_lengths(x, nodes, pair, edges, spacing):
-    """(h_c, L_c) per interface element (m). The interface strain g / h_c uses the mean
-    nominal spacing of the two bodies (uniform along an interface, so a uniform pressure
-    means a uniform penetration). The force acts on the slave's share of boundary: half
-    its tributary length (each interface is tiled from both sides, two-pass), split among
-    the elements that share that slave."""
-    length = np.linalg.norm(x[edges[:, 1]] - x[edges[:, 0]], axis=1)
-    tributary = np.zeros(len(x))
-    np.add.at(tributary, edges.ravel(), np.repeat(0.5 * length, 2))
-    slave = nodes[:, 0]
-    count = np.bincount(slave, minlength=len(x))
-    h_c = 0.5 * (spacing[pair[:, 0]] + spacing[pair[:, 1]])
-    return h_c, 0.5 * tributary[slave] / np.maximum(count[slave], 1)
+def characteristic_lengths(pair, spacing):
+    """(E,) h_c of the interface strain g / h_c (m): the mean nominal spacing of the two
+    bodies, uniform along an interface (so a uniform pressure means a uniform penetration).
+    The integration length of each element is the slave's tributary in the merged
+    particles of both faces (tributary.py), which makes the two-pass scheme pass the
+    contact patch test."""
+    return 0.5 * (spacing[pair[:, 0]] + spacing[pair[:, 1]])
