@@ -10,6 +10,8 @@ import numpy as np
 import ufl
 from dolfinx import mesh as dmesh
 
+# Bound on the cells sharing a facet (a body cell and the interface elements on it).
+MAX_CELLS_PER_FACET = 8
 COORDINATE_ELEMENT = basix.ufl.element("Lagrange", "triangle", 1, shape=(2,))
 
 
@@ -43,10 +45,15 @@ def create_particle_mesh(comm, domain, points, cells) -> ParticleMesh:
     """
     if comm.rank != 0:
         points, cells = np.empty((0, 2)), np.empty((0, 3), np.int64)
-    # up to 8 cells per facet: interface elements of several slaves share a master face
-    partitioner = dmesh.create_cell_partitioner(dmesh.GhostMode.shared_facet, 8)
+    # up to 8 cells per facet: interface elements of several slaves share a master face.
+    # create_mesh needs the bound too: it takes a facet with fewer local cells than the
+    # bound as a possible process boundary; with the default 2, a facet with two cells on
+    # this rank and a third (interface) cell on another hid their shared vertex, which
+    # then got a dof on each rank (a loose dof: singular matrix, seen on 2 ranks).
+    partitioner = dmesh.create_cell_partitioner(dmesh.GhostMode.shared_facet, MAX_CELLS_PER_FACET)
     msh = dmesh.create_mesh(comm, np.asarray(cells, np.int64), domain,
-                            np.ascontiguousarray(points, np.float64), partitioner=partitioner)
+                            np.ascontiguousarray(points, np.float64), partitioner=partitioner,
+                            max_facet_to_cell_links=MAX_CELLS_PER_FACET)
     node_particle = np.asarray(msh.geometry.input_global_indices, dtype=np.int64)
     cell_nodes = msh.geometry.dofmaps[0]
     cell_map = msh.topology.index_map(2)
