@@ -38,10 +38,7 @@ adjacent boundary segments). Active = p_i > 1e-9 max p.
   p_i - p_Hertz(x_i) over |x_i| < 0.8 a (/ p0), Newton iterations per load step.
 
 Two resolutions h = 0.02 and 0.01 (about 12 and 24 particles across 2a), each with the
-default penalty and a 10 x larger one (penalty_factor 1000). Also, at both resolutions,
-the run repeated with the interface completion that contact_patch.py proposes (fix C1,
-monkeypatched in the script only) to show its effect on the element tractions at x = 0;
-and, at h = 0.01, the loads for a = 0.06 R and 0.2 R (is the small offset of a discretisation
+default penalty and a 10 x larger one (penalty_factor 1000). Also, at h = 0.01, the loads for a = 0.06 R and 0.2 R (is the small offset of a discretisation
 or geometry?).
 
 Writes results/hertz.{json,md,png} (hertz_quick.* with --quick: h = 0.02 only, no
@@ -260,12 +257,6 @@ def main(argv):
                              for k in ("a_edge", "a_fit", "a_moment", "p_max", "P_measured")}
     experiments = {}
     if not args.quick:
-        import contact_patch
-        for h in resolutions:
-            cloud = half_disk_cloud(h)
-            with contact_patch.core_fixes(completion="delaunay"):
-                experiments[f"h={h}, fix C1"] = run(h, cloud)
-            print(row(f"h={h}, fix C1", experiments[f"h={h}, fix C1"]), flush=True)
         cloud = half_disk_cloud(0.01)
         for a_target in (0.06, 0.2):
             label = f"h=0.01, a target {a_target} R"
@@ -312,8 +303,7 @@ def main(argv):
                   f"{r['last_active_first_inactive_left']}, right {r['last_active_first_inactive_right']}")
     if experiments:
         md += ["\n## Experiments (l2 line search unless stated)\n",
-               "fix C1: the interface completion proposed by contact_patch.py (monkeypatched "
-               "in the script only). a target 0.06 R and 0.2 R: other loads, to see whether the "
+               "a target 0.06 R and 0.2 R: other loads, to see whether the "
                "small negative offset of a scales with a / R.\n", HEADER]
         md += [row(k, v) for k, v in experiments.items() if "line search" not in k]
         for k, v in experiments.items():

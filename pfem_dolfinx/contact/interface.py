@@ -22,8 +22,15 @@ The boundary particles of all bodies that can touch are then triangulated togeth
    test then deletes the contact elements exactly when contact is established (seen on two
    squares of spacings 0.1 and 0.16 penetrating by 0.01). Half the longest edge keeps
    them and bounds the anticipation the same way;
-3. exactly one of its edges is a boundary edge (Q1, Q2) of one body A (the master face)
-   and the third vertex P (the slave) belongs to another body B. In a triangle with two
+3. each vertex P (the slave) of body B is tried against every boundary edge (Q1, Q2) of
+   another body A (the master face) incident to a vertex of A in the triangle: the edge
+   opposite P when it is a boundary edge, and the faces next to it, which the strip
+   needs where the Delaunay joins P to a face's end particle only (next to a corner of
+   the facing body the coarse face's own strip triangle is replaced by triangles
+   through the side particle, and that face had no element: 36 % pressure error at the
+   ends of the contact patch test). Tests 4, 5 decide. (The original rule:) exactly one
+   of its edges is a boundary edge (Q1, Q2) of one body A and the third vertex P
+   belongs to another body B. In a triangle with two
    nodes on A and one on B only the A-A edge can be a boundary edge, so a triangle gives
    at most one element; a triangle with two B nodes and one A node gives, by the same
    rule, the symmetric element (A node on a B face). A triangle with no boundary face is
@@ -44,7 +51,12 @@ The boundary particles of all bodies that can touch are then triangulated togeth
      adjacent edge normals; where they cancel the normal is zero and P is never a slave);
 5. the projection of P on the master segment falls inside it: the weights
    (w1, w2) = (1 - xi, xi), xi = t . (x_P - x_Q1) / L, satisfy -tol <= xi <= 1 + tol.
-   A slave projecting beyond the segment end is handled by the neighbouring segment.
+   A slave projecting beyond the segment end is handled by the neighbouring segment;
+6. except at a convex corner Q of the master body: a slave P in the blind wedge between
+   the normals of the two faces at Q (beyond Q2 = Q on the incoming face, before Q on
+   the leaving one) projects on neither. It keeps the incoming face (xi > 1, the force
+   extrapolated to Q1, Q2 by the same weights), flagged ``at_vertex``; without it two
+   corners meeting head-on had no element at all and interpenetrated.
 
 Topology on shrunk positions. As in Kratos (``ShrankAlphaShape``), the Delaunay and alpha
 test see the boundary particles shifted inward by ``shrink_ratio * h``; the shift is a
@@ -131,6 +143,9 @@ class InterfaceMesh:
         normal: (E, 2) outward unit normal n of the master face.
         body_pairs: (K, 2) body-id pairs that passed the bounding-box filter (the only
             pairs that got interface work).
+        at_vertex: (E,) bool, P lies in the blind wedge of the convex corner Q2 (rule 6):
+            it projects beyond Q2 on this segment and before Q2 on the next one. None =
+            no such element.
     """
 
     slave: npt.NDArray[np.int64]
@@ -142,6 +157,7 @@ class InterfaceMesh:
     length: npt.NDArray[np.float64]
     normal: npt.NDArray[np.float64]
     body_pairs: npt.NDArray[np.int64]
+    at_vertex: npt.NDArray[np.bool_] | None = None
 
     def __len__(self) -> int:
         return int(self.slave.size)
@@ -174,7 +190,12 @@ class InterfaceMesh:
             length=self.length[mask],
             normal=self.normal[mask],
             body_pairs=self.body_pairs,
+            at_vertex=None if self.at_vertex is None else self.at_vertex[mask],
         )
+
+    def vertex_mask(self) -> npt.NDArray[np.bool_]:
+        """(E,) ``at_vertex``, all False when None."""
+        return np.zeros(len(self), bool) if self.at_vertex is None else self.at_vertex
 
 
 def all_body_pairs(body_id: npt.ArrayLike) -> npt.NDArray[np.int64]:
@@ -540,12 +561,13 @@ def interface_elements(
         np.einsum("ed,ed->e", t, relative), length, out=np.zeros_like(length), where=valid
     )
     h_element = (h[slave] + h[q1] + h[q2]) / 3.0
+    at_vertex = _in_convex_wedge(points, slave, edges, edge_index, t, xi, projection_tolerance)
     keep = (
         valid
         & (gap >= -contact_alpha * h_element)
         & (np.einsum("ed,ed->e", normal, nodal_normal[slave]) < -NORMAL_OPPOSITION)
         & (xi >= -projection_tolerance)
-        & (xi <= 1.0 + projection_tolerance)
+        & ((xi <= 1.0 + projection_tolerance) | at_vertex)
     )
     return InterfaceMesh(
         slave=slave[keep],
@@ -557,7 +579,32 @@ def interface_elements(
         length=length[keep],
         normal=normal[keep],
         body_pairs=body_pairs,
+        at_vertex=at_vertex[keep],
     )
+
+
+def _in_convex_wedge(points, slave, edges, edge_index, tangent, xi, projection_tolerance):
+    """Rule 6: (E,) bool, the slave of candidate e projects beyond the end Q2 of its
+    segment (xi > 1 + tol) and not after the start of the boundary edge leaving Q2, which
+    turns left there (a convex corner of the master body: the body is on the left of its
+    edges). Such a slave faces the corner Q2 itself and has no segment to project on; it
+    takes this segment, with the gap to its line (near a convex corner, inside the body
+    means inside both faces' lines, so a positive gap to one of them is outside)."""
+    beyond = xi > 1.0 + projection_tolerance
+    if not beyond.any():
+        return beyond
+    starts = edges[:, 0]
+    order = np.argsort(starts, kind="stable")
+    position, found = _lookup(starts[order], edges[edge_index, 1])
+    following = order[position]
+    segment = points[edges[following, 1]] - points[edges[following, 0]]
+    length = np.linalg.norm(segment, axis=1)
+    found &= length > 0.0
+    t_next = np.divide(segment, length[:, None], out=np.zeros_like(segment),
+                       where=found[:, None])
+    left_turn = tangent[:, 0] * t_next[:, 1] - tangent[:, 1] * t_next[:, 0] > 0.0
+    before_next = np.einsum("ed,ed->e", t_next, points[slave] - points[edges[edge_index, 1]]) <= 0.0
+    return beyond & found & left_turn & before_next
 
 
 def _empty_mesh(body_pairs: npt.NDArray[np.int64]) -> InterfaceMesh:

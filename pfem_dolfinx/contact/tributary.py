@@ -31,7 +31,8 @@ takes the other side: the pair shares its tributary exactly. A slave within
 ``coincidence_tolerance * h`` of a segment end is snapped to it (xi = 0 or 1), so that
 round-off in xi cannot put both particles of a coincident pair beyond each other. A slave
 outside the segment (xi <= 0 or xi > 1, within the projection tolerance) takes nothing
-there: its own segment carries it.
+there: its own segment carries it. A slave in the blind wedge of a convex corner Q2
+(``InterfaceMesh.at_vertex``) counts as sitting at the corner (xi = 1).
 
 Pure numpy.
 """
@@ -70,6 +71,8 @@ def merged_tributary_lengths(
     radius = coincidence_tolerance * h[slave]
     xi[np.linalg.norm(points[slave] - points[q1], axis=1) <= radius] = 0.0
     xi[np.linalg.norm(points[slave] - points[q2], axis=1) <= radius] = 1.0
+    # a slave facing a convex corner (rule 6 of interface.py) sits at the corner Q2
+    xi[mesh.vertex_mask()] = 1.0
 
     # Slaves of each master segment in order along it.
     order = np.lexsort((xi, mesh.edge_index))
