@@ -27,9 +27,12 @@ Ties. A slave projecting on a segment end (coincident with the particle at that 
 must take the merged tributary of the coincident pair once, not twice: a slave at
 xi = 0 takes nothing on that segment and a slave at xi = 1 takes the part before the end.
 Seen from the other body the pair is traversed in the opposite direction, so the partner
-takes the other side: the pair shares its tributary exactly. A slave within
-``coincidence_tolerance * h`` of a segment end is snapped to it (xi = 0 or 1), so that
-round-off in xi cannot put both particles of a coincident pair beyond each other. A slave
+takes the other side: the pair shares its tributary exactly. A slave whose projection
+lies within ``tolerance * min(h_P, h_end)`` of a segment end is snapped to it (xi = 0 or
+1): the two views of a (nearly) coincident pair project along different normals, and
+their order must not be left to that (seen: a corner pair of the matching patch test,
+1e-6 apart across the interface, ordered one way on 1 rank and both ways on 2, the
+corner's tributary counted twice, 0.24 % error). A slave
 outside the segment (xi <= 0 or xi > 1, within the projection tolerance) takes nothing
 there: its own segment carries it. A slave in the blind wedge of a convex corner Q2
 (``InterfaceMesh.at_vertex``) counts as sitting at the corner (xi = 1).
@@ -42,7 +45,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from .interface import DEFAULT_COINCIDENCE_TOLERANCE, InterfaceMesh
+from .interface import DEFAULT_PROJECTION_TOLERANCE, InterfaceMesh
 
 __all__ = ["merged_tributary_lengths"]
 
@@ -51,16 +54,16 @@ def merged_tributary_lengths(
     mesh: InterfaceMesh,
     points: npt.ArrayLike,
     h: npt.ArrayLike,
-    coincidence_tolerance: float = DEFAULT_COINCIDENCE_TOLERANCE,
+    tolerance: float = DEFAULT_PROJECTION_TOLERANCE,
 ) -> npt.NDArray[np.float64]:
     """(E,) integration length W_e [m] of each interface element (module docstring).
 
     Args:
         mesh: the interface elements (interface.interface_elements) built at ``points``.
         points: (N, 2) particle positions [m] where ``mesh`` was built.
-        h: (N,) nominal particle spacing [m] (or a scalar), for the coincidence test.
-        coincidence_tolerance: a slave closer than this fraction of its h to a segment end
-            is coincident with it.
+        h: (N,) nominal particle spacing [m] (or a scalar), for the tie test.
+        tolerance: a slave whose projection is closer to a segment end than this fraction
+            of min(h_P, h_end) sits at that end (a tie).
     """
     points = np.asarray(points, dtype=np.float64)
     h = np.broadcast_to(np.asarray(h, dtype=np.float64), (points.shape[0],))
@@ -68,9 +71,10 @@ def merged_tributary_lengths(
         return np.zeros(0)
     xi = mesh.projection[:, 1].copy()
     slave, q1, q2 = mesh.slave, mesh.master_edge[:, 0], mesh.master_edge[:, 1]
-    radius = coincidence_tolerance * h[slave]
-    xi[np.linalg.norm(points[slave] - points[q1], axis=1) <= radius] = 0.0
-    xi[np.linalg.norm(points[slave] - points[q2], axis=1) <= radius] = 1.0
+    # tangential offsets of P from the ends; symmetric tolerance (both views of a pair)
+    along_length = xi * mesh.length
+    xi[np.abs(along_length) <= tolerance * np.minimum(h[slave], h[q1])] = 0.0
+    xi[np.abs(mesh.length - along_length) <= tolerance * np.minimum(h[slave], h[q2])] = 1.0
     # a slave facing a convex corner (rule 6 of interface.py) sits at the corner Q2
     xi[mesh.vertex_mask()] = 1.0
 
