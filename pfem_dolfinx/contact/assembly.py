@@ -55,7 +55,12 @@ class ContactAssembler:
         nodes = interface.nodes[self.elements]
         self.dofs = particle_dofs[nodes].reshape(-1, 6).astype(np.int32)
         self.nodes = nodes
-        self.x_start = x_start[nodes].reshape(-1, 6)
+        # Element coordinates relative to the slave's step-start position: the law is
+        # translation invariant, and x_start + du rounded at |x| ~ the domain size put a
+        # floor of eps |x| E_p / h_c under the contact forces that a stiff penalty (1000 E)
+        # lifts above the SNES atol; relative to P the rounding is eps * (element size).
+        x_start = x_start[nodes].reshape(-1, 6)
+        self.x_start = x_start - np.tile(x_start[:, :2], 3)
         free = ~constrained[self.dofs] & (self.dofs >= 0)
         self.rows = np.where(free, self.dofs, -1).astype(np.int32)   # PETSc skips -1
         self.last = None
