@@ -4,7 +4,10 @@
   slip), and the normal residual is the gradient of the normal energy;
 - Newton's third law (forces sum to zero) and zero moment of the normal forces;
 - interface mesh of two grid squares: anticipated contact at a gap, no contact far away,
-  zero gaps when touching (with coincident particles), bounding-box filter.
+  zero gaps when touching (with coincident particles), bounding-box filter;
+- the merged tributaries (contact/tributary.py) integrate the shape function of every
+  face particle of both bodies exactly (the patch-test property), and two convex corners
+  meeting head-on get elements (rule 6).
 """
 
 import numpy as np
@@ -15,6 +18,7 @@ from pfem_dolfinx.contact.interface import (
     bounding_boxes_overlap,
     interface_elements,
 )
+from pfem_dolfinx.contact.tributary import merged_tributary_lengths
 from pfem_dolfinx.contact.law import (
     contact_response,
     normal_gap,
@@ -118,7 +122,9 @@ def check_mesh_consistency(mesh, points, body_id):
     np.testing.assert_array_equal(mesh.pair[:, 0], body_id[mesh.slave])
     np.testing.assert_array_equal(mesh.pair[:, 1], body_id[mesh.master_edge[:, 0]])
     np.testing.assert_allclose(mesh.projection.sum(axis=1), 1.0, rtol=0, atol=1e-14)
-    assert (mesh.projection >= -1e-6).all() and (mesh.projection <= 1 + 1e-6).all()
+    on_segment = ~mesh.vertex_mask()    # rule 6 elements project beyond Q2
+    assert (mesh.projection[on_segment] >= -1e-6).all()
+    assert (mesh.projection[on_segment] <= 1 + 1e-6).all()
     gap, xi = normal_gap(mesh.positions(points))
     np.testing.assert_allclose(gap, mesh.gap, rtol=0, atol=1e-14)
     np.testing.assert_allclose(xi, mesh.projection[:, 1], rtol=0, atol=1e-14)
@@ -364,3 +370,69 @@ def test_rotated_scene_and_penetration():
     np.testing.assert_array_equal(rotated.slave, mesh.slave)
     np.testing.assert_array_equal(rotated.edge_index, mesh.edge_index)
     np.testing.assert_allclose(rotated.gap, mesh.gap, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("offset", [0.05, 0.0, -0.01])
+def test_merged_tributaries_integrate_every_shape_function(offset):
+    """sum of W_e N_i over the elements touching particle i (as slave: N = 1; as Q1, Q2:
+    the projection weights) equals the integral of i's hat function over the interface:
+    h_i inside, h_i / 2 at the common corner y = 0, for both faces (spacings 0.1 and
+    0.16), at a gap, touching (coincident particles at y = 0, 0.8) and penetrating."""
+    points, body_id, edges, normals, h = two_squares(offset)
+    mesh = interface_elements(points, body_id, edges, normals, h, CONTACT_ALPHA)
+    check_mesh_consistency(mesh, points, body_id)
+    weight = merged_tributary_lengths(mesh, points, h)
+    assert (weight >= 0.0).all()
+    carried = np.zeros(len(points))
+    np.add.at(carried, mesh.slave, weight)
+    np.add.at(carried, mesh.master_edge[:, 0], weight * mesh.projection[:, 0])
+    np.add.at(carried, mesh.master_edge[:, 1], weight * mesh.projection[:, 1])
+    face_x = (1.0, 1.0 + offset)
+    for body, spacing in ((0, SPACING_A), (1, SPACING_B)):
+        face = np.flatnonzero((body_id == body) & np.isclose(points[:, 0], face_x[body]))
+        # hats entirely inside the common part y in [0, 0.96] of the two faces
+        inside = face[points[face, 1] + spacing <= SIDE_B + 1e-12]
+        expected = np.where(points[inside, 1] < 1e-12, 0.5 * spacing, spacing)
+        np.testing.assert_allclose(carried[inside], expected, rtol=1e-9, atol=0)
+    # the total is the length of the common part (each merged point counted once)
+    assert weight.sum() <= SIDE_B + 2 * SPACING_B
+
+
+def diamond(tip, spacing, side, first_index, body, pointing):
+    """A grid square turned by 45 degrees with one corner at `tip`, pointing in the
+    direction `pointing` (+1: its tip is its rightmost point, -1: its leftmost)."""
+    points, body_id, edges, h = grid_square(np.zeros(2), side, spacing, first_index, body)
+    corner = (side, side) if pointing > 0 else (0.0, 0.0)   # the corner that becomes the tip
+    turned = (points - corner) @ rotation(-np.pi / 4).T
+    return turned + tip, body_id, edges, h
+
+
+@pytest.mark.parametrize("distance", [0.01, 0.05, -0.004])
+def test_convex_corners_meeting_head_on(distance):
+    """Two diamonds whose tips face each other on the x axis, `distance` apart. Apart,
+    each tip faces the other's corner and projects on neither adjacent face; rule 6 gives
+    it one of them (head-on the gaps tie) with the gap to its line, distance / sqrt 2,
+    and the two tips share one tributary (a coincident pair along the interface). Past
+    each other (distance < 0) each tip is inside both faces of the other and projects on
+    both: regular elements, the same gaps."""
+    a = diamond(np.zeros(2), 0.1, 0.5, 0, 0, +1)
+    b = diamond(np.array([distance, 0.0]), 0.1, 0.5, a[0].shape[0], 1, -1)
+    points, body_id, edges, h = (np.concatenate(v) for v in zip(a, b))
+    tangent = points[edges[:, 1]] - points[edges[:, 0]]
+    normals = np.column_stack([tangent[:, 1], -tangent[:, 0]])
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    tips = np.array([np.argmin(np.hypot(*(points - [0.0, 0.0]).T) + 10.0 * body_id),
+                     np.argmin(np.hypot(*(points - [distance, 0.0]).T) + 10.0 * (1 - body_id))])
+    np.testing.assert_allclose(points[tips], [[0.0, 0.0], [distance, 0.0]], atol=1e-12)
+    mesh = interface_elements(points, body_id, edges, normals, h, CONTACT_ALPHA)
+    check_mesh_consistency(mesh, points, body_id)
+    weight = merged_tributary_lengths(mesh, points, h)
+    for tip, other in zip(tips, tips[::-1]):
+        mine = (mesh.slave == tip) & (mesh.master_edge == other).any(axis=1)
+        if distance > 0.0:
+            assert mine.sum() == 1 and mesh.vertex_mask()[mine].all()
+        else:
+            assert mine.sum() == 2 and not mesh.vertex_mask()[mine].any()
+        np.testing.assert_allclose(mesh.gap[mine], distance / np.sqrt(2.0), rtol=1e-9)
+    if distance > 0.0:
+        np.testing.assert_allclose(weight[np.isin(mesh.slave, tips)].sum(), 0.1, rtol=1e-9)

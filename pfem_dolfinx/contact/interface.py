@@ -53,10 +53,18 @@ The boundary particles of all bodies that can touch are then triangulated togeth
    (w1, w2) = (1 - xi, xi), xi = t . (x_P - x_Q1) / L, satisfy -tol <= xi <= 1 + tol.
    A slave projecting beyond the segment end is handled by the neighbouring segment;
 6. except at a convex corner Q of the master body: a slave P in the blind wedge between
-   the normals of the two faces at Q (beyond Q2 = Q on the incoming face, before Q on
-   the leaving one) projects on neither. It keeps the incoming face (xi > 1, the force
-   extrapolated to Q1, Q2 by the same weights), flagged ``at_vertex``; without it two
-   corners meeting head-on had no element at all and interpenetrated.
+   the normals of the two faces at Q (beyond Q on the incoming face, before Q on the
+   leaving one) projects on neither. When P faces the corner (its nodal normal opposes
+   both faces, test 4 for each; a particle beside the corner that opposes one face only
+   would otherwise meet that face's line extended past the corner) it keeps the one of
+   the two faces whose line it is
+   further outside of (the larger gap; inside the body near a convex corner the signed
+   distance is max(g1, g2)), with xi outside [0, 1] (the force extrapolated to Q1, Q2 by
+   the same weights), flagged by ``vertex_edge``; without it two corners meeting
+   head-on had no element at all and interpenetrated (demos/impact.py --aligned: energy
+   +18 % with the merged tributaries). Known limit: the face is fixed for the step, so a
+   wedge slave sliding round the corner within one step onto the other face's side
+   meets the chosen face's line (a spurious push for that step).
 
 Topology on shrunk positions. As in Kratos (``ShrankAlphaShape``), the Delaunay and alpha
 test see the boundary particles shifted inward by ``shrink_ratio * h``; the shift is a
@@ -143,9 +151,10 @@ class InterfaceMesh:
         normal: (E, 2) outward unit normal n of the master face.
         body_pairs: (K, 2) body-id pairs that passed the bounding-box filter (the only
             pairs that got interface work).
-        at_vertex: (E,) bool, P lies in the blind wedge of the convex corner Q2 (rule 6):
-            it projects beyond Q2 on this segment and before Q2 on the next one. None =
-            no such element.
+        vertex_edge: (E,) int64, for an element of rule 6 (P in the blind wedge of a
+            convex corner) the row of ``boundary_edges`` that arrives at the corner, else
+            -1. None = no such element.
+        vertex_edge_length: (E,) length of that edge [length] (0 where vertex_edge = -1).
     """
 
     slave: npt.NDArray[np.int64]
@@ -157,7 +166,8 @@ class InterfaceMesh:
     length: npt.NDArray[np.float64]
     normal: npt.NDArray[np.float64]
     body_pairs: npt.NDArray[np.int64]
-    at_vertex: npt.NDArray[np.bool_] | None = None
+    vertex_edge: npt.NDArray[np.int64] | None = None
+    vertex_edge_length: npt.NDArray[np.float64] | None = None
 
     def __len__(self) -> int:
         return int(self.slave.size)
@@ -190,12 +200,14 @@ class InterfaceMesh:
             length=self.length[mask],
             normal=self.normal[mask],
             body_pairs=self.body_pairs,
-            at_vertex=None if self.at_vertex is None else self.at_vertex[mask],
+            vertex_edge=None if self.vertex_edge is None else self.vertex_edge[mask],
+            vertex_edge_length=(None if self.vertex_edge_length is None
+                                else self.vertex_edge_length[mask]),
         )
 
     def vertex_mask(self) -> npt.NDArray[np.bool_]:
-        """(E,) ``at_vertex``, all False when None."""
-        return np.zeros(len(self), bool) if self.at_vertex is None else self.at_vertex
+        """(E,) bool, the elements of rule 6 (P faces a convex corner)."""
+        return np.zeros(len(self), bool) if self.vertex_edge is None else self.vertex_edge >= 0
 
 
 def all_body_pairs(body_id: npt.ArrayLike) -> npt.NDArray[np.int64]:
@@ -548,27 +560,42 @@ def interface_elements(
     unique_key = np.unique(slave * np.int64(edges.shape[0]) + edge_index)
     slave, edge_index = unique_key // edges.shape[0], unique_key % edges.shape[0]
 
-    # --- Kinematics on the true positions and tests 4, 5 ---
-    q1, q2 = edges[edge_index, 0], edges[edge_index, 1]
-    segment = points[q2] - points[q1]
-    length = np.linalg.norm(segment, axis=1)
-    valid = length > 0.0
-    t = np.divide(segment, length[:, None], out=np.zeros_like(segment), where=valid[:, None])
-    normal = np.column_stack([t[:, 1], -t[:, 0]])
-    relative = points[slave] - points[q1]
-    gap = np.einsum("ed,ed->e", normal, relative)
-    xi = np.divide(
-        np.einsum("ed,ed->e", t, relative), length, out=np.zeros_like(length), where=valid
-    )
+    # --- Kinematics on the true positions and tests 4, 5, 6 ---
+    kin = _kinematics(points, edges, slave, edge_index)
+    # Rule 6: a slave in the blind wedge of a convex corner takes the face of the two
+    # whose line it is further outside of (the larger gap: near a convex corner the
+    # signed distance to the body is max(g1, g2) inside it).
+    wedge, following = _in_convex_wedge(points, slave, edges, edge_index, kin, projection_tolerance)
+    if wedge.any():     # P faces the corner: its normal opposes both faces (test 4 twice)
+        leaving = _kinematics(points, edges, slave[wedge], following[wedge])
+        facing = (np.einsum("ed,ed->e", leaving["normal"], nodal_normal[slave[wedge]])
+                  < -NORMAL_OPPOSITION)
+        wedge[wedge] = facing & (np.einsum("ed,ed->e", kin["normal"][wedge],
+                                           nodal_normal[slave[wedge]]) < -NORMAL_OPPOSITION)
+    vertex_edge = np.where(wedge, edge_index, -1)
+    vertex_length = np.where(wedge, kin["length"], 0.0)
+    if wedge.any():
+        leaving = _kinematics(points, edges, slave[wedge], following[wedge])
+        switch = np.zeros_like(wedge)
+        switch[wedge] = leaving["gap"] > kin["gap"][wedge]
+        edge_index = np.where(switch, following, edge_index)
+        for key, value in kin.items():
+            value[switch] = leaving[key][switch[wedge]]
+    q1, q2, xi, gap, normal = kin["q1"], kin["q2"], kin["xi"], kin["gap"], kin["normal"]
     h_element = (h[slave] + h[q1] + h[q2]) / 3.0
-    at_vertex = _in_convex_wedge(points, slave, edges, edge_index, t, xi, projection_tolerance)
     keep = (
-        valid
+        (kin["length"] > 0.0)
         & (gap >= -contact_alpha * h_element)
         & (np.einsum("ed,ed->e", normal, nodal_normal[slave]) < -NORMAL_OPPOSITION)
-        & (xi >= -projection_tolerance)
-        & ((xi <= 1.0 + projection_tolerance) | at_vertex)
+        & (((xi >= -projection_tolerance) & (xi <= 1.0 + projection_tolerance)) | wedge)
     )
+    # One element per (slave, face): a wedge element moved to the leaving face replaces a
+    # regular one there (P within the projection tolerance of the corner on that face).
+    candidates = np.flatnonzero(keep)
+    key = slave[candidates] * np.int64(edges.shape[0]) + edge_index[candidates]
+    order = np.lexsort((~wedge[candidates], key))
+    first = np.r_[True, key[order][1:] != key[order][:-1]]
+    keep = np.sort(candidates[order[first]])
     return InterfaceMesh(
         slave=slave[keep],
         master_edge=np.column_stack([q1, q2])[keep],
@@ -576,35 +603,56 @@ def interface_elements(
         pair=np.column_stack([body_id[slave], body_id[q1]])[keep],
         gap=gap[keep],
         projection=np.column_stack([1.0 - xi, xi])[keep],
-        length=length[keep],
+        length=kin["length"][keep],
         normal=normal[keep],
         body_pairs=body_pairs,
-        at_vertex=at_vertex[keep],
+        vertex_edge=vertex_edge[keep],
+        vertex_edge_length=vertex_length[keep],
     )
 
 
-def _in_convex_wedge(points, slave, edges, edge_index, tangent, xi, projection_tolerance):
-    """Rule 6: (E,) bool, the slave of candidate e projects beyond the end Q2 of its
-    segment (xi > 1 + tol) and not after the start of the boundary edge leaving Q2, which
-    turns left there (a convex corner of the master body: the body is on the left of its
-    edges). Such a slave faces the corner Q2 itself and has no segment to project on; it
-    takes this segment, with the gap to its line (near a convex corner, inside the body
-    means inside both faces' lines, so a positive gap to one of them is outside)."""
-    beyond = xi > 1.0 + projection_tolerance
+def _kinematics(points, edges, slave, edge_index):
+    """Gap, projection and frame of slaves on (oriented) boundary edges, as a dict of
+    (E,) / (E, 2) arrays: q1, q2, length, t, normal, gap, xi (module docstring)."""
+    q1, q2 = edges[edge_index, 0], edges[edge_index, 1]
+    segment = points[q2] - points[q1]
+    length = np.linalg.norm(segment, axis=1)
+    valid = length > 0.0
+    t = np.divide(segment, length[:, None], out=np.zeros_like(segment), where=valid[:, None])
+    normal = np.column_stack([t[:, 1], -t[:, 0]])
+    relative = points[slave] - points[q1]
+    return dict(
+        q1=q1, q2=q2, length=length, t=t, normal=normal,
+        gap=np.einsum("ed,ed->e", normal, relative),
+        xi=np.divide(np.einsum("ed,ed->e", t, relative), length, out=np.zeros_like(length),
+                     where=valid),
+    )
+
+
+def _in_convex_wedge(points, slave, edges, edge_index, kin, projection_tolerance):
+    """Rule 6: ((E,) bool, (E,) int) whether the slave of candidate e projects beyond the
+    end Q2 of its segment (xi > 1 + tol) and before the start of the boundary edge leaving
+    Q2 (xi < -tol there), which turns left at Q2 (a convex corner of the master body: the
+    body is on the left of its edges); and that leaving edge (-1 where there is none).
+    Such a slave faces the corner Q2 itself and has no segment to project on."""
+    following = np.full(slave.shape, -1, np.int64)
+    beyond = kin["xi"] > 1.0 + projection_tolerance
     if not beyond.any():
-        return beyond
+        return beyond, following
     starts = edges[:, 0]
     order = np.argsort(starts, kind="stable")
     position, found = _lookup(starts[order], edges[edge_index, 1])
-    following = order[position]
+    following = np.where(found, order[position], -1)
     segment = points[edges[following, 1]] - points[edges[following, 0]]
     length = np.linalg.norm(segment, axis=1)
     found &= length > 0.0
     t_next = np.divide(segment, length[:, None], out=np.zeros_like(segment),
                        where=found[:, None])
-    left_turn = tangent[:, 0] * t_next[:, 1] - tangent[:, 1] * t_next[:, 0] > 0.0
-    before_next = np.einsum("ed,ed->e", t_next, points[slave] - points[edges[edge_index, 1]]) <= 0.0
-    return beyond & found & left_turn & before_next
+    t = kin["t"]
+    left_turn = t[:, 0] * t_next[:, 1] - t[:, 1] * t_next[:, 0] > 0.0
+    along_next = np.einsum("ed,ed->e", t_next, points[slave] - points[edges[edge_index, 1]])
+    before_next = along_next < -projection_tolerance * np.where(found, length, 0.0)
+    return beyond & found & left_turn & before_next, following
 
 
 def _empty_mesh(body_pairs: npt.NDArray[np.int64]) -> InterfaceMesh:

@@ -35,7 +35,9 @@ their order must not be left to that (seen: a corner pair of the matching patch 
 corner's tributary counted twice, 0.24 % error). A slave
 outside the segment (xi <= 0 or xi > 1, within the projection tolerance) takes nothing
 there: its own segment carries it. A slave in the blind wedge of a convex corner Q2
-(``InterfaceMesh.at_vertex``) counts as sitting at the corner (xi = 1).
+(``InterfaceMesh.vertex_edge``) counts as sitting at the corner, the end xi = 1 of the
+face arriving there (the tie rule again: its partner across the interface takes the
+other side).
 
 Pure numpy.
 """
@@ -75,12 +77,17 @@ def merged_tributary_lengths(
     along_length = xi * mesh.length
     xi[np.abs(along_length) <= tolerance * np.minimum(h[slave], h[q1])] = 0.0
     xi[np.abs(mesh.length - along_length) <= tolerance * np.minimum(h[slave], h[q2])] = 1.0
-    # a slave facing a convex corner (rule 6 of interface.py) sits at the corner Q2
-    xi[mesh.vertex_mask()] = 1.0
+    # A slave facing a convex corner (rule 6 of interface.py) sits at the corner, the end
+    # xi = 1 of the face arriving there, whichever face carries its element.
+    at_corner = mesh.vertex_mask()
+    xi[at_corner] = 1.0
+    edge = np.where(at_corner, mesh.vertex_edge if at_corner.any() else -1, mesh.edge_index)
+    length = np.where(at_corner, mesh.vertex_edge_length if at_corner.any() else 0.0,
+                      mesh.length)
 
     # Slaves of each master segment in order along it.
-    order = np.lexsort((xi, mesh.edge_index))
-    segment, along = mesh.edge_index[order], xi[order]
+    order = np.lexsort((xi, edge))
+    segment, along = edge[order], xi[order]
     same_as_previous = np.r_[False, segment[1:] == segment[:-1]]
     same_as_next = np.r_[segment[1:] == segment[:-1], False]
     # The segment ends are points of the merged set: clip the neighbours to [0, 1].
@@ -89,5 +96,5 @@ def merged_tributary_lengths(
     inside = (along > 0.0) & (along <= 1.0)
     width = np.where(inside, 0.5 * (following - previous), 0.0)
     tributary = np.empty_like(width)
-    tributary[order] = width * mesh.length[order]
+    tributary[order] = width * length[order]
     return tributary
