@@ -7,9 +7,9 @@ solution is a uniform stress sigma_yy = -p in both blocks (same material: same l
 strain, no slip), so every face particle must receive the consistent share of p: its
 contact force over its tributary length (half its adjacent face edges) equals p.
 
-Measured (benchmarks/contact_patch.py): max |p_i / p - 1| below 1e-9 for spacings
-0.1 / 0.0625 (ratio 1.6) either way up and 0.1 / 0.1, penetration p h_c / E_p =
-8.1e-7 m = 0.0008 % of the coarse spacing. The 2 % bound of the issue is what the test
+Measured (benchmarks/contact_patch.py): max |p_i / p - 1| = 2e-14 for spacings
+0.1 / 0.0625 (ratio 1.6) either way up and 0.1 / 0.1 (1 and 2 ranks alike), penetration
+p h_c / E_p = 8.1e-7 m = 0.0008 % of the coarse spacing, 0.4 s per case. The 2 % bound of the issue is what the test
 asserts; the merged-tributary weights (pfem_dolfinx/contact/tributary.py) make the
 two-pass scheme exact for this load, so a failure means an element is missing or
 weighted wrongly (before them: 36 % at the ends, 3 % at coincident particles).
