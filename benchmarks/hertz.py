@@ -12,11 +12,13 @@ the flat top (body.pressure) is ramped linearly over 4 quasi-static load steps
 (quasi_static=True, remeshed every step) to the load P_nominal = 2 R q for a target
 half-width a = 0.12 R. Frictionless default Contact (penalty_factor 100: E_p = 100 E).
 
-Line search: SNES newtonls with snes_linesearch_type "l2". With the default "bt" the
-first load step (a single touching particle, the whole contact zone closing in one step)
-stalls (the backtracking takes lambda ~ 1e-2 ... 1e-4 steps, 25 iterations, SNES reason
--5) and the step fails after every dt halving; the script records that attempt and a
-20-load-step bt run (which converges, 19 Newton iterations in the first step).
+Line search: SNES newtonls with snes_linesearch_type "l2". With "bt" the first load
+step (a single touching particle, the whole contact zone closing in one step) used to
+stall (lambda ~ 1e-2 ... 1e-4 steps, 25 iterations, SNES reason -5, failing after every
+dt halving) until the interface got the merged-tributary weights, the faces next to the
+Delaunay neighbours and the convex-corner rule (contact/interface.py, tributary.py):
+now it converges like l2 (5, 9, 9, 7 iterations); the script still records a 4- and a
+20-load-step bt run.
 
 Analytical (Hertz, rigid flat): E* = E / (1 - nu^2), a = sqrt(4 P R / (pi E*)),
 p0 = 2 P / (pi a), p(x) = p0 sqrt(1 - x^2 / a^2), with P the measured load: the floor's
