@@ -22,19 +22,17 @@ The boundary particles of all bodies that can touch are then triangulated togeth
    test then deletes the contact elements exactly when contact is established (seen on two
    squares of spacings 0.1 and 0.16 penetrating by 0.01). Half the longest edge keeps
    them and bounds the anticipation the same way;
-3. each vertex P (the slave) of body B is tried against every boundary edge (Q1, Q2) of
-   another body A (the master face) incident to a vertex of A in the triangle: the edge
-   opposite P when it is a boundary edge, and the faces next to it, which the strip
-   needs where the Delaunay joins P to a face's end particle only (next to a corner of
-   the facing body the coarse face's own strip triangle is replaced by triangles
-   through the side particle, and that face had no element: 36 % pressure error at the
-   ends of the contact patch test). Tests 4, 5 decide. (The original rule:) exactly one
-   of its edges is a boundary edge (Q1, Q2) of one body A and the third vertex P
-   belongs to another body B. In a triangle with two
-   nodes on A and one on B only the A-A edge can be a boundary edge, so a triangle gives
-   at most one element; a triangle with two B nodes and one A node gives, by the same
-   rule, the symmetric element (A node on a B face). A triangle with no boundary face is
-   released, as in Kratos;
+3. each vertex P (the slave) of a body B is tried against every boundary edge (Q1, Q2)
+   (the master face) of another body A incident to a vertex of A in the triangle: the
+   edge opposite P when it is a boundary edge (the classical rule: in a triangle with
+   two nodes on A and one on B only the A-A edge can be a boundary edge; two B nodes
+   and one A node give the symmetric element, an A node on a B face), and the faces
+   next to it. The strip between two faces needs these where the Delaunay joins P to a
+   face's end particle only: next to a corner of the facing body the coarse face's own
+   strip triangle is replaced by triangles through the side particle, and that face had
+   no element (36 % pressure error at the ends of the contact patch test). Tests 4-6
+   decide. A triangle with no boundary face of another body gives nothing (released, as
+   in Kratos);
 4. it lies outside both bodies, decided by two vectorised local tests:
    - outside A (the master body): P lies on the outer side of the master edge, or inside
      it by less than the anticipation distance contact_alpha * h_mean (a penetrated slave
@@ -55,16 +53,16 @@ The boundary particles of all bodies that can touch are then triangulated togeth
 6. except at a convex corner Q of the master body: a slave P in the blind wedge between
    the normals of the two faces at Q (beyond Q on the incoming face, before Q on the
    leaving one) projects on neither. When P faces the corner (its nodal normal opposes
-   both faces, test 4 for each; a particle beside the corner that opposes one face only
-   would otherwise meet that face's line extended past the corner) it keeps the one of
-   the two faces whose line it is
-   further outside of (the larger gap; inside the body near a convex corner the signed
-   distance is max(g1, g2)), with xi outside [0, 1] (the force extrapolated to Q1, Q2 by
-   the same weights), flagged by ``vertex_edge``; without it two corners meeting
-   head-on had no element at all and interpenetrated (demos/impact.py --aligned: energy
-   +18 % with the merged tributaries). Known limit: the face is fixed for the step, so a
-   wedge slave sliding round the corner within one step onto the other face's side
-   meets the chosen face's line (a spurious push for that step).
+   both faces, test 4 for each; a particle beside the corner opposing one face only
+   would meet that face's line extended past the corner), it keeps the face whose line
+   it is further outside of (the larger gap: inside the body near a convex corner the
+   signed distance is max(g1, g2)), with xi outside [0, 1] (the force extrapolated to
+   Q1, Q2 by the same weights), flagged by ``vertex_edge``. Without it two corners
+   meeting head-on had no element at all and interpenetrated (demos/impact.py
+   --aligned: energy +18 % with the merged tributaries, +1.2 % before them). Known
+   limit: the face is fixed for the step, so a wedge slave sliding round the corner
+   within one step to the other face's side meets the chosen face's line (a spurious
+   push for that step).
 
 Topology on shrunk positions. As in Kratos (``ShrankAlphaShape``), the Delaunay and alpha
 test see the boundary particles shifted inward by ``shrink_ratio * h``; the shift is a
@@ -414,7 +412,7 @@ def interface_elements(
 ) -> InterfaceMesh:
     """Build the interface (contact domain) elements (P; Q1, Q2) between bodies.
 
-    See the module docstring for the selection rules 1-5, the shrink and the handling of
+    See the module docstring for the selection rules 1-6, the shrink and the handling of
     coincident particles.
 
     Args:
@@ -525,7 +523,7 @@ def interface_elements(
         multi_body = (bt[:, 0] != bt[:, 1]) | (bt[:, 1] != bt[:, 2])
         triangles = triangles[multi_body & (size < contact_alpha * h_mean)]
         # Slave candidate vertex k against every boundary edge of the other body incident
-        # to its other-body vertices in the triangle (rule 3 extended): besides the edge
+        # to its other-body vertices in the triangle (rule 3): besides the edge
         # opposite P this offers the faces next to it, which the strip needs where the
         # Delaunay joins P to a face's end particle only (next to a corner of the facing
         # body the coarse face's own strip triangle is replaced by triangles through the

@@ -24,10 +24,13 @@ Characteristic lengths, held fixed within the step (from the step-start position
     h_c = |x_Q2 - x_Q1|_n        interface "height" of the strain-like gap eps_N = g_N / h_c
     L_c = h_c / 2                integration (tributary) length of the element
 
-L_c = L/2 comes from the contact-domain picture: the strip between two facing boundaries
-is tiled by interface triangles whose master faces alternate between the two bodies, so
-each face length is counted twice; half of it per element makes sum_e L_c equal to the
-contact length and t_N a contact pressure (both passes together carry the load once).
+L_c = L/2 (the default here) comes from the contact-domain picture: the strip between two
+facing boundaries is tiled by interface triangles whose master faces alternate between
+the two bodies, so each face length is counted twice; half of it per element makes
+sum_e L_c equal to the contact length and t_N a contact pressure (both passes together
+carry the load once). The simulation passes instead the slave's tributary length in the
+merged particles of both faces (tributary.py), which also sums to the contact length and
+makes a uniform t_N give every face particle its consistent force (the patch test).
 
 Normal part (potential, so the tangent is exactly symmetric):
 
