@@ -50,6 +50,8 @@ def create_particle_mesh(comm, domain, points, cells) -> ParticleMesh:
     # bound as a possible process boundary; with the default 2, a facet with two cells on
     # this rank and a third (interface) cell on another hid their shared vertex, which
     # then got a dof on each rank (a loose dof: singular matrix, seen on 2 ranks).
+    # (Measured on 2 ranks, 22500 particles: create_mesh's bound costs nothing, 0.75 s
+    # with 2 or 8; the partitioner's bound 8 takes 5.5 s instead of 0.8 s.)
     partitioner = dmesh.create_cell_partitioner(dmesh.GhostMode.shared_facet, MAX_CELLS_PER_FACET)
     msh = dmesh.create_mesh(comm, np.asarray(cells, np.int64), domain,
                             np.ascontiguousarray(points, np.float64), partitioner=partitioner,
