@@ -1,61 +1,6 @@
-"""Upsetting (open-die forging) of a billet between two flat platens, remeshed every step.
+"""Upsetting (open-die forging) of a billet between two rigid platens with Coulomb friction.
 
-A rectangular steel billet, 1.0 mm wide and 1.5 mm high (plane strain, per mm of depth),
-is squeezed between two rigid platens to half its height. The platens stick to the
-billet: the bottom particle row is fixed, the top particle row moves down with the
-platen at v = 1 mm/s (prescribed motion; the masks pick the rows once, on the initial
-positions, so the rows stay glued to the platens whatever the billet does).
-
-Material: J2 plasticity with linear isotropic hardening, mild-steel-like numbers in the
-mm / MPa / tonne / s system: E = 210 GPa, nu = 0.3, sigma_y = 250 MPa + H eps_p with
-H = 400 MPa, rho = 7.85e-9 t/mm^3. Forces come out in N per mm of depth.
-
-Quasi-static, not dynamic: forging at platen speeds of mm/s is ~1e6 times slower than an
-elastic wave crossing the billet (c = 6 km/s = 6e6 mm/s, 1.5 mm in 0.25 us), so inertia
-is negligible; a dynamic Newmark run would need dt well below a microsecond to resolve
-waves nobody cares about, or, with the large dt of the forming process, would add
-undamped remeshing noise (trapezoidal Newmark) for no physics. `quasi_static=True` drops
-the mass term; each step solves equilibrium for one platen increment.
-
-Every step the particles are re-triangulated (remesh="always", the PFEM method): the mesh
-follows the large plastic flow (equivalent plastic strain up to ~1.7 at the platen edges) without
-the mesh distortion a Lagrangian mesh would suffer. Two settings differ from the library
-defaults, both public options:
-
-* alpha = 2.0 (default 1.3): the billet's cloud stretches ~2x sideways and halves in
-  height; with alpha = 1.3 the alpha shape drops stretched interior triangles from ~40 %
-  reduction on, the holes collapse with their area lost, and the run stops at 42 %
-  (SNES line-search failure). Kratos uses 2.4 for a generic domain; the billet surface
-  is convex except for the fold at the platen edges.
-* snes_linesearch_type = "bt" (backtracking; the library default was "basic" and is now
-  "l2"): a remesh re-initialises the Gauss state of new triangles from the particles,
-  which leaves a small out-of-balance force that does not shrink with dt; from it,
-  Newton with the "basic" or "l2" line search stalls at ~20-21 % reduction (SNES
-  reasons -9 / -5, even at dt/32); backtracking converges in the usual 4-6 iterations.
-
-Platen force: `sim.reaction("billet")` sums all supports of the body -- both platens --
-and their forces cancel in a quasi-static step. The top platen's force is taken from the
-work of the supports instead (the fixed row does no work; every top-row particle moves
-by (0, -v dt)): F = (W_ext,k - W_ext,k-1) / (v dt_k).
-
-Time step: 100 steps to 50 % (platen increment 0.0075 mm = 0.15 spacing per step);
-median 5 Newton iterations per step. The area loss beyond the elastic compression comes
-from the remeshing (triangles dropped and re-formed at the folds and in the shear bands)
-and grows with the number of remeshes: -0.35 % at these defaults, -0.45 % with 200
-steps, -0.59 % at spacing 0.04 mm (130 steps); about -0.2 % of each is the elastic
-compression under the forging pressure (printed).
-
-Not modelled: contact of the bulging sides with the platens. With sticking faces the
-free sides fold around the platen edges as the billet spreads; here the folded material
-passes the platen planes (reported as "fold-over beyond the platen planes").
-
-Outputs in --out: pfem.pvd (ParaView series) and eps_p.pvd (equivalent plastic strain,
-same meshes), eps_p.png (deformed billet coloured by equivalent plastic strain),
-force.png (platen force vs height reduction), history.csv (per step: energies, Newton
-iterations, stage times), forging.csv (reduction, platen force, area, Newton iterations).
-
-    mpirun -n 2 python demos/forging.py --out results/forging
-    python demos/forging.py --quick          # 10 % reduction, coarse (the test suite)
+DOCSTRING_PLACEHOLDER
 """
 import csv
 import time
@@ -69,92 +14,140 @@ from pfem_dolfinx.cli import demo_parser, parse
 from pfem_dolfinx.output import ParaViewSeries, write_history_csv
 
 WIDTH, HEIGHT, VELOCITY = 1.0, 1.5, 1.0                 # mm, mm, mm/s
+PLATEN_WIDTH = 3.0                                      # mm: > the final contact width
 STEEL = dict(E=210e3, nu=0.3, rho=7.85e-9, yield_stress=250.0, hardening=400.0)
 
 
-def billet(spacing):
-    """The billet body: bottom row fixed (sticking), top row moving down with the platen."""
-    body = pfem.Body.rectangle("billet", corner=(-0.5 * WIDTH, 0.0), size=(WIDTH, HEIGHT),
-                               spacing=spacing, material=pfem.J2Plastic(**STEEL))
-    tol = 1e-9 * HEIGHT
-    body.fix(lambda x: x[:, 1] < tol)
-    body.prescribe(lambda x: x[:, 1] > HEIGHT - tol, velocity=lambda t: (0.0, -VELOCITY))
-    return body
+def make_bodies(spacing, platen_rows=3):
+    """[billet, bottom platen, top platen]. The billet (first: its particles are global
+    ids 0..N-1) is held in x on its symmetry axis x = 0 only; vertically it is held by
+    the platens' contact alone. The rigid platens, PLATEN_WIDTH wide (wider than the
+    final contact face: a billet particle facing a platen's convex corner would get no
+    interface element) and `platen_rows` particle rows thick, touch the billet's faces
+    on the billet's own grid (see the module docstring). The top one moves down at
+    VELOCITY; the bottom one stays put."""
+    billet = pfem.Body.rectangle("billet", corner=(-0.5 * WIDTH, 0.0), size=(WIDTH, HEIGHT),
+                                 spacing=spacing, material=pfem.J2Plastic(**STEEL))
+    billet.fix(lambda x: np.abs(x[:, 0]) < 1e-9 * WIDTH, components=(0,))
+    half = np.ceil(0.5 * PLATEN_WIDTH / spacing) * spacing
+    size = (2.0 * half, (platen_rows - 1) * spacing)
+    bottom = pfem.Body.rectangle("bottom", corner=(-half, -size[1]), size=size,
+                                 spacing=spacing, material=pfem.Rigid())
+    top = pfem.Body.rectangle("top", corner=(-half, HEIGHT), size=size, spacing=spacing,
+                              material=pfem.Rigid())
+    top.prescribe(velocity=lambda t: (0.0, -VELOCITY))
+    return [billet, bottom, top]
 
 
-def plot_eps_p(path, sim, title):
-    """Deformed billet (last alpha shape) coloured by equivalent plastic strain."""
-    eps_p = sim.field("billet", "eps_p")
-    x = sim.positions("billet")
-    if sim.comm.rank != 0:
-        return
+def billet_area(x, cells, n):
+    """Area (mm^2) of the billet's triangles (all vertices < n) at positions x."""
+    c = cells[(cells < n).all(axis=1)]
+    a, b, d = x[c[:, 0]], x[c[:, 1]], x[c[:, 2]]
+    return 0.5 * float(np.abs((b[:, 0] - a[:, 0]) * (d[:, 1] - a[:, 1])
+                              - (b[:, 1] - a[:, 1]) * (d[:, 0] - a[:, 0])).sum())
+
+
+def material_rows(x0, spacing):
+    """Indices of the billet's initial top row and of its row(s) nearest mid-height."""
+    top = np.flatnonzero(x0[:, 1] > HEIGHT - 1e-9 * HEIGHT)
+    distance = np.abs(x0[:, 1] - 0.5 * HEIGHT)
+    middle = np.flatnonzero(distance < distance.min() + 1e-9 * HEIGHT)
+    return top, middle
+
+
+def penetration(sim):
+    """Deepest penetration (mm) of the active interface elements (billet-platen: the
+    only contact pairs, rigid bodies do not touch each other)."""
+    state = sim.contact_state()
+    if len(state["gap"]) == 0 or not state["active"].any():
+        return 0.0
+    return float(max(0.0, -state["gap"][state["active"]].min()))
+
+
+def plot_eps_p(path, frame, title):
+    """Deformed billet coloured by equivalent plastic strain, with the platen faces."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.tri import Triangulation
 
-    cells = sim.current_cells()          # one body: global ids are the body's ids
+    x = frame["x"]
     aspect = np.ptp(x[:, 1]) / np.ptp(x[:, 0])
     fig, ax = plt.subplots(figsize=(7.5, max(3.0, min(7.5, 6.0 * aspect + 0.6))),
                            constrained_layout=True)
-    tri = Triangulation(x[:, 0], x[:, 1], cells)
-    shade = ax.tripcolor(tri, eps_p, shading="gouraud", cmap="inferno")
-    ax.triplot(tri, lw=0.15, color="w", alpha=0.35)
-    top = x[:, 1].max()
-    for y in (0.0, HEIGHT - VELOCITY * sim.time):        # the platen planes
-        ax.axhline(y, color="0.4", lw=1.2, ls="--")
+    shade = _draw(ax, frame, vmax=max(frame["eps_p"].max(), 1e-3))
     fig.colorbar(shade, ax=ax, label="equivalent plastic strain")
-    ax.set_aspect("equal")
-    ax.set_ylim(min(-0.05, x[:, 1].min() - 0.05), top + 0.05)
-    ax.set_xlabel("x (mm)")
-    ax.set_ylabel("y (mm)")
     ax.set_title(title)
     fig.savefig(path, dpi=150)
     plt.close(fig)
 
 
-class PlasticStrainSeries:
-    """eps_p.pvd: the equivalent plastic strain as P1 point data on the current mesh.
-    (pfem's ParaViewSeries writes displacement, velocity, von Mises, pressure and stress,
-    not eps_p; this writes it beside them, nodes = particles.)"""
-
-    def __init__(self, folder, comm):
-        from dolfinx import io
-        self.file = io.VTKFile(comm, str(Path(folder) / "eps_p.pvd"), "w")
-
-    def write(self, sim):
-        from dolfinx import fem
-        prob = sim.problem
-        msh = prob.spaces.V.mesh
-        space = fem.functionspace(msh, ("Lagrange", 1))
-        index_map = space.dofmap.index_map
-        particle = np.empty(index_map.size_local + index_map.num_ghosts, np.int64)
-        particle[space.dofmap.list.ravel()] = prob.pmesh.node_particle[
-            msh.geometry.dofmaps[0].ravel()]
-        eps_p = fem.Function(space, name="eps_p")
-        eps_p.x.array[:] = sim.particles.eps_p[particle]
-        self.file.write_function(eps_p, sim.time)
-
-    def close(self):
-        self.file.close()
+def _draw(ax, frame, vmax):
+    from matplotlib.tri import Triangulation
+    x, cells, n = frame["x"], frame["cells"], frame["n"]
+    billet_cells = cells[(cells < n).all(axis=1)]
+    tri = Triangulation(x[:n, 0], x[:n, 1], billet_cells)
+    shade = ax.tripcolor(tri, frame["eps_p"], shading="gouraud", cmap="inferno", vmin=0.0,
+                         vmax=vmax)
+    ax.triplot(tri, lw=0.15, color="w", alpha=0.35)
+    for y0, y1 in frame["platens"]:                       # the rigid platens
+        ax.axhspan(y0, y1, color="0.6", alpha=0.8, lw=0)
+    ax.set_aspect("equal")
+    ax.set_xlim(-0.5 * PLATEN_WIDTH, 0.5 * PLATEN_WIDTH)
+    ax.set_ylim(frame["platens"][0][0], frame["platens"][1][1])
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    return shade
 
 
-def plot_force(path, rows, comm):
-    if comm.rank != 0:
+def animate(path, frames):
+    """GIF of the upsetting, coloured by equivalent plastic strain (matplotlib + Pillow)."""
+    if not frames:
         return
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.animation import FuncAnimation, PillowWriter
 
-    r = np.array(rows)
+    vmax = max(max(float(f["eps_p"].max()) for f in frames), 1e-3)
+    fig, ax = plt.subplots(figsize=(6.4, 3.8))
+    fig.subplots_adjust(left=0.1, right=0.97, bottom=0.13, top=0.9)
+
+    def show(i):
+        ax.clear()
+        _draw(ax, frames[i], vmax)
+        ax.set_title(f"eps_p (0 to {vmax:.2f}), {100 * frames[i]['reduction']:.0f} % reduction")
+        return []
+
+    FuncAnimation(fig, show, frames=len(frames)).save(path, writer=PillowWriter(fps=8), dpi=72)
+    plt.close(fig)
+
+
+def plot_force(path, h, slab):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
     fig, ax = plt.subplots(figsize=(6.0, 4.0), constrained_layout=True)
-    ax.plot(100 * r[:, 1], r[:, 2], "-", lw=1.5)
+    ax.plot(100 * h["reduction"], h["force"], "-", lw=1.5, label="PFEM, top platen")
+    ax.plot(100 * h["reduction"], slab, "--", lw=1.2, label="slab method")
     ax.set_xlabel("height reduction (%)")
     ax.set_ylabel("platen force (N per mm depth)")
-    ax.set_title("upsetting, sticking platens: platen force")
+    ax.set_title("upsetting between rigid platens, Coulomb friction")
+    ax.legend()
     ax.grid(alpha=0.3)
     fig.savefig(path, dpi=150)
     plt.close(fig)
+
+
+def slab_force(reduction, face_width, friction):
+    """Slab-method estimate of the platen force (N/mm) for plane-strain upsetting with
+    Coulomb friction: F = 2 k w (1 + mu w / (4 h)), k = sigma_y(eps) / sqrt(3) with the
+    homogeneous plane-strain equivalent strain eps = (2 / sqrt 3) ln(h0 / h), h the
+    current height and w the contact face width (mm)."""
+    height = HEIGHT * (1.0 - reduction)
+    strain = 2.0 / np.sqrt(3.0) * np.log(HEIGHT / height)
+    k = (STEEL["yield_stress"] + STEEL["hardening"] * strain) / np.sqrt(3.0)
+    return 2.0 * k * face_width * (1.0 + friction * face_width / (4.0 * height))
 
 
 def main(argv=None):
@@ -163,11 +156,20 @@ def main(argv=None):
     parser.add_argument("--steps", type=int, default=100, help="steps to the final reduction")
     parser.add_argument("--reduction", type=float, default=0.5,
                         help="final height reduction (fraction of 1.5 mm)")
+    parser.add_argument("--friction", type=float, default=0.2,
+                        help="Coulomb coefficient billet-platens")
+    parser.add_argument("--penalty-factor", type=float, default=1.0,
+                        help="contact penalty E_p / E of the billet-platen contact")
+    parser.add_argument("--tangential-ratio", type=float, default=0.01,
+                        help="stick penalty E_t / E_p of the billet-platen contact")
     parser.add_argument("--alpha", type=float, default=2.0, help="alpha-shape parameter")
     args = parse(parser, argv, checks=[
         (lambda a: 0 < a.spacing <= 0.25, "--spacing must be in (0, 0.25] mm"),
         (lambda a: a.steps >= 1, "--steps must be >= 1"),
         (lambda a: 0 < a.reduction <= 0.6, "--reduction must be in (0, 0.6]"),
+        (lambda a: a.friction >= 0, "--friction must be >= 0"),
+        (lambda a: a.penalty_factor > 0, "--penalty-factor must be > 0"),
+        (lambda a: a.tangential_ratio > 0, "--tangential-ratio must be > 0"),
         (lambda a: a.alpha > 1, "--alpha must be > 1"),
         (lambda a: a.output_every >= 0, "--output-every must be >= 0")])
     if args.quick:
@@ -177,24 +179,50 @@ def main(argv=None):
     if comm.rank == 0:
         out.mkdir(parents=True, exist_ok=True)
 
-    body = billet(args.spacing)
+    bodies = make_bodies(args.spacing)
+    n = len(bodies[0].points)
+    top_row, middle_row = material_rows(bodies[0].points, args.spacing)
+    thickness = np.ptp(bodies[1].points[:, 1])
+    scene = pfem.Scene(bodies)
+    for platen in ("bottom", "top"):
+        scene.contact_between("billet", platen, friction=args.friction,
+                              penalty_factor=args.penalty_factor,
+                              tangential_ratio=args.tangential_ratio)
     t_end = args.reduction * HEIGHT / VELOCITY
-    sim = pfem.Simulation(pfem.Scene([body]), dt=t_end / args.steps, quasi_static=True,
-                          alpha=args.alpha, petsc_options={"snes_linesearch_type": "bt"},
+    sim = pfem.Simulation(scene, dt=t_end / args.steps, quasi_static=True, alpha=args.alpha,
+                          petsc_options={"snes_linesearch_type": "bt"},
                           progress=not args.quiet)
-    area0 = WIDTH * HEIGHT
     series = ParaViewSeries(out, comm) if args.output_every else None
-    strain_series = PlasticStrainSeries(out, comm) if args.output_every else None
-    rows, work = [], [0.0]
+    frame_every = max(1, args.steps // (10 if args.quick else 50))
+    rows, frames = [], []
+
+    def snapshot(sim):
+        x = sim.particles.x.copy()
+        top_face = HEIGHT - VELOCITY * sim.time
+        return dict(x=x, n=n, eps_p=sim.particles.eps_p[:n].copy(),
+                    cells=sim.current_cells() if comm.rank == 0 else None,
+                    reduction=VELOCITY * sim.time / HEIGHT,
+                    platens=[(-thickness, 0.0), (top_face, top_face + thickness)])
 
     def record(sim, step):
-        force = (step.external_work - work[0]) / (VELOCITY * step.dt)   # top platen, N/mm
-        work[0] = step.external_work
-        rows.append((sim.time, VELOCITY * sim.time / HEIGHT, force, sim.mesh_area(),
-                     step.newton_iterations, step.retries))
+        x = sim.particles.x
+        area = comm.bcast(billet_area(x, sim.current_cells(), n) if comm.rank == 0 else None)
+        top_force = sim.contact_force("billet", "top")
+        bottom_force = sim.contact_force("billet", "bottom")
+        rows.append(dict(
+            t=sim.time, reduction=VELOCITY * sim.time / HEIGHT, force=-top_force[1],
+            bottom_force=bottom_force[1], top_shear=top_force[0],
+            support_reaction=sim.reaction("top")[1], area=area,
+            top_row_width=float(np.ptp(x[top_row, 0])),
+            middle_width=float(np.ptp(x[middle_row, 0])),
+            face_width=_face_width(x[:n], HEIGHT - VELOCITY * sim.time, args.spacing),
+            penetration=penetration(sim), strain_energy=step.strain_energy,
+            contact_energy=step.contact_energy, external_work=step.external_work,
+            newton=step.newton_iterations, retries=step.retries))
+        if sim.step_index % frame_every == 0:
+            frames.append(snapshot(sim))
         if series and sim.step_index % args.output_every == 0:
             series.write(sim)
-            strain_series.write(sim)
 
     wall = time.perf_counter()
     sim.run(t_end, callback=record)
@@ -202,45 +230,68 @@ def main(argv=None):
     if series:
         if sim.step_index % args.output_every:       # always end with the final state
             series.write(sim)
-            strain_series.write(sim)
         series.close()
-        strain_series.close()
 
-    x = sim.positions("billet")
-    platen_top = HEIGHT - VELOCITY * sim.time
-    fold_over = max(0.0, -x[:, 1].min(), x[:, 1].max() - platen_top)
+    h = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+    slab = slab_force(h["reduction"], h["face_width"], args.friction)
     pressure = sim.field("billet", "pressure")
     material = pfem.J2Plastic(**STEEL)
     bulk = material.E / (3.0 * (1.0 - 2.0 * material.nu))
+    eps_p = sim.field("billet", "eps_p")
     summary = dict(
-        ranks=comm.size, particles=len(x), steps=sim.step_index, wall_s=wall,
-        reduction=rows[-1][1], final_force=rows[-1][2],
-        area_change_percent=100.0 * (sim.mesh_area() / area0 - 1.0),
+        ranks=comm.size, particles=n, steps=sim.step_index, wall_s=wall,
+        friction=args.friction, reduction=float(h["reduction"][-1]),
+        final_force=float(h["force"][-1]),
+        force_balance=float(np.max(np.abs(h["force"] - h["bottom_force"]) / h["force"])),
+        area_change_percent=100.0 * (h["area"][-1] / (WIDTH * HEIGHT) - 1.0),
+        area_change_max_percent=100.0 * float(np.abs(h["area"] / (WIDTH * HEIGHT) - 1.0).max()),
         elastic_area_change_percent=-100.0 * float(np.mean(pressure)) / bulk,
-        newton_median=float(np.median([r[4] for r in rows])),
-        newton_max=int(max(r[4] for r in rows)), retries=int(sum(r[5] for r in rows)),
-        eps_p_max=float(sim.field("billet", "eps_p").max()),
-        eps_p_min=float(sim.field("billet", "eps_p").min()),
-        fold_over=fold_over, history=np.array(rows))
+        newton_median=float(np.median(h["newton"])), newton_max=int(h["newton"].max()),
+        retries=int(h["retries"].sum()), eps_p_max=float(eps_p.max()),
+        eps_p_min=float(eps_p.min()),
+        penetration_percent=100.0 * float(h["penetration"].max()) / args.spacing,
+        middle_width=float(h["middle_width"][-1]), top_row_width=float(h["top_row_width"][-1]),
+        face_width=float(h["face_width"][-1]), history=h, slab=slab)
+    at = {}
+    for r in (0.1, 0.2, 0.3, 0.4, 0.5):
+        if r <= summary["reduction"] + 1e-9:
+            at[r] = (float(np.interp(r, h["reduction"], h["force"])),
+                     float(np.interp(r, h["reduction"], slab)))
+    summary["force_at"] = at
 
     write_history_csv(out / "history.csv", sim.history, comm)
-    plot_eps_p(out / "eps_p.png", sim, f"upsetting, {100 * summary['reduction']:.0f} % height "
-               f"reduction, sticking platens")
-    plot_force(out / "force.png", rows, comm)
     if comm.rank == 0:
+        frame = snapshot(sim)
+        plot_eps_p(out / "eps_p.png", frame, f"upsetting, {100 * summary['reduction']:.0f} % "
+                   f"height reduction, rigid platens, friction {args.friction}")
+        plot_force(out / "force.png", h, slab)
+        animate(out / "forging.gif", frames + [frame])
         with open(out / "forging.csv", "w", newline="") as fh:
-            csv.writer(fh).writerows([("t_s", "reduction", "platen_force_N_per_mm",
-                                       "mesh_area_mm2", "newton_iterations", "retries"),
-                                      *rows])
-        print(f"upsetting to {100 * summary['reduction']:.1f} % reduction: final platen force "
-              f"{summary['final_force']:.1f} N/mm; area change {summary['area_change_percent']:+.3f} % "
-              f"(elastic compression alone {summary['elastic_area_change_percent']:+.3f} %); "
-              f"Newton iterations per step median {summary['newton_median']:.0f} "
-              f"(max {summary['newton_max']}, {summary['retries']} dt halvings); "
-              f"eps_p max {summary['eps_p_max']:.2f} (min {summary['eps_p_min']:.4f}); fold-over beyond the platen planes "
-              f"{summary['fold_over']:.3f} mm; {summary['particles']} particles, "
-              f"{summary['steps']} steps in {wall:.1f} s on {comm.size} rank(s); results in {out}/")
+            writer = csv.writer(fh)
+            writer.writerow([*h, "slab_force"])
+            writer.writerows(np.column_stack([*h.values(), slab]).tolist())
+        s = summary
+        print(f"upsetting to {100 * s['reduction']:.1f} % reduction, friction {args.friction}: "
+              f"platen force {s['final_force']:.1f} N/mm (slab method {slab[-1]:.1f}); "
+              + ", ".join(f"{100 * r:.0f} %: {f:.0f} ({fs:.0f})" for r, (f, fs) in at.items())
+              + f"\n  top/bottom force balance {s['force_balance']:.1e}; area change "
+              f"{s['area_change_percent']:+.3f} % (max {s['area_change_max_percent']:.3f} %, "
+              f"elastic compression alone {s['elastic_area_change_percent']:+.3f} %); "
+              f"Newton per step median {s['newton_median']:.0f} (max {s['newton_max']}, "
+              f"{s['retries']} dt halvings)\n  eps_p max {s['eps_p_max']:.2f} "
+              f"(min {s['eps_p_min']:.4f}); widths: mid-height row {s['middle_width']:.3f}, "
+              f"top row {s['top_row_width']:.3f}, contact face {s['face_width']:.3f} mm; "
+              f"max penetration {s['penetration_percent']:.3f} % of the spacing\n  "
+              f"{n} billet particles, {s['steps']} steps in {wall:.1f} s on {comm.size} "
+              f"rank(s); results in {out}/")
     return summary
+
+
+def _face_width(x, top_face, spacing):
+    """Width (mm) of the billet's contact face on the top platen: the x extent of the
+    billet particles within a tenth of a spacing of the platen face."""
+    on_face = x[x[:, 1] > top_face - 0.1 * spacing]
+    return float(np.ptp(on_face[:, 0])) if len(on_face) else 0.0
 
 
 if __name__ == "__main__":

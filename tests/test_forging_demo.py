@@ -1,5 +1,5 @@
-"""The forging demo's --quick mode (upsetting to 10 % height reduction), on 1 and 2 ranks:
-the physical facts it must show, and its outputs."""
+"""The forging demo's --quick mode (upsetting to 10 % height reduction between rigid platens
+in frictional contact), on 1 and 2 ranks: the physical facts it must show, and its outputs."""
 import numpy as np
 from mpi4py import MPI
 
@@ -12,28 +12,56 @@ def test_forging_demo_quick(shared_tmp):
     out = shared_tmp / "forging"
     summary = load_demo("forging").main(["--quick", "--quiet", "--out", str(out),
                                          "--output-every", "5"])
-    history = summary["history"]          # t, reduction, force, area, newton, retries
-    reduction, force = history[:, 1], history[:, 2]
+    h = summary["history"]
+    reduction, force = h["reduction"], h["force"]
     assert abs(reduction[-1] - 0.10) < 1e-9 and summary["steps"] >= 20
+    assert summary["friction"] > 0
+    # Quasi-static equilibrium of the billet: the bottom platen carries what the top one
+    # pushes (SNES converges the residual to ~1e-8 N/mm, forces are ~300 N/mm).
+    assert np.allclose(h["bottom_force"], force, rtol=1e-6)
     # Once the billet has yielded (1 % reduction) the platen force is the plane-strain
-    # yield load 2k x width plus a little hardening and friction; from there it grows
-    # with the reduction: hardening (H = 400 MPa) and the friction hill of the sticking
-    # platens as the billet gets flatter. Monotonic within noise: no step loses more
-    # than 1 % of the force, 90 % of the steps gain.
+    # yield load 2k x width plus a little hardening and friction (slab method: +3 %);
+    # from there it grows with the reduction: hardening (H = 400 MPa), the friction hill
+    # and the growing contact face. Monotonic within noise: no step loses more than 1 %
+    # of the force, 90 % of the steps gain.
     assert 1.0 < np.interp(0.01, reduction, force) / PLANE_STRAIN_YIELD_FORCE < 1.15
     increments = np.diff(force)
     assert (increments > -0.01 * force[:-1]).all()
     assert (increments > 0).mean() >= 0.9
     assert force[-1] > 1.25 * force[0]
-    # Plastic flow is isochoric: the meshed area changes only by the elastic compression.
+    # Plastic flow is isochoric: the billet's area changes only by the elastic compression.
     assert abs(summary["area_change_percent"]) < 0.5
-    assert abs(history[:, 3] / 1.5 - 1.0).max() < 0.005
+    assert summary["area_change_max_percent"] < 0.5
     assert summary["eps_p_max"] > 0.1                  # the billet has really yielded
+    # Friction holds the faces back: the billet barrels. The material row at mid-height
+    # spreads more than the row on the platen face (without friction both stay equal to
+    # 1e-3 mm, test below); at 10 % reduction and mu = 0.2 the difference is 0.11 mm,
+    # more than a spacing (0.1 mm).
+    assert summary["middle_width"] - summary["top_row_width"] > 0.05
+    # The penalty keeps the platens out of the billet: penetration far below a spacing.
+    assert summary["penetration_percent"] < 1.0
     # SNES: quadratic Newton with the consistent tangent, at the demo's dt.
     assert summary["newton_median"] <= 6
     MPI.COMM_WORLD.Barrier()
-    for name in ("pfem.pvd", "eps_p.pvd", "eps_p.png", "force.png", "history.csv",
+    for name in ("pfem.pvd", "eps_p.png", "force.png", "forging.gif", "history.csv",
                  "forging.csv"):
         assert (out / name).stat().st_size > 0
     rows = (out / "forging.csv").read_text().splitlines()
-    assert rows[0].startswith("t_s,reduction,platen_force") and len(rows) == len(history) + 1
+    assert rows[0].startswith("t,reduction,force") and len(rows) == len(force) + 1
+
+
+def test_forging_demo_frictionless(shared_tmp):
+    """mu = 0: the upsetting is homogeneous. The platen force is then exactly the
+    plane-strain flow load 2 k w of the current face width w, k = sigma_y(eps) / sqrt 3
+    at the homogeneous strain eps = (2 / sqrt 3) ln(h0 / h) (the slab formula with
+    mu = 0; it neglects only the elastic part of the strain, 0.1 %: tolerance 1 %), and
+    every material row keeps the same width (no barrelling)."""
+    out = shared_tmp / "forging_frictionless"
+    summary = load_demo("forging").main(["--quick", "--quiet", "--out", str(out),
+                                         "--output-every", "0", "--friction", "0"])
+    h = summary["history"]
+    yielded = h["reduction"] > 0.01
+    assert np.allclose(h["force"][yielded], summary["slab"][yielded], rtol=0.01)
+    assert abs(summary["middle_width"] - summary["top_row_width"]) < 1e-3
+    assert abs(summary["face_width"] / summary["middle_width"] - 1.0) < 1e-3
+    assert abs(summary["area_change_percent"]) < 0.5
