@@ -81,7 +81,10 @@ mid-height row is 2.09 mm wide, the contact face 1.74 mm, the initial top row 1.
 (the sides have folded onto the platens; dead zones under the platens, eps_p ~ 0, the
 shear cross, eps_p up to 1.84 at the face ends). Billet area change -0.26 %, all of it
 the elastic compression under the forging pressure (-0.26 %): nothing is lost to the
-remeshing. Newton median 6 per step (max 25, 5 dt halvings in 103 steps).
+remeshing. Newton median 6 per step (max 25, 5 dt halvings in 103 steps). 1 and 2 ranks
+agree to 5e-13 (forces); wall time 188 s on 1 rank, 220 s on 2, on a machine loaded ~6x
+over its 2 cores (stage sums, 1 / 2 ranks: solve 117 / 172 s, mesh creation 20 / 12 s,
+form creation 24 / 17 s, Delaunay + alpha shape 12 / 6 s, transfer 12 / 11 s).
 
 Outputs in --out: pfem.pvd (ParaView series: displacement, velocity, von Mises,
 pressure, eps_p, stress; pfem_cells.pvd the body of each cell), eps_p.png (deformed
