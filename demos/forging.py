@@ -143,7 +143,7 @@ def billet_area(x, cells, n):
                               - (b[:, 1] - a[:, 1]) * (d[:, 0] - a[:, 0])).sum())
 
 
-def material_rows(x0, spacing):
+def material_rows(x0):
     """Indices of the billet's initial top row and of its row(s) nearest mid-height."""
     top = np.flatnonzero(x0[:, 1] > HEIGHT - 1e-9 * HEIGHT)
     distance = np.abs(x0[:, 1] - 0.5 * HEIGHT)
@@ -277,7 +277,7 @@ def main(argv=None):
 
     bodies = make_bodies(args.spacing)
     n = len(bodies[0].points)
-    top_row, middle_row = material_rows(bodies[0].points, args.spacing)
+    top_row, middle_row = material_rows(bodies[0].points)
     thickness = np.ptp(bodies[1].points[:, 1])
     scene = pfem.Scene(bodies)
     for platen in ("bottom", "top"):
