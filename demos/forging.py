@@ -31,7 +31,7 @@ F = 2 k w (1 + mu w / (4 h)), k = sigma_y(eps) / sqrt 3 at the homogeneous strai
 eps = (2 / sqrt 3) ln(h0 / h), h the current height and w the measured contact face
 width (billet particles within 0.1 spacing of the platen face). With mu = 0 the upsetting
 is homogeneous and this is exact: --friction 0 --quick gives 381.6 N/mm at 10 % against
-382.7 (the test suite checks 1 %), every material row equally wide.
+382.7 (the test suite checks 1 %), every material row equally wide (results below).
 
 Contact law of the billet-platen pairs (public options): penalty_factor 1
 (E_p = E = 210 GPa on the interface strain g / h; --penalty-factor) and
@@ -82,9 +82,12 @@ mid-height row is 2.09 mm wide, the contact face 1.74 mm, the initial top row 1.
 shear cross, eps_p up to 1.84 at the face ends). Billet area change -0.26 %, all of it
 the elastic compression under the forging pressure (-0.26 %): nothing is lost to the
 remeshing. Newton median 6 per step (max 25, 5 dt halvings in 103 steps). 1 and 2 ranks
-agree to 5e-13 (forces); wall time 188 s on 1 rank, 220 s on 2, on a machine loaded ~6x
-over its 2 cores (stage sums, 1 / 2 ranks: solve 117 / 172 s, mesh creation 20 / 12 s,
-form creation 24 / 17 s, Delaunay + alpha shape 12 / 6 s, transfer 12 / 11 s).
+agree to 5e-13 (forces). Wall time 47 s on 1 rank, 55 s on 2, on a 2-core machine
+shared with other jobs (load ~6; stage sums, 1 / 2 ranks: solve 36 / 42 s, Delaunay +
+alpha shape 3.2 / 2.5 s, form creation 3.0 / 4.2 s, mesh creation 1.4 / 2.7 s, transfer
+2.9 / 3.4 s); at load ~13 the same runs took 188 and 220 s. The frictionless run
+(--friction 0) stays homogeneous to 50 %: force 382 / 508 / 681 / 931 / 1310 N/mm against
+2 k w = 383 / 509 / 683 / 933 / 1313, median 3 Newton iterations, no dt halving, 23 s.
 
 Outputs in --out: pfem.pvd (ParaView series: displacement, velocity, von Mises,
 pressure, eps_p, stress; pfem_cells.pvd the body of each cell), eps_p.png (deformed
