@@ -1,0 +1,60 @@
+"""demos/cutting.py --quick (orthogonal cutting of a J2-hardening workpiece by a rigid tool),
+on 1 and 2 ranks: a chip forms, the forces are those of cutting, the outputs exist.
+
+Measured on the quick case (spacing 0.025 mm, depth of cut 0.0875 mm, 0.3 mm of travel,
+62 steps, 1 rank): chip height 0.153 mm = 1.75 x the depth of cut, steady cutting /
+thrust force 84.3 / 12.2 N/mm (Merchant's perfectly plastic estimate at the initial yield
+stress: 35.3 / 5.4 N/mm), |F + tool reaction| / max F = 3e-16.
+"""
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from test_demos import load_demo
+
+
+@pytest.fixture(scope="module")
+def cutting(tmp_path_factory):
+    comm = MPI.COMM_WORLD
+    out = comm.bcast(tmp_path_factory.mktemp("cutting") if comm.rank == 0 else None, root=0)
+    summary = load_demo("cutting").main(["--quick", "--quiet", "--out", str(out),
+                                         "--output-every", "20"])
+    comm.Barrier()
+    return out, summary
+
+
+def test_a_chip_forms(cutting):
+    _, s = cutting
+    assert abs(s["travel"] - 0.3) < 1e-9
+    # Material of the cut layer (depth d) shears up the rake face: without a chip the
+    # material ahead of the tool would only bulge by the elastic-plastic pile-up of a
+    # blunt indenter, well below d. Continuity of volume puts a chip of thickness t_c >= d
+    # (chip ratio >= 1) on the rake face; after 3.4 d of travel it stands 1.75 d high.
+    assert s["chip_height"] > s["depth"], (s["chip_height"], s["depth"])
+    # the tool really cuts: the chip is sheared well beyond the initial yield strain
+    assert s["eps_p_max"] > 1.0
+
+
+def test_cutting_forces(cutting):
+    _, s = cutting
+    # Merchant's shear-plane force at the initial yield stress, for a rigid-perfectly
+    # plastic material with Merchant's (force-minimising) shear angle, is a lower bound
+    # of the cutting force of a hardening material (sigma_y rises from 300 to 450 MPa
+    # and more); a cutting force above 4 x Merchant would mean the tool ploughs (a
+    # measured 2.4 x here: hardening x 1.5, plus the edge radius and a thick chip).
+    assert s["merchant_cutting_force"] < s["cutting_force"] < 4.0 * s["merchant_cutting_force"]
+    # with mu = 0.3 (friction angle 16.7 deg) above the rake angle (8 deg) the thrust
+    # pushes the tool away from the machined surface, and it is smaller than F_c
+    assert 0.0 < s["thrust_force"] < s["cutting_force"]
+    # the interface force on the tool is what its prescribed-motion support holds
+    assert s["action_reaction"] < 1e-10
+
+
+def test_outputs(cutting):
+    out, s = cutting
+    for name in ("pfem.pvd", "history.csv", "cutting.csv", "forces.png", "eps_p.png",
+                 "von_mises.png", "cutting.gif"):
+        assert (out / name).stat().st_size > 0, name
+    assert len((out / "history.csv").read_text().splitlines()) == s["steps"] + 1
+    rows = (out / "cutting.csv").read_text().splitlines()
+    assert rows[0].startswith("t,travel,cutting_force,thrust_force") and len(rows) == s["steps"] + 1
