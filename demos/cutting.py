@@ -161,6 +161,14 @@ def chip_measures(x_work, meshed, surface, edge, rake_dir, contact_nodes, spacin
     return float(x_work[chip, 1].max() - surface), contact, extent, free_gap
 
 
+def plastic_strain_integral(x, eps_p, cells):
+    """int eps_p dA (mm^2) over the triangles `cells` (N, 3), eps_p linear per triangle."""
+    p0, p1, p2 = x[cells[:, 0]], x[cells[:, 1]], x[cells[:, 2]]
+    area = 0.5 * np.abs((p1[:, 0] - p0[:, 0]) * (p2[:, 1] - p0[:, 1])
+                        - (p1[:, 1] - p0[:, 1]) * (p2[:, 0] - p0[:, 0]))
+    return float(np.sum(area * eps_p[cells].mean(axis=1)))
+
+
 def main(argv=None):
     parser = demo_parser(__doc__.splitlines()[0], out="results/cutting")
     parser.add_argument("--spacing", type=float, default=0.02, help="particle spacing (mm)")
@@ -262,6 +270,9 @@ def main(argv=None):
         series.close()
 
     h = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+    cells = comm.bcast(sim.current_cells() if comm.rank == 0 else None, root=0)
+    strain_area = plastic_strain_integral(sim.particles.x, sim.particles.eps_p,
+                                          cells[(cells < n_work).all(axis=1)])
     steady = h["travel"] >= h["travel"][-1] - travel / 3.0
     merchant = merchant_forces(depth, rake, args.friction, STEEL["yield_stress"])
     force_scale = max(float(np.abs(h["cutting_force"]).max()), 1e-300)
@@ -281,6 +292,8 @@ def main(argv=None):
         action_reaction=float(np.max(np.hypot(h["cutting_force"] + h["reaction_x"],
                                               h["thrust_force"] + h["reaction_y"]))
                               / force_scale),
+        tool_work=float(sim.history[-1].external_work),
+        plastic_work_lower_bound=STEEL["yield_stress"] * strain_area,
         newton_median=float(np.median(h["newton"])), newton_max=int(h["newton"].max()),
         retries=int(h["retries"].sum()), eps_p_max=float(sim.particles.eps_p[:n_work].max()),
         history=h)
@@ -310,6 +323,8 @@ def main(argv=None):
               f"({s['chip_height'] / depth:.2f} x the depth of cut); tool-chip contact "
               f"length {s['contact_length']:.3f} mm, chip along the rake face "
               f"{s['chip_extent']:.3f} mm, gap beyond the contact {s['free_chip_gap']:.4f} mm\n"
+              f"  work of the tool {s['tool_work']:.2f} N (per mm width) >= sigma_y int eps_p dA = "
+              f"{s['plastic_work_lower_bound']:.2f} N (the least plastic work)\n"
               f"  eps_p max {s['eps_p_max']:.2f}; {s['free_particles']} particle(s) cut "
               f"loose; |F + reaction| / max F = {s['action_reaction']:.1e}\n"
               f"  Newton iterations per step median {s['newton_median']:.0f} (max "

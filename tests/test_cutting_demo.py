@@ -37,11 +37,16 @@ def test_a_chip_forms(cutting):
 
 def test_cutting_forces(cutting):
     _, s = cutting
-    # Merchant's shear-plane force at the initial yield stress, for a rigid-perfectly
-    # plastic material with Merchant's (force-minimising) shear angle, is a lower bound
-    # of the cutting force of a hardening material (sigma_y rises from 300 to 450 MPa
-    # and more); a cutting force above 4 x Merchant would mean the tool ploughs (a
-    # measured 2.4 x here: hardening x 1.5, plus the edge radius and a thick chip).
+    # Energy: the work of the tool goes into plastic work, friction, stored elastic and
+    # penalty energy, all >= 0; the plastic work int int sigma_y(eps_p) d eps_p dA is at
+    # least sigma_y0 int eps_p dA (the flow stress never falls below the initial yield
+    # stress). The discrete balance holds to the remeshing error (a few %), far inside the
+    # measured margin.
+    assert s["tool_work"] > s["plastic_work_lower_bound"] > 0.0
+    # Merchant's shear-plane estimate (perfectly plastic at the initial yield stress) sets
+    # the scale: the hardening flow stress (300 -> 450+ MPa), the edge radius and the
+    # thick chip put the simulated force above it (2.4 x measured); 4 x would mean the
+    # tool ploughs rather than cuts
     assert s["merchant_cutting_force"] < s["cutting_force"] < 4.0 * s["merchant_cutting_force"]
     # with mu = 0.3 (friction angle 16.7 deg) above the rake angle (8 deg) the thrust
     # pushes the tool away from the machined surface, and it is smaller than F_c
