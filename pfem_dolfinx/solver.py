@@ -13,6 +13,7 @@ from dolfinx import fem, la
 from dolfinx import mesh as dmesh
 from dolfinx.fem.petsc import (apply_lifting, assemble_matrix, assemble_vector, create_matrix,
                                create_vector, set_bc)
+from mpi4py import MPI
 from petsc4py import PETSc
 
 from .compiled_forms import CompiledForms, Fields, Spaces
@@ -121,6 +122,9 @@ class StepProblem:
             PlasticGroup(m, np.flatnonzero(cell_body == i).astype(np.int32),
                          np.linalg.inv(elastic_tangent(m.E, m.nu)))
             for i, m in enumerate(materials) if plastic[i] and (cell_body == i).any()]
+        # collective: a rank without plastic cells (e.g. holding only a rigid tool's cells)
+        # must still take part in the trial-stress assembly of the other ranks
+        self.any_plastic = self.comm.allreduce(bool(self.plastic_groups), op=MPI.LOR)
 
     def _load_facets(self, load_selections):
         """Per load: (owned body cell, local facet) pairs, flattened, of the bodies'
@@ -237,7 +241,7 @@ class StepProblem:
 
     def update_plastic_stress(self, sigma_trial=None):
         """Return the trial stress of plastic cells (sigma_q, P_q, trial eps_p)."""
-        if not self.plastic_groups:
+        if not self.any_plastic:
             return
         sigma_trial = self.trial_stress() if sigma_trial is None else sigma_trial
         sigma_q = self.fields.sigma_q.x.array.reshape(-1, 4)
@@ -362,7 +366,7 @@ class StepProblem:
         """Per local cell: sigma_{n+1} (Mandel, Pa), its increment, the increment of the
         equivalent plastic strain, and the end-of-step areas (m^2)."""
         sigma_new = self.trial_stress()
-        if self.plastic_groups:
+        if self.any_plastic:
             self.update_plastic_stress(sigma_new.copy())
             plastic = self.fields.elastic.x.array[self.dg0_dofs] < 0.5
             sigma_new[plastic] = self.fields.sigma_q.x.array.reshape(-1, 4)[plastic]
