@@ -53,12 +53,13 @@ the initial yield stress (shear angle phi = 45 + rake/2 - atan(mu)/2 deg).
 Chip measures: the chip height is the height of the highest meshed workpiece particle
 above the original free surface (the test asserts it exceeds the depth of cut); the
 contact length is the extent along the rake face of the workpiece particles in active
-contact with the tool; the chip leaves the rake face where it rises beyond the contact
-length (the "free chip length" and its largest gap to the rake face are printed).
+contact with the tool; the chip length is the extent of the chip along the rake face,
+and the curl gap the distance of the chip's end from the rake-face line: the chip
+leaves the tool beyond the contact length and its end curls away from the face.
 
 Outputs in --out: pfem.pvd (ParaView series, eps_p included), history.csv (per step:
-energies, Newton iterations, stage times), cutting.csv (travel, F_c, F_t, chip height,
-contact length, free particles, Newton iterations), forces.png (F_c and F_t against
+energies, Newton iterations, stage times), cutting.csv (travel, F_c, F_t, tool reaction,
+chip height, contact and chip length, curl gap, free particles, Newton iterations), forces.png (F_c and F_t against
 tool travel), eps_p.png and von_mises.png (the last state, tool drawn), cutting.gif.
 
     mpirun -n 2 python demos/cutting.py --out results/cutting
@@ -139,26 +140,25 @@ def merchant_forces(depth, rake, friction, yield_stress):
 
 
 def chip_measures(x_work, meshed, surface, edge, rake_dir, contact_nodes, spacing):
-    """(chip height above the free surface (mm), contact length along the rake face (mm),
-    chip extent along the rake face (mm), largest gap of the chip to the rake face (mm)).
+    """(chip height above the free surface, tool-chip contact length along the rake face,
+    chip length along the rake face, gap of the chip's end to the rake face), all mm.
 
     x_work: (N, 2) workpiece positions; meshed: (N,) in the last alpha shape; surface: y
     of the original free surface; edge: a point of the (moving) rake-face line at the
     edge; rake_dir: unit vector up the rake face; contact_nodes: workpiece particles in
-    active contact."""
+    active contact. The chip's end is its particles within one spacing (along the rake
+    face) of its farthest one; their smallest distance to the rake-face line is how far
+    the chip has curled away from the tool (0: it still slides on the face)."""
     chip = meshed & (x_work[:, 1] > surface)
     if not chip.any():
         return 0.0, 0.0, 0.0, 0.0
     along = (x_work - edge) @ rake_dir
-    normal = np.array([-rake_dir[1], rake_dir[0]])          # out of the tool
-    gap = (x_work - edge) @ normal
+    gap = (x_work - edge) @ np.array([-rake_dir[1], rake_dir[0]])   # out of the tool
     contact = float(along[contact_nodes].max()) if len(contact_nodes) else 0.0
-    # chip particles next to the rake face (within 2 spacings) beyond the contact zone
-    near_face = chip & (gap < 2.0 * spacing)
-    extent = float(along[near_face].max()) if near_face.any() else 0.0
-    beyond = near_face & (along > contact)
-    free_gap = float(gap[beyond].min()) if beyond.any() else 0.0
-    return float(x_work[chip, 1].max() - surface), contact, extent, free_gap
+    length = float(along[chip].max())
+    end = chip & (along > length - spacing)
+    return (float(x_work[chip, 1].max() - surface), contact, length,
+            max(0.0, float(gap[end].min())))
 
 
 def plastic_strain_integral(x, eps_p, cells):
@@ -247,8 +247,8 @@ def main(argv=None):
             x, meshed[:n_work], height, corner + shift, rake_dir, in_contact, spacing)
         rows.append(dict(t=sim.time, travel=args.speed * sim.time, cutting_force=force[0],
                          thrust_force=force[1], reaction_x=reaction[0], reaction_y=reaction[1],
-                         chip_height=chip, contact_length=contact, chip_extent=extent,
-                         free_chip_gap=free_gap, free_particles=int((~meshed[:n_work]).sum()),
+                         chip_height=chip, contact_length=contact, chip_length=extent,
+                         curl_gap=free_gap, free_particles=int((~meshed[:n_work]).sum()),
                          newton=step.newton_iterations, retries=step.retries))
         if sim.step_index % frame_every == 0:
             frames.append(snapshot(sim, cells, shift))
@@ -287,7 +287,7 @@ def main(argv=None):
         merchant_shear_angle=merchant[2],
         chip_height=float(h["chip_height"][-1]), chip_height_max=float(h["chip_height"].max()),
         contact_length=float(h["contact_length"][steady].mean()),
-        chip_extent=float(h["chip_extent"][-1]), free_chip_gap=float(h["free_chip_gap"][-1]),
+        chip_length=float(h["chip_length"][-1]), curl_gap=float(h["curl_gap"][-1]),
         free_particles=int(h["free_particles"][-1]),
         action_reaction=float(np.max(np.hypot(h["cutting_force"] + h["reaction_x"],
                                               h["thrust_force"] + h["reaction_y"]))
@@ -321,8 +321,9 @@ def main(argv=None):
               f"shear angle {s['merchant_shear_angle']:.1f} deg)\n"
               f"  chip height above the free surface {s['chip_height']:.3f} mm "
               f"({s['chip_height'] / depth:.2f} x the depth of cut); tool-chip contact "
-              f"length {s['contact_length']:.3f} mm, chip along the rake face "
-              f"{s['chip_extent']:.3f} mm, gap beyond the contact {s['free_chip_gap']:.4f} mm\n"
+              f"length {s['contact_length']:.3f} mm, chip length along the rake face "
+              f"{s['chip_length']:.3f} mm; its end has curled {s['curl_gap']:.3f} mm away "
+              f"from the rake face\n"
               f"  work of the tool {s['tool_work']:.2f} N (per mm width) >= sigma_y int eps_p dA = "
               f"{s['plastic_work_lower_bound']:.2f} N (the least plastic work)\n"
               f"  eps_p max {s['eps_p_max']:.2f}; {s['free_particles']} particle(s) cut "
