@@ -57,6 +57,29 @@ contact with the tool; the chip length is the extent of the chip along the rake 
 and the curl gap the distance of the chip's end from the rake-face line: the chip
 leaves the tool beyond the contact length and its end curls away from the face.
 
+Measured (default run: spacing 0.02 mm, 816 particles, 0.6 mm of travel, 5 steps per
+spacing; --quick: spacing 0.025 mm, a 0.6 x 0.2 mm workpiece, 0.3 mm of travel):
+
+                              default, 1 rank   default, 2 ranks   --quick (1 and 2)
+    steady F_c / F_t (N/mm)   76.6 / 14.0       81.8 / 14.2        84.3 / 12.2
+    std over the last third   4.3 / 6.6         3.1 / 3.9          5.2 / 5.3
+    Merchant at 300 MPa       28.2 / 4.3        28.2 / 4.3         35.3 / 5.4
+    chip height / depth       0.298 / 0.070     0.286 / 0.070      0.153 / 0.0875
+    contact length (mm)       0.151             0.156              0.176
+    chip end off the face     0.058 mm          0.042 mm           0.002 mm
+    tool work / least plastic 39.7 / 24.0 N     42.7 / 22.0 N      21.8 / 12.8 N
+    eps_p max                 8.3               9.3                4.1
+    Newton median (max)       12 (53)           9 (58)             9 (52)
+    dt halvings, steps        17, 161           2, 152             3, 62
+    wall time (loaded host)   296 s             292 s              151 s (16 s CPU)
+
+1 and 2 ranks agree to roundoff until step 13, where one needs a dt halving and the
+other does not (Newton at the edge of convergence with stick/slip switches); from there
+the two runs are different realisations of the same cut. No particle was cut loose in
+these runs. The chip's end curls away from the rake face in the default runs (the free
+side of the chip above the 0.15 mm contact length); the short --quick chip still slides
+on the face.
+
 Outputs in --out: pfem.pvd (ParaView series, eps_p included), history.csv (per step:
 energies, Newton iterations, stage times), cutting.csv (travel, F_c, F_t, tool reaction,
 chip height, contact and chip length, curl gap, free particles, Newton iterations), forces.png (F_c and F_t against
