@@ -13,34 +13,41 @@ keep flying ballistically (they stay valid particles, counted in the summary).
 
 Material: J2 plasticity with Voce saturation hardening, steel-like: E = 200 GPa, nu = 0.3,
 rho = 7.85e-9 t/mm^3, sigma_y = 300 MPa rising to 450 MPa (saturation rate 5) plus a
-linear 50 MPa per unit plastic strain. A linear hardening of 500 MPa (the first try)
-spread the deformation over a bulge 0.3 mm ahead of the tool instead of a shear zone:
-the saturating law, as metals have at cutting strains of 1-3, localises it.
+linear 50 MPa per unit plastic strain. A purely linear hardening H = 500 MPa (flow
+stress 1300 MPa at eps_p = 2, where metals have long saturated) doubles the cutting force
+and lowers the chip (--quick: F_c 152 instead of 84 N/mm, chip height 0.126 instead of
+0.153 mm).
 
 Quasi-static, not dynamic: at v = 1 m/s the inertia stress rho v^2 = 7.85e-3 MPa is
 1e-5 of the flow stress, and the transit time of an elastic wave through the chip
-(0.1 mm at 6 km/s, 17 ns) is 1/500 of the time the tool takes to move one spacing, so
+(0.1 mm at 6 km/s, 17 ns) is 1/1000 of the time the tool takes to move one spacing, so
 inertia is negligible (thermal softening, which does matter at cutting speeds, is not
 modelled). Each step solves equilibrium for a tool advance of spacing / 5; v only
 sets the time axis.
 
-Settings that differ from the library defaults, all public options, each measured:
+Settings that differ from the library defaults, all public options; what the defaults
+do was measured on the --quick case (the library default in brackets):
 
-* alpha = 2.0 (default 1.3): with 1.5 the alpha shape opened holes in the sheared chip
-  root and the chip broke into a wave of stretched cells; forging needs 2.0 too.
-* contact penalty_factor = 1 (the penalty modulus E_p = E instead of 100 E): the
-  interface pressure t_N = E_p g / h reaches ~1000 MPa on the rake face, so the
-  penetration stays at 0.5 % of a spacing; with 100 E the first Newton iterate of a step
-  pushed particles 0.2 spacings into the tool (the iterate before contact is active does
-  not see the tool) and the stiff springs threw them back: the active set cycled and
-  SNES diverged (reason -9) within the first 0.02 mm of travel.
-* snes_linesearch_type = "bt", snes_max_it = 60, max_retries = 6: the stick/slip and
-  active-set switches of the chip particles on the rake face take up to ~30 Newton
-  iterations in some steps; with the default "l2" line search the solve stalled.
+* contact penalty_factor = 1 [100]: the penalty modulus E_p = E; the interface pressure
+  t_N = E_p g / h reaches ~1000 MPa on the rake face, so the penetration stays at 0.5 %
+  of a spacing. With 100 E the Newton iterate before a particle's contact is active does
+  not see the tool, pushes the particle up to 0.2 spacings into it, and the stiff spring
+  throws it back: the active set cycles and the run stops at step 7 (0.03 mm of travel,
+  SNES reason -6 after 7 dt halvings).
+* snes_linesearch_type = "bt" ["l2"], snes_max_it = 60 [25], max_retries = 6 [4]: the
+  stick/slip and active-set switches of the chip particles on the rake face take up to
+  ~50 Newton iterations in some steps; with "l2" the run stops at step 41 (reason -9).
 * A rounded cutting edge (radius one spacing, a polygon arc): the interface mesh gives
   no element to a particle facing a convex corner of the other body exactly (see
-  demos/impact.py), and a sharp edge let workpiece particles slip into the tool at the
-  edge. Real tools have an edge radius of 5-50 um: 20 um here.
+  demos/impact.py); with a sharp edge (--edge-radius 0) workpiece particles slip into the
+  tool at the edge and the run stops at step 18. Real tools have an edge radius of
+  5-50 um: 20 um here.
+* alpha = 2.0 [1.3], as the forging demo: the chip root is sheared to eps_p ~ 8 and its
+  cells are stretched; --alpha 1.5 runs the --quick case too (F_c 78.2 instead of
+  84.3 N/mm, chip height 0.149 instead of 0.153 mm).
+
+Not robust: the frictionless cut (--friction 0) stops at step 28 of the --quick case
+(SNES reason -5, Newton not converging in 60 iterations at dt / 128); not diagnosed.
 
 Forces: F = sim.contact_force("tool", "workpiece"), the force the workpiece exerts on the
 tool through the interface; cutting force F_c = F_x (the tool moves in -x, the chip
