@@ -1,0 +1,401 @@
+"""Powder die filling: a Drucker-Prager powder in a moving shoe passes over a die cavity and falls in.
+
+PLACEHOLDER DOCSTRING (measured figures below are filled in after the runs).
+"""
+import csv
+import time
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+
+import pfem_dolfinx as pfem
+from pfem_dolfinx.cli import demo_parser, parse
+from pfem_dolfinx.output import ParaViewSeries, write_history_csv
+from pfem_dolfinx.scene_checks import particles_inside_body
+
+MM = 1e-3
+CAVITY = dict(width=20 * MM, depth=20 * MM)        # the die cavity (m)
+NAMES = ("die", "shoe", "powder")
+G = 9.81                                             # m/s^2
+
+
+# -- geometry ---------------------------------------------------------------------------
+def rounded_corner(corner, start_dir, end_dir, radius, segments):
+    """Vertices of a circular round of `radius` replacing the convex corner `corner`
+    between an edge arriving along start_dir and one leaving along end_dir (unit
+    vectors at right angles): the arc from corner - r start_dir to corner + r end_dir."""
+    corner, a, b = (np.asarray(v, float) for v in (corner, start_dir, end_dir))
+    centre = corner - radius * a + radius * b
+    angles = np.linspace(0.0, 0.5 * np.pi, segments + 1)
+    # from -b (pointing at the arc start from the centre) to +a
+    return centre + radius * (-np.cos(angles)[:, None] * b + np.sin(angles)[:, None] * a)
+
+
+def die_outline(width, depth, wall, plate_left, plate_right, radius, segments=4):
+    """Counter-clockwise vertices (m) of a thin-walled die: a top plate at y = 0 from
+    x = -plate_left to width + plate_right with a width x depth cavity at x in [0, width],
+    walls and floor `wall` thick. The two cavity edges are rounded by `radius`: a particle
+    facing an exact convex corner of another body gets no interface element
+    (contact/interface.py, test 5), a round of several segments leaves it none to face."""
+    left_edge = rounded_corner((0.0, 0.0), (1.0, 0.0), (0.0, -1.0), radius, segments)
+    right_edge = rounded_corner((width, 0.0), (0.0, 1.0), (1.0, 0.0), radius, segments)
+    top = [(-plate_left, 0.0), *left_edge, (0.0, -depth), (width, -depth), *right_edge,
+           (width + plate_right, 0.0)]
+    bottom = [(width + plate_right, -wall), (width + wall, -wall), (width + wall, -depth - wall),
+              (-wall, -depth - wall), (-wall, -wall), (-plate_left, -wall)]
+    # clockwise as listed (top from left to right, then back underneath): reverse
+    return np.array((top + bottom)[::-1])
+
+
+def shoe_points(x_back, inner_width, height, wall, lift, spacing):
+    """Particles of the shoe's two walls (a box open at the bottom and the top): grids
+    `wall` thick, `height` tall, their bottoms `lift` above the die plate."""
+    walls = [pfem.Body.rectangle("w", (x, lift), (wall, height), spacing, pfem.Rigid()).points
+             for x in (x_back - wall, x_back + inner_width)]
+    return np.concatenate(walls)
+
+
+# -- fill ratio -------------------------------------------------------------------------
+def clip_polygons(polygons, counts, normal, offset):
+    """Sutherland-Hodgman clip of polygons (M, K, 2) with `counts` vertices each against
+    the half-plane normal . x <= offset: (M, 2K, 2) vertices and their counts."""
+    m, k, _ = polygons.shape
+    index = np.arange(k)
+    valid = index[None, :] < counts[:, None]
+    nxt = np.where(index[None, :] + 1 < counts[:, None], index[None, :] + 1, 0)
+    p = polygons
+    q = np.take_along_axis(polygons, nxt[..., None], axis=1)
+    sp, sq = p @ normal - offset, q @ normal - offset
+    p_in, q_in = sp <= 0.0, sq <= 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(sp != sq, sp / (sp - sq), 0.0)
+    cut = p + t[..., None] * (q - p)
+    # each edge p -> q emits p if p is inside, then the crossing point if it crosses
+    emit = np.stack([valid & p_in, valid & (p_in != q_in)], axis=2).reshape(m, 2 * k)
+    points = np.stack([p, cut], axis=2).reshape(m, 2 * k, 2)
+    order = np.argsort(~emit, axis=1, kind="stable")
+    return np.take_along_axis(points, order[..., None], axis=1), emit.sum(axis=1)
+
+
+def area_inside_box(triangles, lower, upper):
+    """Total area (m^2) of the triangles (M, 3, 2) inside the box lower <= x <= upper:
+    each triangle clipped exactly by the box's four half-planes (shoelace areas)."""
+    polygons, counts = triangles, np.full(len(triangles), 3)
+    for normal, offset in (((-1, 0), -lower[0]), ((1, 0), upper[0]),
+                           ((0, -1), -lower[1]), ((0, 1), upper[1])):
+        polygons, counts = clip_polygons(polygons, counts, np.array(normal, float), offset)
+    k = polygons.shape[1]
+    index = np.arange(k)
+    nxt = np.where(index[None, :] + 1 < counts[:, None], index[None, :] + 1, 0)
+    q = np.take_along_axis(polygons, nxt[..., None], axis=1)
+    cross = polygons[..., 0] * q[..., 1] - polygons[..., 1] * q[..., 0]
+    cross = np.where(index[None, :] < counts[:, None], cross, 0.0)
+    return float(np.abs(0.5 * cross.sum(axis=1)).sum())
+
+
+def fill_ratio(x, powder_cells, width, depth):
+    """Powder area inside the cavity [0, width] x [-depth, 0] over the cavity area."""
+    inside = area_inside_box(x[powder_cells], (0.0, -depth), (width, 0.0))
+    return inside / (width * depth)
+
+
+# -- the scene --------------------------------------------------------------------------
+def make_scene(args, spacing):
+    """Die (rigid, fixed), shoe (rigid, dwells then slides in +x) and the powder column
+    resting in the shoe over the cavity. Returns the scene and the shoe's motion."""
+    width, depth = CAVITY["width"], CAVITY["depth"]
+    wall = max(2.0 * spacing, 4 * MM)
+    travel = width + 2.0 * wall + 3.0 * spacing       # the back wall clears the cavity
+    plate_left, plate_right = 2.0 * wall + 10 * MM, travel + 2.0 * wall + 10 * MM
+    die = pfem.Body.polygon("die", die_outline(width, depth, wall, plate_left, plate_right,
+                                               radius=2.0 * spacing), spacing, pfem.Rigid())
+    # The walls' feet ride 1.5 spacings above the plate: a gap narrower than one spacing
+    # pinches the powder particles dragged under a wall between two rigid faces (seen:
+    # the powder blew apart there with a 0.5-spacing gap).
+    lift = 1.5 * spacing
+    shoe = pfem.Body.from_points("shoe", shoe_points(0.0, width, args.fill_height + 10 * MM,
+                                                     wall, lift, spacing),
+                                 pfem.Rigid(), spacing=spacing)
+    dwell, speed = args.dwell, args.shoe_speed
+    stop = dwell + travel / speed
+    shoe.prescribe(velocity=lambda t: (speed if dwell <= t < stop else 0.0, 0.0))
+    material = pfem.DruckerPrager(E=args.E, nu=0.3, rho=args.rho, cohesion=args.cohesion,
+                                  friction_angle=args.friction_angle)
+    gap = 0.25 * spacing                                # clear of the shoe walls
+    powder = pfem.Body.rectangle("powder", (gap, 0.0), (width - 2.0 * gap, args.fill_height),
+                                 spacing, material)
+    scene = pfem.Scene([die, shoe, powder], gravity=(0.0, -G),
+                       contact=pfem.Contact(friction=args.wall_friction,
+                                            penalty_factor=args.penalty_factor))
+    return scene, dict(dwell=dwell, stop=stop, travel=travel, wall_thickness=wall)
+
+
+def shoe_offset(t, dwell, stop, speed):
+    """x displacement of the shoe at time t (m)."""
+    return speed * (np.clip(t, dwell, stop) - dwell)
+
+
+# -- measurements -----------------------------------------------------------------------
+def measure(sim):
+    """Rank 0: fill ratio, powder mesh area (m^2), free powder particles, powder particles
+    inside the die's material (passed through a wall) from the last alpha shapes."""
+    x = sim.particles.x
+    (die, die_off), _, (powder, powder_off) = sim._triangulation
+    powder_x = x[sim.particles.body_slice(NAMES.index("powder"))]
+    inside_die = particles_inside_body(x, die.cells + die_off, die.boundary_edges + die_off,
+                                       die.boundary_particles + die_off, powder_x)
+    cells = powder.cells + powder_off
+    return dict(fill=fill_ratio(x, cells, CAVITY["width"], CAVITY["depth"]),
+                powder_area=float(_triangle_areas(x[cells]).sum()),
+                free=int(len(powder.isolated)), inside_die=int(inside_die.sum()),
+                below_die=int(np.sum(powder_x[:, 1] < -CAVITY["depth"] - 2 * die_wall(sim))))
+
+
+def die_wall(sim):
+    return max(2.0 * float(np.max(sim.particles.h)), 4 * MM)
+
+
+def _triangle_areas(tri):
+    d1, d2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    return 0.5 * np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
+
+
+def max_drop(fill):
+    """Largest fall of the fill ratio below its running maximum (0 for a monotone rise)."""
+    return float(np.max(np.maximum.accumulate(fill) - fill))
+
+
+# -- pictures ---------------------------------------------------------------------------
+def _draw(ax, frame, vmax):
+    """Die and shoe as grey triangles, the powder coloured by its speed (mm/s), free
+    powder particles as red dots. Returns the powder's colour mappable."""
+    from matplotlib.collections import PolyCollection
+    from matplotlib.tri import Triangulation
+
+    x, cells, body = frame["x"] / MM, frame["cells"], frame["body"]
+    owner = body[cells[:, 0]]
+    for index, colour in ((0, "0.6"), (1, "0.35")):
+        tools = cells[owner == index]
+        ax.add_collection(PolyCollection(x[tools], facecolors=colour, edgecolors=colour,
+                                         lw=0.3))
+    powder = cells[owner == NAMES.index("powder")]
+    speed = np.linalg.norm(frame["v"], axis=1) / MM
+    shade = None
+    if len(powder):
+        tri = Triangulation(x[:, 0], x[:, 1], powder)
+        shade = ax.tripcolor(tri, speed, shading="gouraud", cmap="viridis", vmin=0.0, vmax=vmax)
+        ax.triplot(tri, lw=0.2, color="k", alpha=0.35)
+    free = frame["free"]
+    if len(free):
+        ax.plot(x[free, 0], x[free, 1], "r.", ms=3)
+    ax.set_aspect("equal")
+    return shade
+
+
+def _view(ax, frames):
+    tools = np.concatenate([f["x"][f["body"] < 2] for f in frames[:1] + frames[-1:]]) / MM
+    ax.set_xlim(tools[:, 0].min() - 2, tools[:, 0].max() + 2)
+    ax.set_ylim(tools[:, 1].min() - 2, tools[:, 1].max() + 2)
+
+
+def plot_snapshots(path, frames, times, vmax):
+    """PNG: the frames nearest to `times`, one panel each."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    picked = [min(frames, key=lambda f: abs(f["t"] - t)) for t in times]
+    fig, axes = plt.subplots(len(picked), 1, figsize=(8, 2.6 * len(picked)),
+                             constrained_layout=True, sharex=True)
+    for ax, frame in zip(np.atleast_1d(axes), picked):
+        shade = _draw(ax, frame, vmax)
+        _view(ax, frames)
+        ax.set_ylabel("y (mm)")
+        ax.set_title(f"t = {frame['t']:.3f} s, fill ratio {frame['fill']:.3f}", fontsize=10)
+    np.atleast_1d(axes)[-1].set_xlabel("x (mm)")
+    if shade is not None:
+        fig.colorbar(shade, ax=axes, label="powder speed (mm/s)", shrink=0.6)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def plot_fill(path, h, dwell, stop):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
+    ax.plot(h["t"], h["fill"], lw=1.8, label="fill ratio (powder area in cavity / cavity area)")
+    ax.axvspan(dwell, stop, color="0.9", label="shoe moving")
+    ax.axhline(1.0, color="k", lw=0.6, ls=":")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("fill ratio")
+    ax.set_ylim(0.0, 1.05)
+    ax.set_title("die filling: fill ratio against time")
+    ax.legend(loc="lower right")
+    ax.grid(alpha=0.3)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
+def animate(path, frames, vmax):
+    """GIF of the powder speed, one frame per stored snapshot (matplotlib + Pillow)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    fig.subplots_adjust(left=0.09, right=0.97, bottom=0.15, top=0.9)
+
+    def show(i):
+        ax.clear()
+        _draw(ax, frames[i], vmax)
+        _view(ax, frames)
+        ax.set_xlabel("x (mm)")
+        ax.set_ylabel("y (mm)")
+        ax.set_title(f"powder speed (0 to {vmax:.0f} mm/s), t = {frames[i]['t']:.3f} s, "
+                     f"fill {frames[i]['fill']:.2f}", fontsize=9)
+
+    FuncAnimation(fig, show, frames=len(frames)).save(path, writer=PillowWriter(fps=10), dpi=72)
+    plt.close(fig)
+
+
+# -- the run ----------------------------------------------------------------------------
+def main(argv=None):
+    parser = demo_parser(__doc__.splitlines()[0], out="results/die_filling")
+    parser.add_argument("--spacing", type=float, default=1.5 * MM, help="particle spacing (m)")
+    parser.add_argument("--dt", type=float, default=None,
+                        help="time step (s); default 1e-3, --quick 2e-3")
+    parser.add_argument("--t-end", type=float, default=None,
+                        help="end time (s); default: the shoe's pass + 0.05 s, --quick 0.15 s")
+    parser.add_argument("--fill-height", type=float, default=30 * MM,
+                        help="height of the powder column in the shoe (m)")
+    parser.add_argument("--dwell", type=float, default=0.1,
+                        help="time the shoe rests over the cavity before it slides on (s)")
+    parser.add_argument("--shoe-speed", type=float, default=0.2, help="shoe speed (m/s)")
+    parser.add_argument("--E", type=float, default=1e6, help="powder Young's modulus (Pa)")
+    parser.add_argument("--rho", type=float, default=1500.0, help="powder density (kg/m^3)")
+    parser.add_argument("--cohesion", type=float, default=200.0, help="powder cohesion (Pa)")
+    parser.add_argument("--friction-angle", type=float, default=30.0,
+                        help="powder internal friction angle (degrees)")
+    parser.add_argument("--wall-friction", type=float, default=0.3,
+                        help="Coulomb friction coefficient powder-die and powder-shoe")
+    parser.add_argument("--penalty-factor", type=float, default=10.0,
+                        help="contact penalty / powder E")
+    parser.add_argument("--gamma", type=float, default=0.6,
+                        help="Newmark gamma, beta = (gamma + 1/2)^2 / 4")
+    args = parse(parser, argv, checks=[
+        (lambda a: 0 < a.spacing <= 4 * MM, "--spacing must be in (0, 4e-3] m"),
+        (lambda a: a.dt is None or a.dt > 0, "--dt must be > 0"),
+        (lambda a: a.t_end is None or a.t_end > 0, "--t-end must be > 0"),
+        (lambda a: a.fill_height > 0, "--fill-height must be > 0"),
+        (lambda a: a.dwell >= 0, "--dwell must be >= 0"),
+        (lambda a: a.shoe_speed > 0, "--shoe-speed must be > 0"),
+        (lambda a: a.E > 0, "--E must be > 0"),
+        (lambda a: a.rho > 0, "--rho must be > 0"),
+        (lambda a: a.cohesion >= 0, "--cohesion must be >= 0"),
+        (lambda a: 0 <= a.friction_angle < 90, "--friction-angle must be in [0, 90) degrees"),
+        (lambda a: a.wall_friction >= 0, "--wall-friction must be >= 0"),
+        (lambda a: a.penalty_factor > 0, "--penalty-factor must be > 0"),
+        (lambda a: 0.5 <= a.gamma <= 1.0, "--gamma must be in [0.5, 1]"),
+        (lambda a: a.output_every >= 0, "--output-every must be >= 0")])
+    spacing = 3 * MM if args.quick else args.spacing
+    dt = args.dt or (2e-3 if args.quick else 1e-3)
+    comm = MPI.COMM_WORLD
+    out = Path(args.out)
+    if comm.rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+
+    scene, motion = make_scene(args, spacing)
+    t_end = args.t_end or (0.15 if args.quick else motion["stop"] + 0.05)
+    gamma = args.gamma
+    sim = pfem.Simulation(scene, dt=dt, gamma=gamma, beta=(gamma + 0.5) ** 2 / 4,
+                          max_retries=6, progress=not args.quiet,
+                          petsc_options={"snes_max_it": 60})
+    series = ParaViewSeries(out, comm) if args.output_every else None
+    frame_every = max(1, int(round(0.005 / dt)))
+    rows, frames = [], []
+
+    def frame(sim, fill):
+        (_, _), _, (powder, offset) = sim._triangulation
+        return dict(t=sim.time, x=sim.particles.x.copy(), v=sim.particles.v.copy(),
+                    body=sim.particles.body, cells=sim.current_cells(),
+                    free=powder.isolated + offset, fill=fill)
+
+    def record(sim, rec):
+        m = sim._on_rank0(lambda: measure(sim))
+        rows.append(dict(t=rec.t, fill=m["fill"], powder_area=m["powder_area"],
+                         free_particles=m["free"], inside_die=m["inside_die"],
+                         below_die=m["below_die"],
+                         shoe_x=shoe_offset(rec.t, motion["dwell"], motion["stop"],
+                                            args.shoe_speed),
+                         kinetic=rec.kinetic_energy, strain=rec.strain_energy,
+                         contact=rec.contact_energy, external_work=rec.external_work,
+                         newton=rec.newton_iterations, retries=rec.retries, dt=rec.dt))
+        if comm.rank == 0 and (sim.step_index % frame_every == 0 or not frames):
+            frames.append(frame(sim, m["fill"]))
+        if series and sim.step_index % args.output_every == 0:
+            series.write(sim)
+
+    if comm.rank == 0:
+        frames.append(dict(t=0.0, x=sim.particles.x.copy(), v=sim.particles.v.copy(),
+                           body=sim.particles.body, cells=sim.current_cells()
+                           if sim._triangulation else _initial_cells(sim),
+                           free=np.zeros(0, np.int64), fill=0.0))
+    wall = time.perf_counter()
+    sim.run(t_end, callback=record)
+    wall = comm.allreduce(time.perf_counter() - wall, op=MPI.MAX)
+    if series:
+        series.close()
+
+    h = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+    area0 = float(np.prod(np.ptp(scene.bodies[2].points, axis=0)))
+    result = dict(
+        fill_final=float(h["fill"][-1]), fill_max=float(h["fill"].max()),
+        fill_max_drop=max_drop(h["fill"]),
+        fill_at_dwell_end=float(np.interp(motion["dwell"], h["t"], h["fill"])),
+        powder_area_change=float(h["powder_area"][-1] / area0 - 1.0),
+        free_max=int(h["free_particles"].max()), inside_die_max=int(h["inside_die"].max()),
+        below_die_max=int(h["below_die"].max()),
+        newton_median=float(np.median(h["newton"])), newton_max=int(h["newton"].max()),
+        retries=int(h["retries"].sum()), steps=sim.step_index, wall=wall, ranks=comm.size,
+        spacing=spacing, dt=dt, t_end=t_end, history=h, **motion)
+
+    write_history_csv(out / "history.csv", sim.history, comm)
+    if comm.rank == 0:
+        with open(out / "die_filling.csv", "w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(list(h))
+            writer.writerows(np.column_stack(list(h.values())).tolist())
+        vmax = max(float(np.percentile(np.linalg.norm(f["v"][f["body"] == 2], axis=1), 99))
+                   for f in frames) / MM or 1.0
+        plot_fill(out / "fill_ratio.png", h, motion["dwell"], motion["stop"])
+        times = (0.0, 0.5 * min(t_end, motion["dwell"]), min(t_end, motion["dwell"]), t_end)
+        plot_snapshots(out / "snapshots.png", frames, times, vmax)
+        animate(out / "die_filling.gif", frames, vmax)
+        r = result
+        print(f"die filling: spacing {spacing * 1e3:g} mm, dt {dt:g} s, cohesion "
+              f"{args.cohesion:g} Pa, friction angle {args.friction_angle:g} deg, wall "
+              f"friction {args.wall_friction:g}; shoe dwells {motion['dwell']:g} s, then "
+              f"{args.shoe_speed:g} m/s until t = {motion['stop']:.3f} s\n"
+              f"  fill ratio: {r['fill_at_dwell_end']:.3f} at the end of the dwell, final "
+              f"{r['fill_final']:.3f} (max {r['fill_max']:.3f}, largest drop below the "
+              f"running max {r['fill_max_drop']:.4f})\n"
+              f"  powder mesh area change {100 * r['powder_area_change']:+.2f} %; free "
+              f"particles at most {r['free_max']}; inside the die {r['inside_die_max']}, "
+              f"below it {r['below_die_max']}\n"
+              f"  Newton iterations per step median {r['newton_median']:.0f} (max "
+              f"{r['newton_max']}); {r['retries']} dt halvings; {r['steps']} steps in "
+              f"{wall:.1f} s on {comm.size} rank(s); results in {out}/")
+    return result
+
+
+def _initial_cells(sim):
+    """Alpha shapes of the initial clouds (the first step has not run yet)."""
+    return np.concatenate([t.cells + off for t, off in sim._triangulate()])
+
+
+if __name__ == "__main__":
+    main()
