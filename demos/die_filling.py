@@ -138,22 +138,35 @@ def shoe_offset(t, dwell, stop, speed):
 
 # -- measurements -----------------------------------------------------------------------
 def measure(sim):
-    """Rank 0: fill ratio, powder mesh area (m^2), free powder particles, powder particles
-    inside the die's material (passed through a wall) from the last alpha shapes."""
+    """Rank 0, from the last alpha shapes: fill ratio, powder mesh area (m^2), free powder
+    particles, and the powder particles inside the die's material with the depth of the
+    deepest (m). Penalty contact always leaves a small penetration (g = p h / E_p), so
+    `inside_die` counts particles in contact too; a particle that went through a wall
+    sits deeper than half a spacing (`through_die`)."""
     x = sim.particles.x
     (die, die_off), _, (powder, powder_off) = sim._triangulation
-    powder_x = x[sim.particles.body_slice(NAMES.index("powder"))]
-    inside_die = particles_inside_body(x, die.cells + die_off, die.boundary_edges + die_off,
-                                       die.boundary_particles + die_off, powder_x)
+    rows = sim.particles.body_slice(NAMES.index("powder"))
+    powder_x = x[rows]
+    edges = die.boundary_edges + die_off
+    inside = particles_inside_body(x, die.cells + die_off, edges,
+                                   die.boundary_particles + die_off, powder_x)
+    depth = _distance_to_segments(powder_x[inside], x[edges[:, 0]], x[edges[:, 1]])
     cells = powder.cells + powder_off
     return dict(fill=fill_ratio(x, cells, CAVITY["width"], CAVITY["depth"]),
                 powder_area=float(_triangle_areas(x[cells]).sum()),
-                free=int(len(powder.isolated)), inside_die=int(inside_die.sum()),
-                below_die=int(np.sum(powder_x[:, 1] < -CAVITY["depth"] - 2 * die_wall(sim))))
+                free=int(len(powder.isolated)), inside_die=int(inside.sum()),
+                depth=float(depth.max()) if len(depth) else 0.0,
+                through_die=int(np.sum(depth > 0.5 * sim.particles.h[rows][inside])))
 
 
-def die_wall(sim):
-    return max(2.0 * float(np.max(sim.particles.h)), 4 * MM)
+def _distance_to_segments(points, a, b):
+    """(P,) distance of each point to the nearest of the segments a-b (S, 2) each (m)."""
+    if len(points) == 0:
+        return np.zeros(0)
+    d = b - a
+    t = np.einsum("psd,sd->ps", points[:, None, :] - a[None], d) / np.einsum("sd,sd->s", d, d)
+    foot = a[None] + np.clip(t, 0.0, 1.0)[..., None] * d[None]
+    return np.linalg.norm(points[:, None, :] - foot, axis=2).min(axis=1)
 
 
 def _triangle_areas(tri):
@@ -194,8 +207,10 @@ def _draw(ax, frame, vmax):
 
 
 def _view(ax, frames):
+    """Axes limits: the tools at the start and the end, the die's long plate cut short."""
     tools = np.concatenate([f["x"][f["body"] < 2] for f in frames[:1] + frames[-1:]]) / MM
-    ax.set_xlim(tools[:, 0].min() - 2, tools[:, 0].max() + 2)
+    shoe = np.concatenate([f["x"][f["body"] == 1] for f in frames[:1] + frames[-1:]]) / MM
+    ax.set_xlim(tools[:, 0].min() - 2, shoe[:, 0].max() + 10)
     ax.set_ylim(tools[:, 1].min() - 2, tools[:, 1].max() + 2)
 
 
@@ -206,14 +221,17 @@ def plot_snapshots(path, frames, times, vmax):
     import matplotlib.pyplot as plt
 
     picked = [min(frames, key=lambda f: abs(f["t"] - t)) for t in times]
-    fig, axes = plt.subplots(len(picked), 1, figsize=(8, 2.6 * len(picked)),
-                             constrained_layout=True, sharex=True)
-    for ax, frame in zip(np.atleast_1d(axes), picked):
+    rows = (len(picked) + 1) // 2
+    fig, axes = plt.subplots(rows, 2, figsize=(10, 2.9 * rows), constrained_layout=True,
+                             sharex=True, sharey=True, squeeze=False)
+    for ax, frame in zip(axes.ravel(), picked):
         shade = _draw(ax, frame, vmax)
         _view(ax, frames)
-        ax.set_ylabel("y (mm)")
         ax.set_title(f"t = {frame['t']:.3f} s, fill ratio {frame['fill']:.3f}", fontsize=10)
-    np.atleast_1d(axes)[-1].set_xlabel("x (mm)")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("y (mm)")
+    for ax in axes[-1]:
+        ax.set_xlabel("x (mm)")
     if shade is not None:
         fig.colorbar(shade, ax=axes, label="powder speed (mm/s)", shrink=0.6)
     fig.savefig(path, dpi=130)
@@ -227,7 +245,7 @@ def plot_fill(path, h, dwell, stop):
 
     fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
     ax.plot(h["t"], h["fill"], lw=1.8, label="fill ratio (powder area in cavity / cavity area)")
-    ax.axvspan(dwell, stop, color="0.9", label="shoe moving")
+    ax.axvspan(dwell, min(stop, h["t"][-1]), color="0.9", label="shoe moving")
     ax.axhline(1.0, color="k", lw=0.6, ls=":")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("fill ratio")
@@ -314,6 +332,11 @@ def main(argv=None):
     sim = pfem.Simulation(scene, dt=dt, gamma=gamma, beta=(gamma + 0.5) ** 2 / 4,
                           max_retries=6, progress=not args.quiet,
                           petsc_options={"snes_max_it": 60})
+    # The column starts at rest in free fall: its consistent initial acceleration is g
+    # (M a_0 = f_ext, no contact force yet). With a_0 = 0 Newmark's first step gives
+    # v_1 = gamma dt g instead of dt g, and the column lags free fall by
+    # (1 - gamma) dt g t ever after (0.8 mm/s x t: -5 % of the fill ratio at t = 0.03 s).
+    sim.particles.a[sim.particles.body_slice(NAMES.index("powder"))] = scene.gravity
     series = ParaViewSeries(out, comm) if args.output_every else None
     frame_every = max(1, int(round(0.005 / dt)))
     rows, frames = [], []
@@ -328,7 +351,7 @@ def main(argv=None):
         m = sim._on_rank0(lambda: measure(sim))
         rows.append(dict(t=rec.t, fill=m["fill"], powder_area=m["powder_area"],
                          free_particles=m["free"], inside_die=m["inside_die"],
-                         below_die=m["below_die"],
+                         penetration=m["depth"], through_die=m["through_die"],
                          shoe_x=shoe_offset(rec.t, motion["dwell"], motion["stop"],
                                             args.shoe_speed),
                          kinetic=rec.kinetic_energy, strain=rec.strain_energy,
@@ -358,7 +381,8 @@ def main(argv=None):
         fill_at_dwell_end=float(np.interp(motion["dwell"], h["t"], h["fill"])),
         powder_area_change=float(h["powder_area"][-1] / area0 - 1.0),
         free_max=int(h["free_particles"].max()), inside_die_max=int(h["inside_die"].max()),
-        below_die_max=int(h["below_die"].max()),
+        penetration_max=float(h["penetration"].max()),
+        through_die_max=int(h["through_die"].max()),
         newton_median=float(np.median(h["newton"])), newton_max=int(h["newton"].max()),
         retries=int(h["retries"].sum()), steps=sim.step_index, wall=wall, ranks=comm.size,
         spacing=spacing, dt=dt, t_end=t_end, history=h, **motion)
@@ -384,8 +408,9 @@ def main(argv=None):
               f"{r['fill_final']:.3f} (max {r['fill_max']:.3f}, largest drop below the "
               f"running max {r['fill_max_drop']:.4f})\n"
               f"  powder mesh area change {100 * r['powder_area_change']:+.2f} %; free "
-              f"particles at most {r['free_max']}; inside the die {r['inside_die_max']}, "
-              f"below it {r['below_die_max']}\n"
+              f"particles at most {r['free_max']}; in contact inside the die at most "
+              f"{r['inside_die_max']}, deepest {r['penetration_max'] * 1e3:.3f} mm, through a "
+              f"wall (deeper than h/2) {r['through_die_max']}\n"
               f"  Newton iterations per step median {r['newton_median']:.0f} (max "
               f"{r['newton_max']}); {r['retries']} dt halvings; {r['steps']} steps in "
               f"{wall:.1f} s on {comm.size} rank(s); results in {out}/")
