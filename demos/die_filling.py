@@ -1,6 +1,66 @@
 """Powder die filling: a Drucker-Prager powder in a moving shoe passes over a die cavity and falls in.
 
-PLACEHOLDER DOCSTRING (measured figures below are filled in after the runs).
+Plane strain, SI units, three bodies remeshed every step:
+
+* die: rigid (pfem.Rigid(), fixed), a thin-walled U (Body.polygon): a top plate at y = 0
+  and a 20 x 20 mm cavity at x in [0, 20 mm]. The two cavity edges are rounded (radius 2
+  spacings, 4 segments): a particle facing an exact convex corner of another body gets no
+  interface element (contact/interface.py, test 5), a round leaves no corner to face.
+* shoe: rigid, two walls (a box open at the bottom), their inner faces over the cavity
+  walls, their feet `--lift` spacings above the plate. It dwells `--dwell` = 0.1 s over
+  the cavity, speeds up to `--shoe-speed` = 0.2 m/s over 20 ms and slides on (+x) until
+  its back wall has cleared the cavity, then stops.
+* powder: a column 30 mm tall and 20 mm - h/2 wide standing in the shoe on the cavity's
+  mouth, DruckerPrager(E = 1e6 Pa, nu = 0.3, rho = 1500 kg/m^3, cohesion 200 Pa,
+  friction angle 30 deg, dilatancy 0). It falls in under gravity, lands on the floor and
+  the shoe's back wall then strikes off what stands above the plate. Coulomb friction 0.3
+  powder-die and powder-shoe (penalty 10 E on the interface strain g/h).
+
+The set-up is the simpler variant: the powder starts in the shoe above the cavity. The
+first try, powder dragged over the plate by the shoe until its nose falls in, did not
+run: a flowing powder (cohesion 0 to 50 Pa) drives Newton into long stagnations (points
+switching between the cone, the tension cut-off at the apex with its zero tangent, and
+elastic unloading; contact switching on top) and the run stopped in StepFailed within
+0.02-0.08 s, or blew apart where the powder was pinched between a wall foot 0.5 spacing
+above the plate and the cavity edge; with cohesion 200 Pa it ran but the powder moved as
+one block that tipped into the cavity. Cohesion 200 Pa (c / (rho g W) = 0.68) keeps the
+column a continuum while it falls (1 Newton iteration per step in free fall). An elastic
+column lands in 3-4 iterations per step; the Drucker-Prager one needs a median of about
+10 and many dt halvings at the landing and during the strike-off.
+
+E = 1e6 Pa: the elastic strains stay small (rho g H / E = 4e-4 under the column's weight)
+so E barely changes the fill, while it sets the stiffness Newton has to resolve: the
+contact penalty (10 E) and the elastic stress wave of the landing (rho c v = 28 kPa at
+v = sqrt(2 g D) = 0.63 m/s, far past the cohesion, so the landing is plastic anyway).
+A softer powder keeps dt at 1-2 ms through the landing; nothing here resolves the
+elastic waves (c = 30 m/s crosses the cavity in 0.7 ms), Newmark gamma = 0.6 damps them.
+
+Initial acceleration. The column starts at rest in free fall, so its consistent initial
+acceleration is g; the particles are given a_0 = g (the core starts every particle at
+a = 0, and Newmark then lags free fall by (1 - gamma) dt g t ever after).
+
+Fill ratio = powder area inside the cavity / cavity area (W D = 400 mm^2): each powder
+triangle of the last alpha shape is clipped exactly to the cavity rectangle
+(Sutherland-Hodgman, `area_inside_box`). Exact for the meshed powder; a sum of particle
+tributary areas would put whole particles on either side of the cavity's mouth (an
+error up to h / (2 D), 7.5 % at h = 3 mm). The die's alpha shape keeps one triangle
+across each concave bottom corner of the cavity (about h^2 / 2 each), where no powder
+can go: a full cavity reads about 1 - h^2 / (W D).
+
+Other checks per step (die_filling.csv): powder mesh area, free (alpha-shape isolated)
+powder particles, powder particles inside the die's triangles and the deepest of them
+(penalty contact always leaves a small penetration g = p h / E_p), and those deeper than
+h/2 (through a wall).
+
+MEASURED
+
+Outputs in --out: pfem.pvd (ParaView series), history.csv (energies, Newton iterations,
+stage timings per step), die_filling.csv (fill ratio, powder area, free and penetrating
+particles, shoe position, energies, Newton iterations per step), fill_ratio.png,
+snapshots.png (die and shoe in grey, the powder coloured by speed) and die_filling.gif.
+
+    mpirun -n 2 python demos/die_filling.py --out results/die_filling
+    python demos/die_filling.py --quick      # h = 3 mm, to t = 0.15 s (the test suite)
 """
 import csv
 import time
@@ -18,6 +78,7 @@ MM = 1e-3
 CAVITY = dict(width=20 * MM, depth=20 * MM)        # the die cavity (m)
 NAMES = ("die", "shoe", "powder")
 G = 9.81                                             # m/s^2
+SHOE_RAMP = 0.02                                     # s, the shoe's start-up
 
 
 # -- geometry ---------------------------------------------------------------------------
@@ -113,13 +174,13 @@ def make_scene(args, spacing):
     # The walls' feet ride 1.5 spacings above the plate: a gap narrower than one spacing
     # pinches the powder particles dragged under a wall between two rigid faces (seen:
     # the powder blew apart there with a 0.5-spacing gap).
-    lift = 1.5 * spacing
+    lift = args.lift * spacing
     shoe = pfem.Body.from_points("shoe", shoe_points(0.0, width, args.fill_height + 10 * MM,
                                                      wall, lift, spacing),
                                  pfem.Rigid(), spacing=spacing)
-    dwell, speed = args.dwell, args.shoe_speed
-    stop = dwell + travel / speed
-    shoe.prescribe(velocity=lambda t: (speed if dwell <= t < stop else 0.0, 0.0))
+    dwell, speed, ramp = args.dwell, args.shoe_speed, SHOE_RAMP
+    stop = dwell + 0.5 * ramp + travel / speed
+    shoe.prescribe(velocity=lambda t: (shoe_velocity(t, dwell, ramp, stop, speed), 0.0))
     material = pfem.DruckerPrager(E=args.E, nu=0.3, rho=args.rho, cohesion=args.cohesion,
                                   friction_angle=args.friction_angle)
     gap = 0.25 * spacing                                # clear of the shoe walls
@@ -128,12 +189,21 @@ def make_scene(args, spacing):
     scene = pfem.Scene([die, shoe, powder], gravity=(0.0, -G),
                        contact=pfem.Contact(friction=args.wall_friction,
                                             penalty_factor=args.penalty_factor))
-    return scene, dict(dwell=dwell, stop=stop, travel=travel, wall_thickness=wall)
+    return scene, dict(dwell=dwell, ramp=ramp, stop=stop, travel=travel, wall_thickness=wall)
 
 
-def shoe_offset(t, dwell, stop, speed):
-    """x displacement of the shoe at time t (m)."""
-    return speed * (np.clip(t, dwell, stop) - dwell)
+def shoe_velocity(t, dwell, ramp, stop, speed):
+    """Shoe speed (m/s): at rest until `dwell`, up to `speed` linearly over `ramp` (an
+    abrupt start shears the powder under the wall feet in one step), at rest from `stop`."""
+    return 0.0 if t >= stop else speed * float(np.clip((t - dwell) / ramp, 0.0, 1.0))
+
+
+def shoe_offset(t, dwell, ramp, stop, speed):
+    """x displacement of the shoe at time t (m): the integral of shoe_velocity."""
+    def integral(s):
+        s = np.clip(s - dwell, 0.0, None)
+        return speed * np.where(s < ramp, 0.5 * s**2 / ramp, s - 0.5 * ramp)
+    return float(integral(min(t, stop)))
 
 
 # -- measurements -----------------------------------------------------------------------
@@ -283,9 +353,9 @@ def animate(path, frames, vmax):
 # -- the run ----------------------------------------------------------------------------
 def main(argv=None):
     parser = demo_parser(__doc__.splitlines()[0], out="results/die_filling")
-    parser.add_argument("--spacing", type=float, default=1.5 * MM, help="particle spacing (m)")
+    parser.add_argument("--spacing", type=float, default=3 * MM, help="particle spacing (m)")
     parser.add_argument("--dt", type=float, default=None,
-                        help="time step (s); default 1e-3, --quick 2e-3")
+                        help="time step (s); default 2e-3")
     parser.add_argument("--t-end", type=float, default=None,
                         help="end time (s); default: the shoe's pass + 0.05 s, --quick 0.15 s")
     parser.add_argument("--fill-height", type=float, default=30 * MM,
@@ -293,6 +363,8 @@ def main(argv=None):
     parser.add_argument("--dwell", type=float, default=0.1,
                         help="time the shoe rests over the cavity before it slides on (s)")
     parser.add_argument("--shoe-speed", type=float, default=0.2, help="shoe speed (m/s)")
+    parser.add_argument("--lift", type=float, default=2.5,
+                        help="height of the shoe walls' feet above the die plate (spacings)")
     parser.add_argument("--E", type=float, default=1e6, help="powder Young's modulus (Pa)")
     parser.add_argument("--rho", type=float, default=1500.0, help="powder density (kg/m^3)")
     parser.add_argument("--cohesion", type=float, default=200.0, help="powder cohesion (Pa)")
@@ -311,6 +383,7 @@ def main(argv=None):
         (lambda a: a.fill_height > 0, "--fill-height must be > 0"),
         (lambda a: a.dwell >= 0, "--dwell must be >= 0"),
         (lambda a: a.shoe_speed > 0, "--shoe-speed must be > 0"),
+        (lambda a: 0 < a.lift <= 5, "--lift must be in (0, 5] spacings"),
         (lambda a: a.E > 0, "--E must be > 0"),
         (lambda a: a.rho > 0, "--rho must be > 0"),
         (lambda a: a.cohesion >= 0, "--cohesion must be >= 0"),
@@ -320,7 +393,7 @@ def main(argv=None):
         (lambda a: 0.5 <= a.gamma <= 1.0, "--gamma must be in [0.5, 1]"),
         (lambda a: a.output_every >= 0, "--output-every must be >= 0")])
     spacing = 3 * MM if args.quick else args.spacing
-    dt = args.dt or (2e-3 if args.quick else 1e-3)
+    dt = args.dt or 2e-3
     comm = MPI.COMM_WORLD
     out = Path(args.out)
     if comm.rank == 0:
@@ -352,8 +425,8 @@ def main(argv=None):
         rows.append(dict(t=rec.t, fill=m["fill"], powder_area=m["powder_area"],
                          free_particles=m["free"], inside_die=m["inside_die"],
                          penetration=m["depth"], through_die=m["through_die"],
-                         shoe_x=shoe_offset(rec.t, motion["dwell"], motion["stop"],
-                                            args.shoe_speed),
+                         shoe_x=shoe_offset(rec.t, motion["dwell"], motion["ramp"],
+                                            motion["stop"], args.shoe_speed),
                          kinetic=rec.kinetic_energy, strain=rec.strain_energy,
                          contact=rec.contact_energy, external_work=rec.external_work,
                          newton=rec.newton_iterations, retries=rec.retries, dt=rec.dt))
