@@ -52,7 +52,27 @@ powder particles, powder particles inside the die's triangles and the deepest of
 (penalty contact always leaves a small penetration g = p h / E_p), and those deeper than
 h/2 (through a wall).
 
-MEASURED
+Measured (defaults: h = 3 mm, dt = 2 ms, to t = 0.365 s; 1 rank, a machine shared
+with other jobs, so wall times are high and noisy):
+
+    fill ratio           0.523 at 48 ms (free fall, exact to 1e-3), peak 0.961 at 77 ms
+                         after the landing at 64 ms, 0.950 after the rebound, 0.957 at
+                         the end of the dwell, 0.960 at the end (largest drop below the
+                         running maximum 0.011: the rebound)
+    powder mesh area     +4.5 % at most (t = 0.164 s, while the walls drag the mound),
+                         +0.6 % at the end; no free particle; deepest penetration into
+                         the die 0.012 mm, no particle through a wall
+    Newton iterations    1 per step in free fall; median 18 / 11 per step at the
+                         landing / while the shoe moves; 139 dt halvings in 264 steps
+    wall time            436.6 s on 1 rank (solve 361 s, mesh and form creation 49 s),
+                         RANK2 on 2 ranks
+
+With the wall feet 7.5 mm (2.5 h) above the plate the shoe drags only the top of the
+mound that stands above the cavity; it does not scrape it level. With them 1.5 h above
+the plate the powder pinched under the feet stopped the run (h = 3 mm, an inverted cell
+at t = 0.167 s) or swelled (h = 2 mm, dt = 1 ms, --lift 1.5: it ran, fill 0.972 at the end
+of the dwell and 0.975 at the end, but the powder mesh area grew by up to 24 % during
+the strike-off and 7 particles flew free; 491 steps, 262 dt halvings, 776 s on 1 rank).
 
 Outputs in --out: pfem.pvd (ParaView series), history.csv (energies, Newton iterations,
 stage timings per step), die_filling.csv (fill ratio, powder area, free and penetrating
