@@ -173,6 +173,7 @@ class Simulation:
         self._hold_rigid_bodies()
         self._mixed_bodies = self._choose_formulation(formulation)
         self._supports = self._global_supports()
+        self._particle_density_constants = self._density_constants()
         self._loads = [(i, load) for i, b in enumerate(scene.bodies) for load in b.loads]
         self.forms = CompiledForms(comm, [load.kind for _, load in self._loads],
                                    mixed=self._mixed_bodies.any(),
@@ -224,6 +225,14 @@ class Simulation:
             return np.ones(len(self._materials), bool)
         return np.array([_is_plastic(m) or (not is_rigid(m) and m.nu > 0.45)
                          for m in self._materials])
+
+    def _density_constants(self):
+        """Per particle: the material's density rho_0 (kg/m^3) and bulk modulus
+        K = lambda + 2 mu / 3 (Pa; 0 for rigid bodies)."""
+        rho_0 = np.array([m.rho for m in self._materials], dtype=np.float64)
+        bulk = np.array([0.0 if is_rigid(m) else m.lame[0] + 2.0 * m.lame[1] / 3.0
+                         for m in self._materials])
+        return rho_0[self.particles.body], bulk[self.particles.body]
 
     def _global_supports(self):
         """(global particle ids, components, velocity fn, body index) of every support."""
@@ -507,20 +516,31 @@ class Simulation:
         # owned (particle, du, v_{n+1}, a_{n+1}) of every rank, gathered once
         gathered = [np.concatenate(part) for part in zip(*self.comm.allgather(dofs))]
         increments, lumped = self._smooth(prob.pmesh.cell_particles[own],
-                                          np.column_stack([dsigma, deps_p, prob.cell_density_new])[own],
+                                          np.column_stack([dsigma, deps_p])[own],
                                           areas_new[own], gathered)
         p.stress += increments[:, :4]
         # the equivalent plastic strain only grows: its increments take the lumped
         # projection (a positive average), as the linear patch fit can undershoot zero
         p.eps_p += lumped[:, 4]
-        # The density takes the lumped projection of the cells' end-of-step *values*
-        # (rho_I = sum_c rho_c A_c / sum_c A_c, the particle's mass over its tributary
-        # area): bounded by its cells' densities, so it can neither drift nor reach zero
-        # as averaged increments did through thousands of remeshes. Particles in no
-        # cell (flying free) keep theirs.
+        # The particle density (which seeds the cells a remesh creates; cells that
+        # survive keep their own rho A) is the density of the particle's elastic state,
+        # rho_I = rho_0 exp(p_I / K) (p compression positive, K the bulk modulus: the
+        # hypoelastic law's ln J = -p / K). Plastic flow is isochoric in J2 and on the
+        # Drucker-Prager cone with zero dilatancy, so this is the Lagrangian density of
+        # the material; it cannot drift. It is not a projection of the cells' densities:
+        # a cohesionless powder opening at its apex (stress-free, no tension) dilates its
+        # cells, which is void between separating grains, not looser grains; projected,
+        # that void entered the particles' density, the next remesh built compact cells
+        # from them, and the density ratcheted down (measured 1500 -> 25 kg/m^3 in a
+        # granular column collapse; the light particles then shot off). Not carried
+        # into new cells: the plastic dilatancy of a Drucker-Prager law with
+        # dilatancy_angle > 0. Particles in no cell (flying free) keep theirs.
         meshed = np.zeros(len(p.x), bool)
         meshed[gathered[0]] = True
-        p.rho[meshed] = lumped[meshed, 5]
+        rho_0, bulk = self._particle_density_constants
+        deformable = meshed & (bulk > 0.0)
+        p.rho[deformable] = rho_0[deformable] * np.exp(
+            -mandel.pressure(p.stress[deformable]) / bulk[deformable])
         contact_energy = 0.0
         if prob.contact is not None:
             contact_energy = prob.contact.energy(self.comm)
