@@ -1,0 +1,460 @@
+"""Collapse of a granular column on a rough floor: runout against the 2D experiments.
+
+A column of a cohesionless Drucker-Prager material, L0 wide and H0 = a L0 high (aspect
+ratio a), stands against a smooth back wall on a rigid rough floor and collapses under
+gravity (9.81 m/s^2) when released at t = 0 (plane strain, per m of depth). It spreads
+until it comes to rest; the run reports the normalised runout (L_inf - L0) / L0 beside
+the scaling of the quasi-2D channel experiments of Lube, Huppert, Sparks and Freundt
+(2005, Phys. Rev. E 72, 041301):
+
+    (L_inf - L0) / L0 = 1.2 a            for a < 2.3,
+                        1.9 a^(2/3)      for a > 2.3.
+
+Set-up (defaults):
+
+* Material: pfem.DruckerPrager(E = 1e6 Pa, nu = 0.3, rho = 1500 kg/m^3, cohesion 0,
+  friction angle 30 degrees, dilatancy 0), glass beads or dry sand. E does not enter the
+  runout of a rigid-plastic flow as long as the elastic compression under the column's
+  own weight, rho g H0 / E = 0.6 % at a = 4, is small; a moderate E keeps the elastic
+  (and contact penalty, 100 E) modes soft, so the Newton iterations converge at the
+  dt the flow needs (about 0.2 spacing per step at 1-2 m/s) and the numerical damping
+  of Newmark gamma = 0.6 absorbs the elastic ringing the remeshing excites. A stiffer
+  E = 1e7 Pa gives the same runout within the differences between runs (README).
+* Back wall: the particles at x = 0 have x fixed (a smooth wall, or the symmetry plane
+  of a column twice as wide), y free.
+* Floor: a rigid body (pfem.Rigid(), two particle rows below y = 0) in penalty contact
+  with Coulomb friction mu = tan(phi_wall) = 0.5 (--floor-friction), the roughness of a
+  floor lined with sandpaper. The floor's particles are shifted by half a spacing against
+  the column's: coincident particles of the two bodies (column and floor both with a row
+  at y = 0 on the same x) let base particles lose their interface element and sink.
+* Dynamic: Newmark gamma = 0.6, beta = (gamma + 1/2)^2 / 4, remeshed every step, alpha
+  1.3, dt 1 ms (the core halves dt on a failed step and grows it back).
+* The run lasts 4 tau, tau = sqrt(H0 / g) the free-fall time scale of the column (the
+  experiments stop at about 3 tau); the kinetic energy at the end is printed beside its
+  peak (rest: below 1 % of it).
+
+Runout: L_inf is the largest x of the particles of the main mass (the largest connected
+set of cells of the column's last alpha shape, so a few grains that the alpha shape cut
+loose ahead of the front and that fly or roll on their own do not count; how many there
+are is printed). It is the front of the deposit as one sees it; the deposit's thin
+tongue is at most a spacing or two thick, so L_inf carries an uncertainty of about one
+spacing (h / L0 = 0.1 in runout units at the default h = L0 / 10).
+
+Outputs in --out: pfem.pvd (ParaView series: displacement, velocity, von Mises,
+pressure, eps_p, stress), collapse.png (snapshots coloured by the equivalent plastic
+strain eps_p), collapse.gif, collapse.csv (per step: energies, front, height, area of the
+column's mesh, contact force on the floor, Newton iterations, dt halvings), history.csv
+(the core's record with the stage timings). With --sweep A [A ...] each aspect ratio runs
+into --out/a_<A>/ and runout.png plots the runouts against the two scaling laws.
+
+    mpirun -n 2 python demos/granular_collapse.py --aspect 4
+    python demos/granular_collapse.py --sweep 0.5 1 2 3 4
+    python demos/granular_collapse.py --quick          # coarse a = 1 (the test suite)
+"""
+import csv
+import time
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+import pfem_dolfinx as pfem
+from pfem_dolfinx.cli import demo_parser, parse
+from pfem_dolfinx.clouds import rectangle_cloud
+from pfem_dolfinx.output import ParaViewSeries, write_history_csv
+
+G = 9.81                 # m/s^2
+WIDTH = 0.1              # L0 (m)
+GRANULAR = dict(E=1e6, nu=0.3, rho=1500.0, cohesion=0.0, friction_angle=30.0)
+TRANSITION = 2.3         # aspect ratio where the two experimental regimes meet
+
+
+def lube_runout(a):
+    """(L_inf - L0) / L0 of Lube et al. (2005), 2D channel: 1.2 a below a = 2.3,
+    1.9 a^(2/3) above."""
+    a = np.asarray(a, dtype=float)
+    return np.where(a < TRANSITION, 1.2 * a, 1.9 * a ** (2.0 / 3.0))
+
+
+def make_scene(aspect, spacing, floor, floor_friction, E):
+    """(scene, grains, floor area): the column against the back wall x = 0 on a floor
+    that reaches well past the expected runout; grains marks the column body's particles
+    that are granular material (not floor); the floor area (m^2) is that of the fixed
+    floor rows' own cells (their weight rests on the supports too)."""
+    height = aspect * WIDTH
+    material = pfem.DruckerPrager(**{**GRANULAR, "E": E})
+    reach = spacing * np.ceil(WIDTH * (1.0 + 1.6 * float(lube_runout(aspect))) / spacing)
+    grid = rectangle_cloud((0.0, 0.0), (WIDTH, height), spacing)
+    below = -0.5 * spacing
+    if floor == "particles":
+        # two fixed rows at y = -h, -2h of the same body: grains meshed with them stick
+        floor_rows = rectangle_cloud((0.0, -2.0 * spacing), (reach, spacing),
+                                                 spacing)
+        column = pfem.Body.from_points("column", np.vstack([grid, floor_rows]), material,
+                                       spacing=spacing)
+        column.fix(lambda x: x[:, 1] < below)
+        column.fix(lambda x: (x[:, 0] < 1e-9 * WIDTH) & (x[:, 1] > below), components=(0,))
+        grains = column.points[:, 1] > below
+        return pfem.Scene([column], gravity=(0.0, -G)), grains, reach * spacing
+    column = pfem.Body.from_points("column", grid, material, spacing=spacing)
+    column.fix(lambda x: x[:, 0] < 1e-9 * WIDTH, components=(0,))
+    # half a spacing off the column's grid: no floor particle right under a column one
+    rigid = pfem.Body.rectangle("floor", corner=(-2.5 * spacing, -2.0 * spacing),
+                                size=(reach + 2.5 * spacing, 2.0 * spacing), spacing=spacing,
+                                material=pfem.Rigid())
+    scene = pfem.Scene([rigid, column], gravity=(0.0, -G),
+                       contact=pfem.Contact(friction=floor_friction))
+    return scene, np.ones(len(grid), bool), 0.0
+
+
+def column_cells(sim):
+    """Rank 0: the column's cells (last alpha shape) over its own particle indices."""
+    tri, _ = sim._triangulation[sim.scene.body_index("column")]
+    return tri.cells
+
+
+def main_mass(x, meshed, reach):
+    """Boolean mask of the deposit: the largest cluster of the particles `meshed` (bool)
+    in which each lies within `reach` (m) of another one of it."""
+    ids = np.flatnonzero(meshed)
+    pairs = cKDTree(x[ids]).query_pairs(reach, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
+                       shape=(len(ids), len(ids)))
+    _, label = connected_components(graph, directed=False)
+    main = np.zeros(len(x), bool)
+    main[ids[label == np.argmax(np.bincount(label))]] = True
+    return main
+
+
+def triangle_areas(x, cells):
+    p0, p1, p2 = x[cells[:, 0]], x[cells[:, 1]], x[cells[:, 2]]
+    return 0.5 * np.abs((p1[:, 0] - p0[:, 0]) * (p2[:, 1] - p0[:, 1])
+                        - (p1[:, 1] - p0[:, 1]) * (p2[:, 0] - p0[:, 0]))
+
+
+def thickness_profile(x, cells, grains, spacing):
+    """Deposit thickness (m) on bins [k h, (k + 1) h) of x: the area of the cells of
+    grains only (not the base layer a particle floor meshes between the grains and its
+    rows) whose centroid lies in the bin, over h."""
+    cells = cells[grains[cells].all(axis=1)]
+    centroid = x[cells].mean(axis=1)
+    bins = np.floor(np.maximum(centroid[:, 0], 0.0) / spacing).astype(int)
+    return np.bincount(bins, weights=triangle_areas(x, cells)) / spacing
+
+
+def deposit_front(thickness, spacing):
+    """L (m): the deposit ends, going out from the wall, at the first bin thinner than
+    one spacing; L is the far edge of the bin before it."""
+    thin = np.flatnonzero(thickness < spacing)
+    return spacing * (thin[0] if len(thin) else len(thickness))
+
+
+def deposit_geometry(x, cells, grains, spacing):
+    """(front L (m), farthest grain of the deposit's cluster (m), height (m), meshed
+    area of the grains (m^2), area of the base layer (m^2), grains off the cluster,
+    lowest meshed grain y (m)).
+
+    L is where the deposit's thickness, averaged over one spacing, falls below one
+    spacing (thickness_profile, deposit_front): the continuum cannot resolve a layer
+    thinner than its spacing, and a porous tongue of grains one cell thick with holes
+    runs ahead of the deposit. The cluster is the largest set
+    of meshed grains in which each lies within 1.5 spacings of another (a fixed
+    distance, not the alpha shape's connectivity, which at rest flickers from one step
+    to the next at the tip); its farthest grain is printed beside L. The grains' area is
+    that of the cells of grains only; the base layer's, that of the cells that join
+    grains to a particle floor's rows (the layer one spacing thick the floor meshes under
+    every grain that reaches it: material the floor adds, not the column's)."""
+    meshed = np.zeros(len(x), bool)
+    meshed[cells.ravel()] = True
+    main = main_mass(x, meshed & grains, 1.5 * spacing)
+    on_grains = grains[cells]
+    area = float(triangle_areas(x, cells[on_grains.all(axis=1)]).sum())
+    base = float(triangle_areas(x, cells[on_grains.any(axis=1) & ~on_grains.all(axis=1)]).sum())
+    front = deposit_front(thickness_profile(x, cells, grains, spacing), spacing)
+    return (front, float(x[main, 0].max()), float(x[main, 1].max()), area, base,
+            int((grains & ~main).sum()), float(x[meshed & grains, 1].min()))
+
+
+def run_case(aspect, args, out, comm):
+    """One collapse; returns its summary (same on all ranks)."""
+    spacing = WIDTH / args.resolution
+    height = aspect * WIDTH
+    tau = np.sqrt(height / G)
+    t_end = args.duration * tau
+    scene, grains, floor_area = make_scene(aspect, spacing, args.floor, args.floor_friction, args.E)
+    floor_top = -spacing if args.floor == "particles" else 0.0   # floor's surface y (m)
+    new_base = spacing if args.floor == "particles" else 0.0      # base layer thickness (m)
+    floor_rows = (lambda x: x[:, 1] < -0.5 * spacing) if args.floor == "particles" else None
+    gamma = args.gamma
+    sim = pfem.Simulation(scene, dt=args.dt, gamma=gamma, beta=(gamma + 0.5) ** 2 / 4,
+                          alpha=args.alpha, progress=not args.quiet)
+    if comm.rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+    series = ParaViewSeries(out, comm) if args.output_every else None
+    frame_times = list(np.linspace(0.0, t_end, 9 if args.quick else 41)[1:])
+    rows, frames = [], []
+
+    def grain_cells(sim):       # rank 0: the column's cells with a grain (not the floor's)
+        cells = column_cells(sim)
+        return cells[grains[cells].any(axis=1)]
+
+    def snapshot(sim):
+        return sim._on_rank0(lambda: dict(t=sim.time, x=sim.positions("column"),
+                                          eps_p=sim.field("column", "eps_p"),
+                                          cells=grain_cells(sim), floor_top=floor_top))
+
+    def record(sim, rec):
+        x = sim.positions("column")
+        if frames[0]["cells"] is None:      # the first step meshed the initial positions
+            frames[0]["cells"] = sim._on_rank0(lambda: grain_cells(sim))
+            area0[0] = sim._on_rank0(
+                lambda: deposit_geometry(x0, column_cells(sim), grains, spacing)[3])
+        front, tip, top, area, base, loose, lowest = sim._on_rank0(
+            lambda: deposit_geometry(x, column_cells(sim), grains, spacing))
+        floor_force = (sim.reaction("column", where=floor_rows) if floor_rows
+                       else sim.contact_force("column", "floor"))
+        rows.append(dict(t=rec.t, dt=rec.dt, kinetic=rec.kinetic_energy,
+                         strain=rec.strain_energy, contact=rec.contact_energy,
+                         gravity_work=rec.external_work, front=front, tip=tip, height=top,
+                         area=area, base_layer=base,
+                         loose=loose, lowest=lowest, sunk=int(np.sum(x[grains, 1] < floor_top - 0.25 * spacing)),
+                         floor_fx=floor_force[0], floor_fy=floor_force[1],
+                         newton=rec.newton_iterations, retries=rec.retries))
+        if frame_times and sim.time >= frame_times[0] - 1e-9:
+            frames.append(snapshot(sim))
+            while frame_times and sim.time >= frame_times[0] - 1e-9:
+                frame_times.pop(0)
+        if series and sim.step_index % args.output_every == 0:
+            series.write(sim)
+
+    x0 = sim.positions("column")
+    area0 = [WIDTH * height]
+    frames.append(dict(t=0.0, x=x0, eps_p=np.zeros(len(x0)), cells=None, floor_top=floor_top))
+    wall = time.perf_counter()
+    sim.run(t_end, callback=record)
+    wall = comm.allreduce(time.perf_counter() - wall, op=MPI.MAX)
+    if series:
+        if sim.step_index % args.output_every:
+            series.write(sim)
+        series.close()
+
+    h = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+    front = h["front"][-1]
+    runout = (front - WIDTH) / WIDTH
+    law = float(lube_runout(aspect))
+    summary = dict(
+        aspect=aspect, spacing=spacing, particles=int(grains.sum()), floor=args.floor,
+        runout=runout, law=law,
+        runout_error=runout / law - 1.0, front=front, tip=float(h["tip"][-1]),
+        tip_runout=float(h["tip"][-1] - WIDTH) / WIDTH, final_height=h["height"][-1],
+        height0=height, area0=area0[0],
+        # meshed area of grains and base layer, less the base layer that the particle
+        # floor adds under the floor the grains newly cover, h (tip - L0), over L0 H0
+        area_change=float(h["area"][-1] + h["base_layer"][-1] - area0[0] - h["base_layer"][0]
+                          - new_base * (h["tip"][-1] - WIDTH)) / area0[0],
+        base_layer=float(h["base_layer"][-1]), base_layer0=float(h["base_layer"][0]),
+        kinetic_peak=float(h["kinetic"].max()), kinetic_final=float(h["kinetic"][-1]),
+        potential_drop=float(h["gravity_work"][-1]),
+        loose=int(h["loose"][-1]), lowest=float(h["lowest"].min()), sunk=int(h["sunk"][-1]),
+        floor_force_final=(float(h["floor_fx"][-1]), float(h["floor_fy"][-1])),
+        weight=GRANULAR["rho"] * G * area0[0],
+        supported_weight=GRANULAR["rho"] * G * (h["area"][-1] + h["base_layer"][-1] + floor_area),
+        newton_median=float(np.median(h["newton"])), newton_max=int(h["newton"].max()),
+        retries=int(h["retries"].sum()), steps=sim.step_index, t_end=t_end, tau=tau,
+        wall=wall, ranks=comm.size, history=h)
+
+    write_history_csv(out / "history.csv", sim.history, comm)
+    if comm.rank == 0:
+        with open(out / "collapse.csv", "w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(list(h))
+            writer.writerows(np.column_stack(list(h.values())).tolist())
+        plot_snapshots(out / "collapse.png", frames, aspect, summary)
+        animate(out / "collapse.gif", frames, aspect)
+        s = summary
+        print(f"granular collapse a = {aspect:g} (L0 = {WIDTH} m, H0 = {height:.3g} m, "
+              f"h = {spacing:.3g} m, {s['particles']} particles, floor: {args.floor}"
+              f"{'' if args.floor == 'particles' else f', mu = {args.floor_friction}'}):\n"
+              f"  runout (L_inf - L0)/L0 = {runout:.3f}, Lube et al. 2005: {law:.3f} "
+              f"({100 * s['runout_error']:+.1f} %); farthest grain of the deposit: "
+              f"{s['tip_runout']:.3f}\n"
+              f"  final height {s['final_height']:.4f} m (H0 {height:.4f} m); meshed area: "
+              f"grains {s['area0']:.4g} -> {h['area'][-1]:.4g} m^2, base layer "
+              f"{s['base_layer0']:.3g} -> {s['base_layer']:.3g} m^2; change of the sum less "
+              f"h (tip - L0): {100 * s['area_change']:+.2f} % of L0 H0\n"
+              f"  kinetic energy at t = {t_end:.3f} s ({args.duration:g} tau): "
+              f"{s['kinetic_final']:.3e} J/m, peak {s['kinetic_peak']:.3e} J/m; "
+              f"grains off the deposit {s['loose']}; lowest meshed grain y = {s['lowest']:.2e} m "
+              f"(floor at {floor_top:.3g} m; grains below it at the end: {s['sunk']})\n"
+              f"  floor force at the end ({s['floor_force_final'][0]:.1f}, "
+              f"{s['floor_force_final'][1]:.1f}) N/m, weight of the mesh "
+              f"{s['supported_weight']:.1f} N/m (grains at t = 0: {s['weight']:.1f} N/m)\n"
+              f"  {s['steps']} steps ({s['retries']} dt halvings), Newton median "
+              f"{s['newton_median']:.0f} (max {s['newton_max']}), {wall:.1f} s on "
+              f"{comm.size} rank(s); results in {out}/", flush=True)
+    return summary
+
+
+def _mpl():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _draw(ax, frame, vmax):
+    from matplotlib.tri import Triangulation
+
+    x = frame["x"]
+    if frame["cells"] is None:
+        return ax.scatter(x[:, 0], x[:, 1], s=2, c="0.5")
+    tri = Triangulation(x[:, 0], x[:, 1], frame["cells"])
+    shade = ax.tripcolor(tri, frame["eps_p"], shading="gouraud", cmap="inferno",
+                         vmin=0.0, vmax=vmax)
+    ax.triplot(tri, lw=0.12, color="w", alpha=0.3)
+    return shade
+
+
+def _axes_limits(ax, frames, aspect):
+    front = max(float(f["x"][np.unique(f["cells"]), 0].max()) for f in frames if f["cells"]
+                is not None)
+    floor_top = frames[0]["floor_top"]
+    bottom = floor_top - 0.05 * WIDTH
+    ax.set_xlim(-0.02 * WIDTH, max(front, WIDTH * (1 + float(lube_runout(aspect))))
+                + 0.05 * WIDTH)
+    ax.set_ylim(bottom, aspect * WIDTH * 1.04)
+    ax.set_aspect("equal")
+    ax.axhspan(bottom, floor_top, color="0.75", lw=0)
+
+
+def plot_snapshots(path, frames, aspect, summary):
+    """Column at t = 0, two intermediate times and at the end, coloured by eps_p."""
+    plt = _mpl()
+    final = frames[-1]
+    picks = [frames[0], frames[len(frames) // 4], frames[len(frames) // 2], final]
+    vmax = max(1e-3, float(np.percentile(final["eps_p"], 98)))
+    width = float(final["x"][np.unique(final["cells"]), 0].max()) + 0.1 * WIDTH
+    fig, axes = plt.subplots(len(picks), 1, figsize=(8.0, 1.6 + len(picks) * 8.0 * 1.1 * aspect
+                                                      * WIDTH / max(width, 1e-9)),
+                             sharex=True, constrained_layout=True)
+    for ax, frame in zip(axes, picks):
+        shade = _draw(ax, frame, vmax)
+        _axes_limits(ax, frames, aspect)
+        ax.set_title(f"t = {frame['t']:.3f} s", fontsize=9, loc="left")
+        ax.set_ylabel("y (m)")
+    law_front = WIDTH * (1.0 + summary["law"])
+    axes[-1].axvline(law_front, color="tab:cyan", lw=1.2, ls="--",
+                     label="Lube et al. 2005 runout")
+    axes[-1].axvline(summary["front"], color="tab:green", lw=1.2, label="computed front")
+    axes[-1].legend(fontsize=8, loc="upper right")
+    axes[-1].set_xlabel("x (m)")
+    fig.colorbar(shade, ax=list(axes), label="equivalent plastic strain", shrink=0.8)
+    fig.suptitle(f"granular column collapse, a = {aspect:g}: runout {summary['runout']:.2f} "
+                 f"(law {summary['law']:.2f})")
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
+def animate(path, frames, aspect):
+    """GIF of the collapse coloured by eps_p (matplotlib + Pillow)."""
+    plt = _mpl()
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    vmax = max(1e-3, float(np.percentile(frames[-1]["eps_p"], 98)))
+    fig, ax = plt.subplots(figsize=(8.0, 3.2))
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.15, top=0.88)
+    _axes_limits(ax, frames, aspect)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    artists = []
+
+    def show(i):
+        for artist in artists:
+            artist.remove()
+        artists[:] = [_draw(ax, frames[i], vmax)]
+        ax.set_title(f"eps_p (0 to {vmax:.2f}), t = {frames[i]['t']:.3f} s")
+        return artists
+
+    FuncAnimation(fig, show, frames=len(frames)).save(path, writer=PillowWriter(fps=8), dpi=72)
+    plt.close(fig)
+
+
+def plot_sweep(path, results):
+    plt = _mpl()
+    a = np.array([r["aspect"] for r in results])
+    runout = np.array([r["runout"] for r in results])
+    grid = np.linspace(0.0, max(5.0, a.max() * 1.1), 200)
+    fig, ax = plt.subplots(figsize=(6.0, 4.2), constrained_layout=True)
+    low, high = grid[grid <= TRANSITION], grid[grid >= 1.0]
+    ax.plot(low, 1.2 * low, "-", color="tab:blue", label="1.2 a (a < 2.3)")
+    ax.plot(high, 1.9 * high ** (2 / 3), "-", color="tab:orange", label="1.9 a^(2/3) (a > 2.3)")
+    ax.fill_between(grid, 0.75 * lube_runout(grid), 1.25 * lube_runout(grid), color="0.85",
+                    label="law +- 25 %")
+    ax.plot(a, runout, "ko", label="PFEM, Drucker-Prager 30 deg")
+    ax.set_xlabel("aspect ratio a = H0 / L0")
+    ax.set_ylabel("runout (L_inf - L0) / L0")
+    ax.set_title("granular collapse: runout vs Lube et al. (2005), 2D channel")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
+def main(argv=None):
+    parser = demo_parser(__doc__.splitlines()[0], out="results/granular_collapse",
+                         output_every=10)
+    parser.add_argument("--aspect", type=float, default=2.0, help="aspect ratio a = H0 / L0")
+    parser.add_argument("--sweep", type=float, nargs="+", default=None, metavar="A",
+                        help="run these aspect ratios and plot the runouts against the laws")
+    parser.add_argument("--resolution", type=int, default=10,
+                        help="particles across the column width: spacing h = L0 / N")
+    parser.add_argument("--dt", type=float, default=1e-3, help="time step (s)")
+    parser.add_argument("--duration", type=float, default=4.0,
+                        help="run length in units of tau = sqrt(H0 / g)")
+    parser.add_argument("--floor", choices=("particles", "contact"), default="particles",
+                        help="particles: two fixed particle rows of the column's body "
+                             "(grains stick); contact: a rigid body, penalty Coulomb contact")
+    parser.add_argument("--floor-friction", type=float, default=0.5,
+                        help="Coulomb friction coefficient of the contact floor")
+    parser.add_argument("--E", type=float, default=GRANULAR["E"], help="Young's modulus (Pa)")
+    parser.add_argument("--gamma", type=float, default=0.6,
+                        help="Newmark gamma, beta = (gamma + 1/2)^2 / 4")
+    parser.add_argument("--alpha", type=float, default=1.3, help="alpha-shape parameter")
+    args = parse(parser, argv, checks=[
+        (lambda a: 0.25 <= a.aspect <= 8.0, "--aspect must be in [0.25, 8]"),
+        (lambda a: a.sweep is None or all(0.25 <= s <= 8.0 for s in a.sweep),
+         "--sweep: every aspect ratio must be in [0.25, 8]"),
+        (lambda a: 3 <= a.resolution <= 60, "--resolution must be in [3, 60]"),
+        (lambda a: a.dt > 0, "--dt must be > 0"),
+        (lambda a: a.duration > 0, "--duration must be > 0"),
+        (lambda a: a.floor_friction >= 0, "--floor-friction must be >= 0"),
+        (lambda a: a.E > 0, "--E must be > 0"),
+        (lambda a: 0.5 <= a.gamma <= 1.0, "--gamma must be in [0.5, 1]"),
+        (lambda a: a.alpha > 1, "--alpha must be > 1"),
+        (lambda a: a.output_every >= 0, "--output-every must be >= 0")])
+    if args.quick:
+        args.aspect, args.resolution, args.dt, args.sweep = 1.0, 6, 2e-3, None
+        args.duration = min(args.duration, 3.5)
+    comm = MPI.COMM_WORLD
+    out = Path(args.out)
+    if args.sweep is None:
+        return run_case(args.aspect, args, out, comm)
+    results = [run_case(a, args, out / f"a_{a:g}", comm) for a in args.sweep]
+    if comm.rank == 0:
+        plot_sweep(out / "runout.png", results)
+        with open(out / "runout.csv", "w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(["aspect", "runout", "lube_2005", "relative_error", "wall_s"])
+            writer.writerows([[r["aspect"], r["runout"], r["law"], r["runout_error"], r["wall"]]
+                              for r in results])
+        print("sweep: " + "; ".join(f"a = {r['aspect']:g}: {r['runout']:.2f} vs "
+                                    f"{r['law']:.2f} ({100 * r['runout_error']:+.0f} %)"
+                                    for r in results))
+    return results
+
+
+if __name__ == "__main__":
+    main()
