@@ -1,7 +1,7 @@
 """Collapse of a granular column on a rough floor: runout against the 2D experiments.
 
 A column of a cohesionless Drucker-Prager material, L0 wide and H0 = a L0 high (aspect
-ratio a), stands against a smooth back wall on a rigid rough floor and collapses under
+ratio a), stands against a smooth back wall on a rough floor and collapses under
 gravity (9.81 m/s^2) when released at t = 0 (plane strain, per m of depth). It spreads
 until it comes to rest; the run reports the normalised runout (L_inf - L0) / L0 beside
 the scaling of the quasi-2D channel experiments of Lube, Huppert, Sparks and Freundt
@@ -18,27 +18,44 @@ Set-up (defaults):
   own weight, rho g H0 / E = 0.6 % at a = 4, is small; a moderate E keeps the elastic
   (and contact penalty, 100 E) modes soft, so the Newton iterations converge at the
   dt the flow needs (about 0.2 spacing per step at 1-2 m/s) and the numerical damping
-  of Newmark gamma = 0.6 absorbs the elastic ringing the remeshing excites. A stiffer
-  E = 1e7 Pa gives the same runout within the differences between runs (README).
-* Back wall: the particles at x = 0 have x fixed (a smooth wall, or the symmetry plane
-  of a column twice as wide), y free.
-* Floor: a rigid body (pfem.Rigid(), two particle rows below y = 0) in penalty contact
-  with Coulomb friction mu = tan(phi_wall) = 0.5 (--floor-friction), the roughness of a
-  floor lined with sandpaper. The floor's particles are shifted by half a spacing against
-  the column's: coincident particles of the two bodies (column and floor both with a row
-  at y = 0 on the same x) let base particles lose their interface element and sink.
+  of Newmark gamma = 0.6 absorbs the elastic ringing the remeshing excites (the
+  sensitivity of the runout to E was not measured).
+* Wall (--wall smooth, the default): the half column with x fixed on the particles
+  initially at x = 0 (a smooth wall), y free. --wall symmetric simulates the whole
+  column, 2 L0 wide, spreading both ways (runouts averaged over the two sides), whose
+  plane of symmetry is the smooth wall: it checks that the pinned wall particles are
+  not what stops the a = 4 runs (below); they are not, the whole column fails the same.
+* Floor (--floor particles, the default): two rows of fixed particles of the column's
+  own body, at y = -h and -2h. A grain that reaches the floor is meshed with its rows
+  and sticks: a rough floor (no slip; the grains above shear at their own friction
+  angle, as on the sandpaper-lined floors of the experiments). The alpha shape meshes a
+  layer one spacing thick between the grains and the floor's top row under every grain
+  that covers new floor; its area is reported apart ("base layer") and taken off in the
+  mass balance. --floor contact is the rigid body (pfem.Rigid(), two rows below y = 0)
+  in penalty contact with Coulomb friction mu = tan(phi_wall) = 0.5 (--floor-friction),
+  its particles half a spacing off the column's (coincident particles of the two bodies
+  let base particles lose their interface element and sink). It is not the default:
+  particles the alpha shape cuts loose fly free, are in no interface element and fall
+  through the rigid floor, and a grain caught already inside the floor is pushed out by
+  a born-penetrated penalty element and shot off; many dt halvings (73 in the --quick
+  case against none).
 * Dynamic: Newmark gamma = 0.6, beta = (gamma + 1/2)^2 / 4, remeshed every step, alpha
-  1.3, dt 1 ms (the core halves dt on a failed step and grows it back).
+  1.3, dt 1 ms (the core halves dt on a failed step and grows it back), SNES line search
+  "bt" as in the forging demo (--linesearch; the half column at a = 4 fails at the same
+  time with bt and with the library's l2, a = 1 runs with both).
 * The run lasts 4 tau, tau = sqrt(H0 / g) the free-fall time scale of the column (the
   experiments stop at about 3 tau); the kinetic energy at the end is printed beside its
-  peak (rest: below 1 % of it).
+  peak (rest: below a few % of it).
 
-Runout: L_inf is the largest x of the particles of the main mass (the largest connected
-set of cells of the column's last alpha shape, so a few grains that the alpha shape cut
-loose ahead of the front and that fly or roll on their own do not count; how many there
-are is printed). It is the front of the deposit as one sees it; the deposit's thin
-tongue is at most a spacing or two thick, so L_inf carries an uncertainty of about one
-spacing (h / L0 = 0.1 in runout units at the default h = L0 / 10).
+Runout: L_inf is where the deposit's thickness, averaged over bins one spacing wide,
+first falls below one spacing going out from the wall (the thickness of a bin: the area
+of the cells of grains only whose centroid lies in it, over h). A continuum of spacing h
+does not resolve a layer thinner than h, and at the end a porous tongue of grains, one
+cell thick with holes, lies ahead of the deposit; the farthest grain of the deposit (the
+largest cluster of meshed grains each within 1.5 h of another) is printed beside L_inf.
+Both are known to about one spacing (h / L0 = 0.1 in runout units at the default
+h = L0 / 10), and both step back and forth by a spacing or more from one step to the
+next near rest, as grains at the tip join and leave the alpha shape.
 
 Outputs in --out: pfem.pvd (ParaView series: displacement, velocity, von Mises,
 pressure, eps_p, stress), collapse.png (snapshots coloured by the equivalent plastic
@@ -79,7 +96,7 @@ def lube_runout(a):
     return np.where(a < TRANSITION, 1.2 * a, 1.9 * a ** (2.0 / 3.0))
 
 
-def make_scene(aspect, spacing, floor, floor_friction, E):
+def make_scene(aspect, spacing, floor, floor_friction, E, symmetric):
     """(scene, grains, floor area): the column against the back wall x = 0 on a floor
     that reaches well past the expected runout; grains marks the column body's particles
     that are granular material (not floor); the floor area (m^2) is that of the fixed
@@ -87,24 +104,30 @@ def make_scene(aspect, spacing, floor, floor_friction, E):
     height = aspect * WIDTH
     material = pfem.DruckerPrager(**{**GRANULAR, "E": E})
     reach = spacing * np.ceil(WIDTH * (1.0 + 1.6 * float(lube_runout(aspect))) / spacing)
-    grid = rectangle_cloud((0.0, 0.0), (WIDTH, height), spacing)
+    # symmetric: the whole column, 2 L0 wide, free on both sides (x = 0 its plane of
+    # symmetry); otherwise the half column against the back wall x = 0
+    left = -WIDTH if symmetric else 0.0
+    floor_left = -reach if symmetric else 0.0
+    grid = rectangle_cloud((left, 0.0), (WIDTH - left, height), spacing)
     below = -0.5 * spacing
     if floor == "particles":
         # two fixed rows at y = -h, -2h of the same body: grains meshed with them stick
-        floor_rows = rectangle_cloud((0.0, -2.0 * spacing), (reach, spacing),
-                                                 spacing)
+        floor_rows = rectangle_cloud((floor_left, -2.0 * spacing),
+                                     (reach - floor_left, spacing), spacing)
         column = pfem.Body.from_points("column", np.vstack([grid, floor_rows]), material,
                                        spacing=spacing)
         column.fix(lambda x: x[:, 1] < below)
-        column.fix(lambda x: (x[:, 0] < 1e-9 * WIDTH) & (x[:, 1] > below), components=(0,))
+        if not symmetric:
+            column.fix(lambda x: (x[:, 0] < 1e-9 * WIDTH) & (x[:, 1] > below), components=(0,))
         grains = column.points[:, 1] > below
-        return pfem.Scene([column], gravity=(0.0, -G)), grains, reach * spacing
+        return pfem.Scene([column], gravity=(0.0, -G)), grains, (reach - floor_left) * spacing
     column = pfem.Body.from_points("column", grid, material, spacing=spacing)
-    column.fix(lambda x: x[:, 0] < 1e-9 * WIDTH, components=(0,))
+    if not symmetric:
+        column.fix(lambda x: x[:, 0] < 1e-9 * WIDTH, components=(0,))
     # half a spacing off the column's grid: no floor particle right under a column one
-    rigid = pfem.Body.rectangle("floor", corner=(-2.5 * spacing, -2.0 * spacing),
-                                size=(reach + 2.5 * spacing, 2.0 * spacing), spacing=spacing,
-                                material=pfem.Rigid())
+    rigid = pfem.Body.rectangle("floor", corner=(floor_left - 2.5 * spacing, -2.0 * spacing),
+                                size=(reach - floor_left + 2.5 * spacing, 2.0 * spacing),
+                                spacing=spacing, material=pfem.Rigid())
     scene = pfem.Scene([rigid, column], gravity=(0.0, -G),
                        contact=pfem.Contact(friction=floor_friction))
     return scene, np.ones(len(grid), bool), 0.0
@@ -145,6 +168,14 @@ def thickness_profile(x, cells, grains, spacing):
     return np.bincount(bins, weights=triangle_areas(x, cells)) / spacing
 
 
+def side_thickness(x, cells, grains, spacing, side):
+    """thickness_profile of one side (side = +1: x >= 0, -1: x <= 0, mirrored)."""
+    mirrored = x * np.array([side, 1.0])
+    cells = cells[grains[cells].all(axis=1)]
+    cells = cells[mirrored[cells, 0].mean(axis=1) >= 0.0]
+    return thickness_profile(mirrored, cells, grains, spacing)
+
+
 def deposit_front(thickness, spacing):
     """L (m): the deposit ends, going out from the wall, at the first bin thinner than
     one spacing; L is the far edge of the bin before it."""
@@ -152,7 +183,7 @@ def deposit_front(thickness, spacing):
     return spacing * (thin[0] if len(thin) else len(thickness))
 
 
-def deposit_geometry(x, cells, grains, spacing):
+def deposit_geometry(x, cells, grains, spacing, sides=(1,)):
     """(front L (m), farthest grain of the deposit's cluster (m), height (m), meshed
     area of the grains (m^2), area of the base layer (m^2), grains off the cluster,
     lowest meshed grain y (m)).
@@ -173,8 +204,10 @@ def deposit_geometry(x, cells, grains, spacing):
     on_grains = grains[cells]
     area = float(triangle_areas(x, cells[on_grains.all(axis=1)]).sum())
     base = float(triangle_areas(x, cells[on_grains.any(axis=1) & ~on_grains.all(axis=1)]).sum())
-    front = deposit_front(thickness_profile(x, cells, grains, spacing), spacing)
-    return (front, float(x[main, 0].max()), float(x[main, 1].max()), area, base,
+    front = np.mean([deposit_front(side_thickness(x, cells, grains, spacing, side), spacing)
+                     for side in sides])
+    tip = np.mean([float((side * x[main, 0]).max()) for side in sides])
+    return (float(front), float(tip), float(x[main, 1].max()), area, base,
             int((grains & ~main).sum()), float(x[meshed & grains, 1].min()))
 
 
@@ -184,13 +217,17 @@ def run_case(aspect, args, out, comm):
     height = aspect * WIDTH
     tau = np.sqrt(height / G)
     t_end = args.duration * tau
-    scene, grains, floor_area = make_scene(aspect, spacing, args.floor, args.floor_friction, args.E)
+    symmetric = args.wall == "symmetric"
+    sides = (1, -1) if symmetric else (1,)
+    scene, grains, floor_area = make_scene(aspect, spacing, args.floor, args.floor_friction,
+                                           args.E, symmetric)
     floor_top = -spacing if args.floor == "particles" else 0.0   # floor's surface y (m)
     new_base = spacing if args.floor == "particles" else 0.0      # base layer thickness (m)
     floor_rows = (lambda x: x[:, 1] < -0.5 * spacing) if args.floor == "particles" else None
     gamma = args.gamma
     sim = pfem.Simulation(scene, dt=args.dt, gamma=gamma, beta=(gamma + 0.5) ** 2 / 4,
-                          alpha=args.alpha, progress=not args.quiet)
+                          alpha=args.alpha, progress=not args.quiet,
+                          petsc_options={"snes_linesearch_type": args.linesearch})
     if comm.rank == 0:
         out.mkdir(parents=True, exist_ok=True)
     series = ParaViewSeries(out, comm) if args.output_every else None
@@ -204,16 +241,17 @@ def run_case(aspect, args, out, comm):
     def snapshot(sim):
         return sim._on_rank0(lambda: dict(t=sim.time, x=sim.positions("column"),
                                           eps_p=sim.field("column", "eps_p"),
-                                          cells=grain_cells(sim), floor_top=floor_top))
+                                          cells=grain_cells(sim), floor_top=floor_top,
+                                          symmetric=symmetric))
 
     def record(sim, rec):
         x = sim.positions("column")
         if frames[0]["cells"] is None:      # the first step meshed the initial positions
             frames[0]["cells"] = sim._on_rank0(lambda: grain_cells(sim))
             area0[0] = sim._on_rank0(
-                lambda: deposit_geometry(x0, column_cells(sim), grains, spacing)[3])
+                lambda: deposit_geometry(x0, column_cells(sim), grains, spacing, sides)[3])
         front, tip, top, area, base, loose, lowest = sim._on_rank0(
-            lambda: deposit_geometry(x, column_cells(sim), grains, spacing))
+            lambda: deposit_geometry(x, column_cells(sim), grains, spacing, sides))
         floor_force = (sim.reaction("column", where=floor_rows) if floor_rows
                        else sim.contact_force("column", "floor"))
         rows.append(dict(t=rec.t, dt=rec.dt, kinetic=rec.kinetic_energy,
@@ -232,7 +270,8 @@ def run_case(aspect, args, out, comm):
 
     x0 = sim.positions("column")
     area0 = [WIDTH * height]
-    frames.append(dict(t=0.0, x=x0, eps_p=np.zeros(len(x0)), cells=None, floor_top=floor_top))
+    frames.append(dict(t=0.0, x=x0, eps_p=np.zeros(len(x0)), cells=None, floor_top=floor_top,
+                       symmetric=symmetric))
     wall = time.perf_counter()
     sim.run(t_end, callback=record)
     wall = comm.allreduce(time.perf_counter() - wall, op=MPI.MAX)
@@ -254,7 +293,7 @@ def run_case(aspect, args, out, comm):
         # meshed area of grains and base layer, less the base layer that the particle
         # floor adds under the floor the grains newly cover, h (tip - L0), over L0 H0
         area_change=float(h["area"][-1] + h["base_layer"][-1] - area0[0] - h["base_layer"][0]
-                          - new_base * (h["tip"][-1] - WIDTH)) / area0[0],
+                          - new_base * len(sides) * (h["tip"][-1] - WIDTH)) / area0[0],
         base_layer=float(h["base_layer"][-1]), base_layer0=float(h["base_layer"][0]),
         kinetic_peak=float(h["kinetic"].max()), kinetic_final=float(h["kinetic"][-1]),
         potential_drop=float(h["gravity_work"][-1]),
@@ -319,12 +358,12 @@ def _draw(ax, frame, vmax):
 
 
 def _axes_limits(ax, frames, aspect):
-    front = max(float(f["x"][np.unique(f["cells"]), 0].max()) for f in frames if f["cells"]
-                is not None)
+    front = max(float(np.abs(f["x"][np.unique(f["cells"]), 0]).max()) for f in frames
+                if f["cells"] is not None)
     floor_top = frames[0]["floor_top"]
     bottom = floor_top - 0.05 * WIDTH
-    ax.set_xlim(-0.02 * WIDTH, max(front, WIDTH * (1 + float(lube_runout(aspect))))
-                + 0.05 * WIDTH)
+    right = max(front, WIDTH * (1 + float(lube_runout(aspect)))) + 0.05 * WIDTH
+    ax.set_xlim(-right if frames[0]["symmetric"] else -0.02 * WIDTH, right)
     ax.set_ylim(bottom, aspect * WIDTH * 1.04)
     ax.set_aspect("equal")
     ax.axhspan(bottom, floor_top, color="0.75", lw=0)
@@ -336,7 +375,8 @@ def plot_snapshots(path, frames, aspect, summary):
     final = frames[-1]
     picks = [frames[0], frames[len(frames) // 4], frames[len(frames) // 2], final]
     vmax = max(1e-3, float(np.percentile(final["eps_p"], 98)))
-    width = float(final["x"][np.unique(final["cells"]), 0].max()) + 0.1 * WIDTH
+    width = float(np.abs(final["x"][np.unique(final["cells"]), 0]).max()) + 0.1 * WIDTH
+    width *= 2 if final["symmetric"] else 1
     fig, axes = plt.subplots(len(picks), 1, figsize=(8.0, 1.6 + len(picks) * 8.0 * 1.1 * aspect
                                                       * WIDTH / max(width, 1e-9)),
                              sharex=True, constrained_layout=True)
@@ -346,9 +386,11 @@ def plot_snapshots(path, frames, aspect, summary):
         ax.set_title(f"t = {frame['t']:.3f} s", fontsize=9, loc="left")
         ax.set_ylabel("y (m)")
     law_front = WIDTH * (1.0 + summary["law"])
-    axes[-1].axvline(law_front, color="tab:cyan", lw=1.2, ls="--",
-                     label="Lube et al. 2005 runout")
-    axes[-1].axvline(summary["front"], color="tab:green", lw=1.2, label="computed front")
+    for sign in (1, -1) if final["symmetric"] else (1,):
+        axes[-1].axvline(sign * law_front, color="tab:cyan", lw=1.2, ls="--",
+                         label="Lube et al. 2005 runout" if sign > 0 else None)
+        axes[-1].axvline(sign * summary["front"], color="tab:green", lw=1.2,
+                         label="computed front" if sign > 0 else None)
     axes[-1].legend(fontsize=8, loc="upper right")
     axes[-1].set_xlabel("x (m)")
     fig.colorbar(shade, ax=list(axes), label="equivalent plastic strain", shrink=0.8)
@@ -414,6 +456,9 @@ def main(argv=None):
     parser.add_argument("--dt", type=float, default=1e-3, help="time step (s)")
     parser.add_argument("--duration", type=float, default=4.0,
                         help="run length in units of tau = sqrt(H0 / g)")
+    parser.add_argument("--wall", choices=("smooth", "symmetric"), default="smooth",
+                        help="symmetric: the whole column, 2 L0 wide, spreading both ways; "
+                             "smooth: the half column, x fixed on the particles at x = 0")
     parser.add_argument("--floor", choices=("particles", "contact"), default="particles",
                         help="particles: two fixed particle rows of the column's body "
                              "(grains stick); contact: a rigid body, penalty Coulomb contact")
@@ -423,6 +468,8 @@ def main(argv=None):
     parser.add_argument("--gamma", type=float, default=0.6,
                         help="Newmark gamma, beta = (gamma + 1/2)^2 / 4")
     parser.add_argument("--alpha", type=float, default=1.3, help="alpha-shape parameter")
+    parser.add_argument("--linesearch", choices=("bt", "l2", "basic"), default="bt",
+                        help="SNES line search (the library default: l2)")
     args = parse(parser, argv, checks=[
         (lambda a: 0.25 <= a.aspect <= 8.0, "--aspect must be in [0.25, 8]"),
         (lambda a: a.sweep is None or all(0.25 <= s <= 8.0 for s in a.sweep),
@@ -436,20 +483,29 @@ def main(argv=None):
         (lambda a: a.alpha > 1, "--alpha must be > 1"),
         (lambda a: a.output_every >= 0, "--output-every must be >= 0")])
     if args.quick:
-        args.aspect, args.resolution, args.dt, args.sweep = 1.0, 6, 2e-3, None
+        args.aspect, args.resolution, args.dt, args.sweep, args.wall = 1.0, 6, 2e-3, None, "smooth"
         args.duration = min(args.duration, 3.5)
     comm = MPI.COMM_WORLD
     out = Path(args.out)
     if args.sweep is None:
         return run_case(args.aspect, args, out, comm)
-    results = [run_case(a, args, out / f"a_{a:g}", comm) for a in args.sweep]
-    if comm.rank == 0:
+    results, failed = [], []
+    for a in args.sweep:
+        try:
+            results.append(run_case(a, args, out / f"a_{a:g}", comm))
+        except pfem.StepFailed as exc:          # the same on every rank
+            failed.append((a, str(exc)))
+            if comm.rank == 0:
+                print(f"granular collapse a = {a:g}: {exc}", flush=True)
+    if comm.rank == 0 and results:
         plot_sweep(out / "runout.png", results)
         with open(out / "runout.csv", "w", newline="") as fh:
             writer = csv.writer(fh)
             writer.writerow(["aspect", "runout", "lube_2005", "relative_error", "wall_s"])
             writer.writerows([[r["aspect"], r["runout"], r["law"], r["runout_error"], r["wall"]]
                               for r in results])
+            writer.writerows([[a, np.nan, float(lube_runout(a)), np.nan, np.nan]
+                              for a, _ in failed])
         print("sweep: " + "; ".join(f"a = {r['aspect']:g}: {r['runout']:.2f} vs "
                                     f"{r['law']:.2f} ({100 * r['runout_error']:+.0f} %)"
                                     for r in results))
