@@ -57,14 +57,34 @@ Both are known to about one spacing (h / L0 = 0.1 in runout units at the default
 h = L0 / 10), and both step back and forth by a spacing or more from one step to the
 next near rest, as grains at the tip join and leave the alpha shape.
 
+Measured (defaults, h = L0 / 10, 1 rank; runs on 2 ranks differ by about a spacing,
+the flow amplifies roundoff):
+
+    a = 1:    runout 1.00 vs 1.2 (-17 %), farthest grain 1.09; 408 steps, 7 dt halvings,
+              median 6 Newton iterations; K at 4 tau 1.8 % of its peak; floor force
+              233.6 N/m vs the 227.6 N/m weight of the mesh; 2 ranks: runout 1.00,
+              farthest grain 1.55 (previous line search l2)
+    a = 0.5:  runout 0.20 vs 0.6, farthest grain 0.45 (the deposit beyond the column's
+              face is a tongue thinner than one spacing)
+    a = 2, 3, 4: StepFailed at t = 0.28, 0.20, 0.19 s (SNES reason -5, or "the increment
+              inverts a cell", at dt / 32), the same at a = 4 with dt = 0.5 ms, with the
+              l2 line search, with --wall symmetric and with transfer="particles"
+
+The failing runs stop where the flowing upper column shears past the static wedge at the
+wall: the particles along the wedge's top gather into fans of long thin cells, and a
+hole opens at the wall above the wedge (the ParaView series shows it). The core has no
+particle removal or insertion to keep the cloud's spacing even there. Not resolved.
+
 Outputs in --out: pfem.pvd (ParaView series: displacement, velocity, von Mises,
 pressure, eps_p, stress), collapse.png (snapshots coloured by the equivalent plastic
-strain eps_p), collapse.gif, collapse.csv (per step: energies, front, height, area of the
-column's mesh, contact force on the floor, Newton iterations, dt halvings), history.csv
+strain eps_p), collapse.gif, collapse.csv (per step: energies, front L and farthest
+grain, height, meshed area of the grains and of the base layer, grains off the deposit,
+lowest meshed grain, floor force, Newton iterations, dt halvings), history.csv
 (the core's record with the stage timings). With --sweep A [A ...] each aspect ratio runs
-into --out/a_<A>/ and runout.png plots the runouts against the two scaling laws.
+into --out/a_<A>/, runout.csv lists the runouts and runout.png plots them against the
+two scaling laws (a run that stops with StepFailed is marked and the sweep goes on).
 
-    mpirun -n 2 python demos/granular_collapse.py --aspect 4
+    mpirun -n 2 python demos/granular_collapse.py --aspect 1
     python demos/granular_collapse.py --sweep 0.5 1 2 3 4
     python demos/granular_collapse.py --quick          # coarse a = 1 (the test suite)
 """
@@ -424,9 +444,11 @@ def animate(path, frames, aspect):
     plt.close(fig)
 
 
-def plot_sweep(path, results):
+def plot_sweep(path, results, failed=()):
+    """Runouts against the two laws; `failed`: aspect ratios whose run stopped
+    (StepFailed), marked on the axis."""
     plt = _mpl()
-    a = np.array([r["aspect"] for r in results])
+    a = np.array([r["aspect"] for r in results] + list(failed))
     runout = np.array([r["runout"] for r in results])
     grid = np.linspace(0.0, max(5.0, a.max() * 1.1), 200)
     fig, ax = plt.subplots(figsize=(6.0, 4.2), constrained_layout=True)
@@ -435,7 +457,10 @@ def plot_sweep(path, results):
     ax.plot(high, 1.9 * high ** (2 / 3), "-", color="tab:orange", label="1.9 a^(2/3) (a > 2.3)")
     ax.fill_between(grid, 0.75 * lube_runout(grid), 1.25 * lube_runout(grid), color="0.85",
                     label="law +- 25 %")
-    ax.plot(a, runout, "ko", label="PFEM, Drucker-Prager 30 deg")
+    ax.plot(a[:len(runout)], runout, "ko", label="PFEM, Drucker-Prager 30 deg")
+    if len(failed):
+        ax.plot(list(failed), np.zeros(len(failed)), "rx", ms=9, mew=2, clip_on=False,
+                label="run stopped (StepFailed)")
     ax.set_xlabel("aspect ratio a = H0 / L0")
     ax.set_ylabel("runout (L_inf - L0) / L0")
     ax.set_title("granular collapse: runout vs Lube et al. (2005), 2D channel")
@@ -448,7 +473,7 @@ def plot_sweep(path, results):
 def main(argv=None):
     parser = demo_parser(__doc__.splitlines()[0], out="results/granular_collapse",
                          output_every=10)
-    parser.add_argument("--aspect", type=float, default=2.0, help="aspect ratio a = H0 / L0")
+    parser.add_argument("--aspect", type=float, default=1.0, help="aspect ratio a = H0 / L0")
     parser.add_argument("--sweep", type=float, nargs="+", default=None, metavar="A",
                         help="run these aspect ratios and plot the runouts against the laws")
     parser.add_argument("--resolution", type=int, default=10,
@@ -498,7 +523,7 @@ def main(argv=None):
             if comm.rank == 0:
                 print(f"granular collapse a = {a:g}: {exc}", flush=True)
     if comm.rank == 0 and results:
-        plot_sweep(out / "runout.png", results)
+        plot_sweep(out / "runout.png", results, [a for a, _ in failed])
         with open(out / "runout.csv", "w", newline="") as fh:
             writer = csv.writer(fh)
             writer.writerow(["aspect", "runout", "lube_2005", "relative_error", "wall_s"])

@@ -5,9 +5,9 @@ come to rest on the floor, with its mass kept.
 Measured on the quick case (1 rank): runout (L - L0) / L0 = 0.50 where the deposit
 thins below one spacing and 1.05 to its farthest grain (Lube et al. 2005: 1.2; at
 h = L0 / 6 the front is known to a spacing, 0.17), final height 0.080 m of 0.1 m,
-meshed area +2.3 % of L0 H0 once the base layer the particle floor adds, h (tip - L0),
-is taken off, kinetic energy at the end 2.1 % of its peak, floor force 282.5 N/m
-against the 276.4 N/m weight of the mesh (2.2 %), 177 steps, no dt halving, median 5
+meshed area +2.0 % of L0 H0 once the base layer the particle floor adds, h (tip - L0),
+is taken off, kinetic energy at the end 1.4 % of its peak, floor force 273.9 N/m
+against the 275.9 N/m weight of the mesh (0.7 %), 178 steps, one dt halving, median 6
 Newton iterations.
 """
 import pytest
@@ -48,7 +48,7 @@ def test_the_mass_is_kept(collapse):
     # Cohesionless Drucker-Prager with zero dilatancy flows at constant volume (the
     # elastic compression rho g H0 / K is 0.2 %); the particle floor meshes a layer one
     # spacing thick under the grains that cover new floor, which is taken off. What is
-    # left is the alpha shape's own gain and loss at the free surface (+2.3 %) and the
+    # left is the alpha shape's own gain and loss at the free surface (+2.0 %) and the
     # tip's uncertainty (one spacing of base layer, h^2 / (L0 H0) = 2.8 %).
     assert abs(r["area_change"]) < 0.06, r["area_change"]
 
