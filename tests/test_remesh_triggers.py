@@ -4,6 +4,7 @@ import numpy as np
 
 import pfem_dolfinx as pfem
 from pfem_dolfinx.remesh import alpha_shape_triangles
+from pfem_dolfinx.remesh.alpha_shape import triangle_areas
 from pfem_dolfinx.remesh.triggers import cells_failing_alpha, non_delaunay_edges, surface_would_close
 
 ALPHA = 1.3
@@ -61,26 +62,58 @@ def test_straight_and_curved_surfaces_do_not_close():
     assert not surface_closes(ring)
 
 
+def meshed_area(points, cells):
+    return float(np.abs(triangle_areas(points, cells, signed=True)).sum())
+
+
 def test_notch_closing_and_free_particle_landing_are_seen():
-    # a U: two prongs 3 spacings high on a base 9 wide; the right prong moves left
+    """Ground truth is a fresh alpha shape: wherever it meshes more area than the cells
+    carried to the moved particles, the trigger must have fired (no false negatives)."""
+    # a U: two prongs 3 spacings high on a base 9 wide; the right part moves left and
+    # the base between the prongs is squeezed uniformly
     base, left, right = grid(9, 2), grid(2, 3, origin=(0.0, 2.0)), grid(2, 3, origin=(7.0, 2.0))
     points = np.concatenate([base, left, right])
+    h = np.ones(len(points))
+    carried = alpha_shape_triangles(points, h, ALPHA).cells
     assert not surface_closes(points)
-    for gap in (4.0, 2.0):                 # gap between the prongs' facing sides
-        shift = 6.0 - gap                  # the right part moves left, the base between
-        x = points[:, 0]                   # the prongs is squeezed uniformly
+    grew = []
+    for gap in (5.5, 4.0, 3.0, 2.0, 1.5):          # gap between the prongs' facing sides
+        x = points[:, 0]
         moved = points.copy()
-        moved[:, 0] = np.where(x <= 1.0, x, np.where(x >= 7.0, x - shift,
+        moved[:, 0] = np.where(x <= 1.0, x, np.where(x >= 7.0, x - (6.0 - gap),
                                                       1.0 + (x - 1.0) * gap / 6.0))
+        fresh = alpha_shape_triangles(moved, h, ALPHA).cells
+        gain = meshed_area(moved, fresh) - meshed_area(moved, carried)
         closes = surface_closes(points, moved)
-        print(f"gap {gap}: closes {closes}")
-        assert closes == (gap < 2 * ALPHA)
+        print(f"gap {gap}: fresh alpha shape gains {gain:.3f} h^2; trigger {closes}")
+        assert closes or gain < 1e-9
+        grew.append(gain > 1e-9)
+    assert grew[-1]                               # the notch does close at the end
     # a free drop falling onto a flat surface: seen within 2 alpha h, not further away
     drop = np.vstack([grid(10, 2), [[4.5, 1.0 + 3 * ALPHA]]])
     assert not surface_closes(drop)
     landing = drop.copy()
     landing[-1, 1] = 2.5
     assert surface_closes(drop, landing)
+
+
+def test_a_front_running_onto_a_floor_is_seen():
+    """The granular collapse's case: a block of grains one spacing above two floor rows of
+    the same body, meshed to them under its base, slides along: the fresh alpha shape
+    meshes the new floor under the front (a concave corner fill, two surface edges
+    apart), and the trigger must see it."""
+    floor = grid(12, 2)
+    grains = grid(4, 3, origin=(0.0, 2.0))
+    points = np.concatenate([floor, grains])
+    h = np.ones(len(points))
+    carried = alpha_shape_triangles(points, h, ALPHA).cells
+    assert not surface_closes(points)
+    moved = points.copy()
+    moved[len(floor):, 0] += 0.6                  # the grains slide, the floor stays
+    fresh = alpha_shape_triangles(moved, h, ALPHA).cells
+    gain = meshed_area(moved, fresh) - meshed_area(moved, carried)
+    print(f"fresh alpha shape gains {gain:.3f} h^2")
+    assert gain > 1e-9 and surface_closes(points, moved)
 
 
 def test_auto_remeshes_when_a_body_tears():

@@ -72,6 +72,8 @@ def surface_would_close(points: npt.ArrayLike, boundary_edges: npt.ArrayLike,
     points, body, h = np.asarray(points), np.asarray(body), np.asarray(h, float)
     edges = np.asarray(boundary_edges, np.int64).reshape(-1, 2)
     free = np.asarray(free, np.int64).ravel()
+    if _concave_corner_fills(points, edges, h, alpha):
+        return True
     surface = np.unique(np.concatenate([edges.ravel(), free]))
     if len(surface) < 2:
         return False
@@ -100,7 +102,7 @@ def surface_would_close(points: npt.ArrayLike, boundary_edges: npt.ArrayLike,
     close = (body[a] == body[b]) & (distance < alpha * (h[a] + h[b])) & facing
     if not close.any():
         return False
-    hops = math.ceil(2.0 * alpha * h[surface].max() / h[surface].min())
+    hops = max(2, math.ceil(2.0 * alpha * h[surface].max() / h[surface].min()))
     n = len(surface)
     adjacency = sp.coo_matrix((np.ones(2 * len(edges)),
                                (local[edges].ravel(), local[edges[:, ::-1]].ravel())),
@@ -122,3 +124,28 @@ def _outward_nodal_normals(points, edges):
     np.add.at(out, edges[:, 0], normal)
     np.add.at(out, edges[:, 1], normal)
     return out
+
+
+def _concave_corner_fills(points, edges, h, alpha) -> bool:
+    """Whether a triangle (A, P, B) of three consecutive surface particles now passes
+    the alpha test at a concave turn of the surface (it lies outside the body, so a fresh
+    alpha shape adds it: a grain front running onto a floor, a fold). Edges run with the
+    body on their left, so a concave turn at P is a right turn, (P - A) x (B - P) < 0."""
+    if len(edges) < 2:
+        return False
+    order = np.argsort(edges[:, 0], kind="stable")
+    starts = edges[order, 0]
+    pos = np.searchsorted(starts, edges[:, 1])
+    has_next = pos < len(starts)
+    has_next[has_next] = starts[pos[has_next]] == edges[has_next, 1]
+    if not has_next.any():
+        return False
+    a, p = edges[has_next, 0], edges[has_next, 1]
+    b = edges[order[pos[has_next]], 1]
+    u, v = points[p] - points[a], points[b] - points[p]
+    concave = (u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]) < 0.0
+    if not concave.any():
+        return False
+    triangles = np.column_stack([a, p, b])[concave]
+    radius = circumradii(points, triangles)
+    return bool((radius < alpha * h[triangles].mean(axis=1)).any())
