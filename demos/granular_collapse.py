@@ -206,7 +206,7 @@ def deposit_front(thickness, spacing):
 def deposit_geometry(x, cells, grains, spacing, sides=(1,)):
     """(front L (m), farthest grain of the deposit's cluster (m), height (m), meshed
     area of the grains (m^2), area of the base layer (m^2), grains off the cluster,
-    lowest meshed grain y (m)).
+    lowest meshed grain y (m), farthest meshed grain (m)).
 
     L is where the deposit's thickness, averaged over one spacing, falls below one
     spacing (thickness_profile, deposit_front): the continuum cannot resolve a layer
@@ -228,7 +228,8 @@ def deposit_geometry(x, cells, grains, spacing, sides=(1,)):
                      for side in sides])
     tip = np.mean([float((side * x[main, 0]).max()) for side in sides])
     return (float(front), float(tip), float(x[main, 1].max()), area, base,
-            int((grains & ~main).sum()), float(x[meshed & grains, 1].min()))
+            int((grains & ~main).sum()), float(x[meshed & grains, 1].min()),
+            float(np.mean([(side * x[meshed & grains, 0]).max() for side in sides])))
 
 
 def run_case(aspect, args, out, comm):
@@ -270,14 +271,14 @@ def run_case(aspect, args, out, comm):
             frames[0]["cells"] = sim._on_rank0(lambda: grain_cells(sim))
             area0[0] = sim._on_rank0(
                 lambda: deposit_geometry(x0, column_cells(sim), grains, spacing, sides)[3])
-        front, tip, top, area, base, loose, lowest = sim._on_rank0(
+        front, tip, top, area, base, loose, lowest, reach = sim._on_rank0(
             lambda: deposit_geometry(x, column_cells(sim), grains, spacing, sides))
         floor_force = (sim.reaction("column", where=floor_rows) if floor_rows
                        else sim.contact_force("column", "floor"))
         rows.append(dict(t=rec.t, dt=rec.dt, kinetic=rec.kinetic_energy,
                          strain=rec.strain_energy, contact=rec.contact_energy,
                          gravity_work=rec.external_work, front=front, tip=tip, height=top,
-                         area=area, base_layer=base,
+                         area=area, base_layer=base, meshed_reach=reach,
                          loose=loose, lowest=lowest, sunk=int(np.sum(x[grains, 1] < floor_top - 0.25 * spacing)),
                          floor_fx=floor_force[0], floor_fy=floor_force[1],
                          newton=rec.newton_iterations, retries=rec.retries))
@@ -310,10 +311,11 @@ def run_case(aspect, args, out, comm):
         runout_error=runout / law - 1.0, front=front, tip=float(h["tip"][-1]),
         tip_runout=float(h["tip"][-1] - WIDTH) / WIDTH, final_height=h["height"][-1],
         height0=height, area0=area0[0],
-        # meshed area of grains and base layer, less the base layer that the particle
-        # floor adds under the floor the grains newly cover, h (tip - L0), over L0 H0
-        area_change=float(h["area"][-1] + h["base_layer"][-1] - area0[0] - h["base_layer"][0]
-                          - new_base * len(sides) * (h["tip"][-1] - WIDTH)) / area0[0],
+        # meshed area of grains and base layer, less the most the particle floor can add
+        # under the floor the meshed grains newly cover, h (reach - L0), over L0 H0
+        area_gain=float(h["area"][-1] + h["base_layer"][-1] - area0[0] - h["base_layer"][0])
+        / area0[0],
+        base_bound=new_base * len(sides) * float(h["meshed_reach"][-1] - WIDTH) / area0[0],
         base_layer=float(h["base_layer"][-1]), base_layer0=float(h["base_layer"][0]),
         kinetic_peak=float(h["kinetic"].max()), kinetic_final=float(h["kinetic"][-1]),
         potential_drop=float(h["gravity_work"][-1]),
@@ -324,6 +326,7 @@ def run_case(aspect, args, out, comm):
         newton_median=float(np.median(h["newton"])), newton_max=int(h["newton"].max()),
         retries=int(h["retries"].sum()), steps=sim.step_index, t_end=t_end, tau=tau,
         wall=wall, ranks=comm.size, history=h)
+    summary["area_change"] = summary["area_gain"] - summary["base_bound"]
 
     write_history_csv(out / "history.csv", sim.history, comm)
     if comm.rank == 0:
@@ -342,8 +345,9 @@ def run_case(aspect, args, out, comm):
               f"{s['tip_runout']:.3f}\n"
               f"  final height {s['final_height']:.4f} m (H0 {height:.4f} m); meshed area: "
               f"grains {s['area0']:.4g} -> {h['area'][-1]:.4g} m^2, base layer "
-              f"{s['base_layer0']:.3g} -> {s['base_layer']:.3g} m^2; change of the sum less "
-              f"h (tip - L0): {100 * s['area_change']:+.2f} % of L0 H0\n"
+              f"{s['base_layer0']:.3g} -> {s['base_layer']:.3g} m^2; the sum gains "
+              f"{100 * s['area_gain']:+.2f} % of L0 H0, at most "
+              f"{100 * s['base_bound']:.2f} % is base layer (h (farthest meshed grain - L0))\n"
               f"  kinetic energy at t = {t_end:.3f} s ({args.duration:g} tau): "
               f"{s['kinetic_final']:.3e} J/m, peak {s['kinetic_peak']:.3e} J/m; "
               f"grains off the deposit {s['loose']}; lowest meshed grain y = {s['lowest']:.2e} m "
@@ -509,7 +513,6 @@ def main(argv=None):
         (lambda a: a.output_every >= 0, "--output-every must be >= 0")])
     if args.quick:
         args.aspect, args.resolution, args.dt, args.sweep, args.wall = 1.0, 6, 2e-3, None, "smooth"
-        args.duration = min(args.duration, 3.5)
     comm = MPI.COMM_WORLD
     out = Path(args.out)
     if args.sweep is None:
