@@ -73,7 +73,12 @@ the flow amplifies roundoff):
 The failing runs stop where the flowing upper column shears past the static wedge at the
 wall: the particles along the wedge's top gather into fans of long thin cells, and a
 hole opens at the wall above the wedge (the ParaView series shows it). The core has no
-particle removal or insertion to keep the cloud's spacing even there. Not resolved.
+particle removal or insertion to keep the cloud's spacing even there. Not resolved. A
+larger alpha keeps the opening cells longer and gets further: with --alpha 2.0, a = 2
+stops at t = 0.49 s, a = 4 at t = 0.46 s (2.3 tau), its front then at runout 4.4
+(t = 0.43 s, still advancing; law 4.79); a = 1 with --alpha 2.0 comes to rest at runout
+1.10, but its meshed area (grains and base layer) gains 30 % of L0 H0 against 14 % at
+alpha 1.3 (the alpha shape bridges the hollows of the free surface).
 
 Outputs in --out: pfem.pvd (ParaView series: displacement, velocity, von Mises,
 pressure, eps_p, stress), collapse.png (snapshots coloured by the equivalent plastic
