@@ -62,8 +62,10 @@ the flow amplifies roundoff):
 
     a = 1:    runout 1.00 vs 1.2 (-17 %), farthest grain 1.09; 408 steps, 7 dt halvings,
               median 6 Newton iterations; K at 4 tau 1.8 % of its peak; floor force
-              233.6 N/m vs the 227.6 N/m weight of the mesh; 2 ranks: runout 1.00,
-              farthest grain 1.55 (previous line search l2)
+              233.6 N/m vs the 227.6 N/m weight of the mesh; 37 s. 2 ranks: runout
+              0.80, farthest grain 0.72, K at 4 tau 1.9 % of its peak, 157 s on a
+              loaded machine (an earlier 2-rank run with the l2 line search: 1.00,
+              farthest grain 1.55)
     a = 0.5:  runout 0.20 vs 0.6, farthest grain 0.45 (the deposit beyond the column's
               face is a tongue thinner than one spacing)
     a = 2, 3, 4: StepFailed at t = 0.28, 0.20, 0.19 s (SNES reason -5, or "the increment
