@@ -67,17 +67,34 @@ def carried_over_values(comm, old_keys, old_values, new_keys):
     return out, found
 
 
-def patch_pairs(cells, n_particles):
-    """(particle, cell) pairs of the two-ring patches: the cells touching a particle or
-    any of its neighbours (sparse incidence products)."""
+def incidence_matrix(cells, n_particles):
+    """(n_particles, n_cells) CSR with 1 where a particle is a vertex of a cell."""
     import scipy.sparse as sp
 
     m = len(cells)
-    incidence = sp.csr_matrix((np.ones(3 * m), (np.repeat(np.arange(m), 3), cells.ravel())),
-                              shape=(m, n_particles))
-    neighbours = (incidence.T @ incidence).astype(bool).astype(np.float64)
-    patch = (neighbours @ incidence.T).tocoo()
-    return patch.row, patch.col
+    return sp.csr_matrix((np.ones(3 * m), (cells.ravel(), np.repeat(np.arange(m), 3))),
+                         shape=(n_particles, m))
+
+
+def patch_matrix(incidence):
+    """(n_particles, n_cells) CSR pattern of the two-ring patches: the cells touching a
+    particle or any of its neighbours (sparse incidence products), column indices sorted."""
+    neighbours = (incidence @ incidence.T).astype(bool).astype(np.float64)
+    patch = (neighbours @ incidence).astype(bool).astype(np.float64).tocsr()
+    patch.sort_indices()
+    return patch
+
+
+def _patch_topology(comm, cell_particles, n_particles, cache):
+    """The gathered cells, their incidence and the patch pattern, kept in `cache` (a
+    dict that lives as long as the mesh)."""
+    if "patch" not in cache:
+        cells = np.concatenate(comm.allgather(cell_particles))
+        incidence = incidence_matrix(cells, n_particles)
+        patch = patch_matrix(incidence)
+        cache.update(cells=cells, incidence=incidence, patch=patch,
+                     patch_size=np.diff(patch.indptr))
+    return cache
 
 
 def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas, x, h,
@@ -92,37 +109,47 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
     Particles whose patch cannot fix a plane (fewer than 3 non-collinear centroids) take
     the lumped projection. Inputs are this rank's owned cells; the fit runs on the
     gathered cells (every rank gets the same result). `cache`, a dict living as long as
-    the mesh, keeps the gathered cells and patches between steps. Returns the recovered
-    (n_particles, k) increments and, computed on the way, the lumped projection.
+    the mesh, keeps the gathered cells and patch pattern between steps. Returns the
+    recovered (n_particles, k) increments and, computed on the way, the lumped projection.
+
+    With d = (y_c - x_I) / h_I the scaled centroid offsets and w_c the cell areas, the
+    normal equations N c = r have N = sum_c w_c b b^T, r = sum_c w_c b dsigma_c,
+    b = (1, d_x, d_y): six sparse products of the patch pattern with per-pair weights.
     """
-    lumped, mass = smoothed_increments(comm, cell_particles, cell_increments, cell_areas,
-                                       n_particles)
-    cache = {} if cache is None else cache
-    if "pairs" not in cache:
-        cache["cells"] = np.concatenate(comm.allgather(cell_particles))
-        cache["pairs"] = patch_pairs(cache["cells"], n_particles)
-    cells = cache["cells"]
-    node, cell = cache["pairs"]
+    import scipy.sparse as sp
+
+    topo = _patch_topology(comm, cell_particles, n_particles, {} if cache is None else cache)
+    cells, patch = topo["cells"], topo["patch"]
     incs = np.concatenate(comm.allgather(cell_increments))
     areas = np.concatenate(comm.allgather(cell_areas))
+    # lumped projection (M_L^-1 int N_I dsigma) from the gathered cells: no reduction
+    mass = topo["incidence"] @ (areas / 3.0)
+    weighted = np.column_stack([areas, areas[:, None] * incs])     # (nc, 1 + k): w, w dsigma
+    sums = topo["incidence"] @ (weighted[:, 1:] / 3.0)
+    lumped = np.zeros_like(sums)
+    touched = mass > 0.0
+    lumped[touched] = sums[touched] / mass[touched, None]
+
     centroids = x[cells].mean(axis=1)
-    d = (centroids[cell] - x[node]) / h[node, None]        # scaled offsets, O(1)
-    basis = np.column_stack([np.ones(len(node)), d])       # (nnz, 3)
-    w = areas[cell]
-    normal = np.zeros((n_particles, 3, 3))
-    rhs = np.zeros((n_particles, 3, incs.shape[1]))
-    for i in range(3):          # 3 x 3 + 3 x k bincounts: loops over basis terms only
-        for j in range(i, 3):
-            normal[:, i, j] = normal[:, j, i] = np.bincount(
-                node, weights=w * basis[:, i] * basis[:, j], minlength=n_particles)
-        for k in range(incs.shape[1]):
-            rhs[:, i, k] = np.bincount(node, weights=w * basis[:, i] * incs[cell, k],
-                                       minlength=n_particles)
-    scale = np.maximum(normal[:, 0, 0], 1e-300)
-    well_posed = np.abs(np.linalg.det(normal)) > 1e-8 * scale**3
+    cell, per_node = patch.indices, topo["patch_size"]
+    inv_h = np.repeat(1.0 / h, per_node)
+    # scaled offsets, O(1), per (particle, patch cell) pair
+    d_x = (np.take(centroids[:, 0], cell) - np.repeat(x[:, 0], per_node)) * inv_h
+    d_y = (np.take(centroids[:, 1], cell) - np.repeat(x[:, 1], per_node)) * inv_h
+    pairs = lambda data: sp.csr_matrix((data, cell, patch.indptr), shape=patch.shape)
+    sum_1, sum_x, sum_y = patch @ weighted, pairs(d_x) @ weighted, pairs(d_y) @ weighted
+    n_xx, n_xy, n_yy = (pairs(data) @ areas for data in (d_x * d_x, d_x * d_y, d_y * d_y))
+    n_00, n_0x, n_0y = sum_1[:, 0], sum_x[:, 0], sum_y[:, 0]
+    # first row of N^-1 (N symmetric): cofactors / det
+    c_0 = n_xx * n_yy - n_xy**2
+    c_x = n_0y * n_xy - n_0x * n_yy
+    c_y = n_0x * n_xy - n_0y * n_xx
+    det = n_00 * c_0 + n_0x * c_x + n_0y * c_y
+    scale = np.maximum(n_00, 1e-300)
+    well_posed = np.abs(det) > 1e-8 * scale**3
     out = lumped.copy()
-    if well_posed.any():
-        coef = np.linalg.solve(normal[well_posed], rhs[well_posed])
-        out[well_posed] = coef[:, 0, :]
-    out[mass <= 0.0] = 0.0
+    wp = well_posed
+    out[wp] = (c_0[wp, None] * sum_1[wp, 1:] + c_x[wp, None] * sum_x[wp, 1:]
+               + c_y[wp, None] * sum_y[wp, 1:]) / det[wp, None]
+    out[~touched] = 0.0
     return out, lumped
