@@ -22,9 +22,10 @@ from .compiled_forms import CompiledForms
 from .particles import ParticleState
 from .remesh import alpha_shape_triangles
 from .remesh.hysteresis import keep_previous_diagonals
+from .remesh.reuse import CellTopology, kept_alpha_shape
 from .remesh.quality import needs_remesh
 from .scene_checks import overlapping_bodies
-from .solver import DEFAULT_PETSC_OPTIONS, StepProblem
+from .solver import DEFAULT_PETSC_OPTIONS, SMOOTH_PROBLEM_LINE_SEARCH, StepProblem
 from .transfer import (carried_over_values, cell_keys, gauss_values_from_particles,
                        patch_recovered_increments, smoothed_increments)
 from .validation import finite_number, finite_vector, positive_number
@@ -120,7 +121,7 @@ class Simulation:
     checkpoint_every, checkpoint_dir: write a restartable checkpoint every N steps
     (`Simulation.restart(path)` resumes);
     quasi_static: drop inertia; petsc_options: SNES/KSP options (override the defaults:
-    newtonls, MUMPS LU); max_retries, min_dt: a step that does not converge is retried
+    newtonls, MUMPS LU, "l2" line search; "bt" without contact and plasticity); max_retries, min_dt: a step that does not converge is retried
     with dt/2 up to max_retries times, never below min_dt (default dt / 2**max_retries);
     transfer: "particles" re-initialises every Gauss point from the
     particles at each remesh (the method's Step II alone), "persist" (default) keeps the
@@ -162,7 +163,6 @@ class Simulation:
         self._restart_gauss = None
         self.min_dt = (self.dt * 0.5**self.max_retries if min_dt is None
                        else positive_number("min_dt", min_dt, "s"))
-        self.petsc_options = {**DEFAULT_PETSC_OPTIONS, **(petsc_options or {})}
         for body in scene.bodies:
             if not hasattr(body.material, "lame"):
                 raise ValueError(f"body {body.name!r}: material must be a pfem material "
@@ -170,6 +170,7 @@ class Simulation:
                                  f"{body.material!r}")
         self.particles = ParticleState.from_bodies(scene.bodies)
         self._materials = [b.material for b in scene.bodies]
+        self.petsc_options = {**self._default_petsc_options(), **(petsc_options or {})}
         self._hold_rigid_bodies()
         self._mixed_bodies = self._choose_formulation(formulation)
         self._supports = self._global_supports()
@@ -188,6 +189,7 @@ class Simulation:
         self._reactions = np.zeros((len(scene.bodies), 2))
         self._particle_reactions = np.zeros_like(self.particles.x)
         self._triangulation = None
+        self._cell_topology = {}   # per body: adjacency of its current cells (reuse.py)
         self._mesh_keys = None
         self._friction_history = None
         self._contact_forces = {}
@@ -205,6 +207,14 @@ class Simulation:
                                  "particles, body.prescribe(velocity=lambda t: (vx, vy))")
             if not moving:
                 body.supports[:] = [Support(np.arange(len(body.points)), (0, 1))]
+
+    def _default_petsc_options(self) -> dict:
+        """DEFAULT_PETSC_OPTIONS ("l2" line search, for stick-slip switches and stiff
+        contact); a scene with no contact pair and no plastic body has a smooth residual
+        and takes the cheaper backtracking line search."""
+        smooth = not len(self._contact_pairs()) and not any(map(_is_plastic, self._materials))
+        return {**DEFAULT_PETSC_OPTIONS,
+                **({"snes_linesearch_type": SMOOTH_PROBLEM_LINE_SEARCH} if smooth else {})}
 
     def _contact_pairs(self) -> np.ndarray:
         """Body pairs that take part in contact (two rigid bodies never do)."""
@@ -260,16 +270,28 @@ class Simulation:
         tris = []
         for i, body in enumerate(self.scene.bodies):
             sl = p.body_slice(i)
-            try:
-                tri = alpha_shape_triangles(p.x[sl], p.h[sl], self.alpha)
-            except ValueError as exc:
-                raise ValueError(f"body {body.name!r}: {exc}") from None
-            if self._triangulation is not None and self.transfer == "persist":
+            persist = self._triangulation is not None and self.transfer == "persist"
+            tri = self._kept_triangulation(i, p.x[sl], p.h[sl]) if persist else None
+            if tri is None:
+                try:
+                    tri = alpha_shape_triangles(p.x[sl], p.h[sl], self.alpha)
+                except ValueError as exc:
+                    raise ValueError(f"body {body.name!r}: {exc}") from None
+            if persist and tri.cells is not self._triangulation[i][0].cells:
                 previous = self._triangulation[i][0].cells
                 tri = dataclasses.replace(tri, cells=keep_previous_diagonals(
                     p.x[sl], tri.cells, previous, self.flip_tolerance))
             tris.append((tri, sl.start))
         return tris
+
+    def _kept_triangulation(self, i, x, h):
+        """Body i's previous alpha shape if the moved particles still have it (within
+        the flip tolerance; remesh/reuse.py), else None."""
+        previous = self._triangulation[i][0]
+        topology = self._cell_topology.get(i)
+        if topology is None or topology.cells is not previous.cells:
+            topology = self._cell_topology[i] = CellTopology.of(previous, len(x))
+        return kept_alpha_shape(x, h, self.alpha, previous, self.flip_tolerance, topology)
 
     def _check_initial_overlap(self):
         def check():
@@ -290,11 +312,17 @@ class Simulation:
         t0 = time.perf_counter()
         cells, interface, unchanged = None, None, False
         if self.comm.rank == 0:
+            previous = self._triangulation
             self._triangulation = self._triangulate()
             cells = np.concatenate([t.cells + off for t, off in self._triangulation])
             interface = self._interface_elements()
             cells = np.concatenate([cells, interface.nodes])
-            keys = np.sort(cell_keys(cells, len(self.particles.x)))
+            # every body kept its cells (reuse.py) and no interface now or before: same keys
+            kept = (previous is not None and self._mesh_keys is not None
+                    and len(interface) == 0 and len(self._mesh_keys) == len(cells)
+                    and all(new.cells is old.cells
+                            for (new, _), (old, _) in zip(self._triangulation, previous)))
+            keys = self._mesh_keys if kept else np.sort(cell_keys(cells, len(self.particles.x)))
             unchanged = (self._problem is not None and self.transfer == "persist"
                          and len(interface) == 0 and self._problem.contact is None
                          and np.array_equal(keys, self._mesh_keys))

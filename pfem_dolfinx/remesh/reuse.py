@@ -1,0 +1,230 @@
+"""Keep the previous alpha shape when the moved particles still have it (no new Delaunay).
+
+Between element flips the particles move a little and the Delaunay + alpha-shape +
+hysteresis pipeline (alpha_shape.py, hysteresis.py) returns the previous cells again; on
+the cantilever that is 97 of 100 steps. Here that outcome is recognised directly, at a
+fraction of the cost of a Delaunay triangulation of all particles. The previous cells C
+are kept at the new positions when
+
+  (i)   every cell is counter-clockwise, not a sliver and passes the alpha test
+        R_e < alpha h_e (alpha_shape.py);
+  (ii)  every edge shared by two cells is Delaunay within the flip tolerance: with c, d
+        the vertices opposite edge p-q, angle(p c q) + angle(p d q) <= pi + tolerance
+        (the criterion of hysteresis.py);
+  (iii) no particle beyond a boundary edge a-b of a cell (a, b, c) lies in that cell's
+        circumcircle, within the same tolerance (angle(a c b) + angle(a d b) <= pi + tol);
+  (iv)  no Delaunay triangle outside C passes the alpha test.
+
+(ii) and (iii) make C a Delaunay sub-complex (up to the tolerance): a particle d inside
+the circumcircle of a cell is, walking from the cell towards d across locally Delaunay
+edges, inside the circumcircle of every cell crossed, until the walk leaves C through a
+boundary edge, which (iii) checks. A Delaunay triangle outside C has its three vertices
+on the boundary of C or among the particles in no cell (a vertex inside C is surrounded
+by cells), so (iv) is checked on the Delaunay triangulation of those particles only: its
+triangles that pass the alpha test and are not cells of C are Delaunay triangles of all
+particles only if their circumcircle is empty, which is tested. Any failed test, or a
+doubt (a co-circular candidate), returns None: the caller then runs the full pipeline.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from pfem_dolfinx.remesh.alpha_shape import (SLIVER_AREA_FACTOR, Triangulation,
+                                             _delaunay_simplices, _outward_normals,
+                                             circumradii, triangle_areas)
+from pfem_dolfinx.remesh.hysteresis import _keys3
+
+__all__ = ["CellTopology", "kept_alpha_shape"]
+
+# A point at distance < (1 - EMPTY_CIRCLE_MARGIN) R from a circumcentre is inside the
+# circle; the margin keeps a triangle's own vertices (at R up to round-off) out.
+EMPTY_CIRCLE_MARGIN = 1e-9
+
+
+@dataclass(frozen=True, eq=False)
+class CellTopology:
+    """The adjacency of a cell set that the tests need, computed once per cell set."""
+
+    cells: np.ndarray             # (M, 3) the cells it belongs to (same object)
+    interior_edges: np.ndarray    # (E, 2) p, q of the edges shared by two cells
+    opposite: np.ndarray          # (E, 2) c, d: the vertex of each of the two cells off p-q
+    boundary_third: np.ndarray    # (B,) vertex of the owning cell off each boundary edge
+    outside: np.ndarray           # particles on the boundary or in no cell
+    keys: np.ndarray              # sorted cell keys
+    star_ptr: np.ndarray          # (N + 1,) CSR offsets of the cells around each particle
+    star: np.ndarray              # their cells
+
+    @classmethod
+    def of(cls, tri: Triangulation, n_points: int) -> "CellTopology":
+        cells = tri.cells
+        local = np.arange(3)
+        a, b = cells[:, local].ravel(), cells[:, (local + 1) % 3].ravel()
+        third = cells[:, (local + 2) % 3].ravel()
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        edge = lo * np.int64(n_points) + hi
+        order = np.argsort(edge, kind="stable")
+        twin = np.flatnonzero(edge[order][1:] == edge[order][:-1])
+        first, second = order[twin], order[twin + 1]
+        owner_third = third[tri.boundary_edge_cells * 3 + _edge_slot(cells, tri)]
+        return cls(cells=cells, interior_edges=np.column_stack([lo[first], hi[first]]),
+                   opposite=np.column_stack([third[first], third[second]]),
+                   boundary_third=owner_third,
+                   outside=np.union1d(tri.boundary_particles, tri.isolated),
+                   keys=np.sort(_keys3(cells, n_points)),
+                   star_ptr=np.concatenate([[0], np.cumsum(np.bincount(cells.ravel(),
+                                                                       minlength=n_points))]),
+                   star=np.argsort(cells.ravel(), kind="stable") // 3)
+
+
+def _edge_slot(cells, tri):
+    """Local edge number k (edge k runs from vertex k to k+1) of each boundary edge."""
+    owner = cells[tri.boundary_edge_cells]
+    starts = tri.boundary_edges[:, 0]
+    return np.argmax(owner == starts[:, None], axis=1)
+
+
+def _circumcircles(points, cells):
+    """Circumcentres (M, 2) and circumradii (M,) of non-degenerate triangles."""
+    a, b, c = points[cells[:, 0]], points[cells[:, 1]], points[cells[:, 2]]
+    u, v = b - a, c - a
+    d = 2.0 * (u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
+    uu, vv = (u * u).sum(axis=1), (v * v).sum(axis=1)
+    offset = np.column_stack([v[:, 1] * uu - u[:, 1] * vv, u[:, 0] * vv - v[:, 0] * uu]) / d[:, None]
+    return a + offset, np.linalg.norm(offset, axis=1)
+
+
+def _cells_pass(points, h, alpha, cells):
+    """(i): counter-clockwise, not slivers (A_e >= 1e-12 h_e^2), R_e < alpha h_e, with
+    R = abc / (4 A) compared squared: a^2 b^2 c^2 < (4 A alpha h_e)^2."""
+    h_cell = (h[cells[:, 0]] + h[cells[:, 1]] + h[cells[:, 2]]) / 3.0
+    x, y = points[:, 0], points[:, 1]
+    x0, x1, x2 = x[cells[:, 0]], x[cells[:, 1]], x[cells[:, 2]]
+    y0, y1, y2 = y[cells[:, 0]], y[cells[:, 1]], y[cells[:, 2]]
+    area = 0.5 * ((x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0))
+    if not np.all(area >= SLIVER_AREA_FACTOR * h_cell**2):
+        return False
+    abc2 = (((x1 - x2)**2 + (y1 - y2)**2) * ((x2 - x0)**2 + (y2 - y0)**2)
+            * ((x0 - x1)**2 + (y0 - y1)**2))
+    return bool(np.all(abc2 < (4.0 * area * alpha * h_cell)**2))
+
+
+def _delaunay_within(points, p, q, c, d, tolerance):
+    """angle(p c q) + angle(p d q) <= pi + tolerance (< pi / 2) for every row, c and d
+    on either side of p-q. With u, v from an apex to p and q, sin and cos of the angle
+    sum are S = (|u_c x v_c| u_d.v_d + u_c.v_c |u_d x v_d|) / n and
+    C = (u_c.v_c u_d.v_d - |u_c x v_c| |u_d x v_d|) / n, n = |u_c||v_c||u_d||v_d|; the
+    sum (in (0, 2 pi)) is <= pi where S >= 0, and within (pi, pi + tol] where S < 0,
+    C < 0 and S >= -sin(tol)."""
+    x, y = np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1])
+    xp, yp, xq, yq = x[p], y[p], x[q], y[q]
+
+    def cross_dot_norm2(apex):
+        xa, ya = x[apex], y[apex]
+        ux, uy, vx, vy = xp - xa, yp - ya, xq - xa, yq - ya
+        return (np.abs(ux * vy - uy * vx), ux * vx + uy * vy,
+                (ux * ux + uy * uy) * (vx * vx + vy * vy))
+    (x_c, d_c, n_c), (x_d, d_d, n_d) = cross_dot_norm2(c), cross_dot_norm2(d)
+    sine = x_c * d_d + d_c * x_d
+    cosine = d_c * d_d - x_c * x_d
+    return bool(np.all((sine >= 0.0) | ((cosine < 0.0)
+                                        & (sine >= -np.sin(tolerance) * np.sqrt(n_c * n_d)))))
+
+
+def _interior_edges_delaunay(points, topo, tolerance):
+    """(ii): angle(p c q) + angle(p d q) <= pi + tolerance on every shared edge."""
+    p, q = topo.interior_edges.T
+    c, d = topo.opposite.T
+    return _delaunay_within(points, p, q, c, d, tolerance)
+
+
+def _boundary_cells_delaunay(points, tree, tri, topo, tolerance):
+    """(iii): particles beyond a boundary edge a-b inside the circumcircle of its cell
+    (a, b, c) must satisfy angle(a c b) + angle(a d b) <= pi + tolerance."""
+    a, b = tri.boundary_edges.T
+    c = topo.boundary_third
+    centre, radius = _circumcircles(points, np.column_stack([a, b, c]))
+    hits = tree.query_ball_point(centre, radius * (1.0 - EMPTY_CIRCLE_MARGIN))
+    counts = np.fromiter(map(len, hits), np.int64, len(hits))
+    if not counts.any():
+        return True
+    edge = np.repeat(np.arange(len(a)), counts)
+    d = np.concatenate([np.asarray(h, np.int64) for h in hits if h])
+    ea, eb, ec = a[edge], b[edge], c[edge]
+    t, r = points[eb] - points[ea], points[d] - points[ea]
+    beyond = (t[:, 0] * r[:, 1] - t[:, 1] * r[:, 0] <= 0.0) & (d != ea) & (d != eb) & (d != ec)
+    if not beyond.any():
+        return True
+    return _delaunay_within(points, ea[beyond], eb[beyond], ec[beyond], d[beyond], tolerance)
+
+
+def _no_new_cells(points, h, alpha, tree, topo):
+    """(iv): no triangle outside C is Delaunay and passes the alpha test."""
+    outside = topo.outside
+    if len(outside) < 3:
+        return True
+    try:
+        sub = outside[_delaunay_simplices(points[outside])]
+    except ValueError:       # collinear boundary: let the full pipeline decide
+        return False
+    h_cell = h[sub].mean(axis=1)
+    area = triangle_areas(points, sub)
+    passes = (circumradii(points, sub) < alpha * h_cell) & (area >= SLIVER_AREA_FACTOR * h_cell**2)
+    candidates = sub[passes]
+    keys = _keys3(candidates, len(points))
+    pos = np.clip(np.searchsorted(topo.keys, keys), 0, len(topo.keys) - 1)
+    candidates = candidates[topo.keys[pos] != keys]
+    candidates = candidates[~_overlaps_cells(points, topo, candidates)]
+    if not len(candidates):
+        return True
+    centre, radius = _circumcircles(points, candidates)
+    inside = tree.query_ball_point(centre, radius * (1.0 - EMPTY_CIRCLE_MARGIN), return_length=True)
+    return bool(np.all(inside > 0))      # each candidate has a particle in its circle
+
+
+def _overlaps_cells(points, topo, triangles):
+    """Mask: the centroid of the triangle lies in a cell of C around one of its vertices.
+    Such a triangle is not outside C: with (ii) and (iii) passed it can only be the other
+    diagonal of a co-circular quad, which the hysteresis would undo."""
+    centroid = points[triangles].mean(axis=1)
+    vertices = triangles.ravel()
+    start = topo.star_ptr[vertices]
+    count = topo.star_ptr[vertices + 1] - start
+    owner = np.repeat(np.repeat(np.arange(len(triangles)), 3), count)
+    offsets = np.repeat(start - np.cumsum(count) + count, count) + np.arange(count.sum())
+    cells = topo.cells[topo.star[offsets]]
+    p = centroid[owner]
+    a, b, c = points[cells[:, 0]], points[cells[:, 1]], points[cells[:, 2]]
+    cross = lambda u, v: u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+    area = cross(b - a, c - a)
+    tol = -1e-12 * area       # on an edge counts as inside (co-circular quads)
+    inside = ((cross(b - p, c - p) >= tol) & (cross(c - p, a - p) >= tol)
+              & (cross(a - p, b - p) >= tol))
+    return np.bincount(owner, weights=inside, minlength=len(triangles)) > 0
+
+
+def kept_alpha_shape(points, h, alpha, previous: Triangulation, angle_tolerance,
+                     topology: CellTopology | None = None):
+    """The previous alpha shape at the new positions `points` (a Triangulation with the
+    same cells, boundary and isolated particles, and the boundary normals of `points`),
+    or None when the cells may have changed (tests (i)-(iv) of the module docstring).
+
+    points (N, 2) and h (N,) as in alpha_shape_triangles; angle_tolerance (rad) as in
+    keep_previous_diagonals; topology: CellTopology.of(previous, N), if already known.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    h = np.broadcast_to(np.asarray(h, dtype=np.float64), (len(points),))
+    if not np.isfinite(points).all() or not _cells_pass(points, h, alpha, previous.cells):
+        return None
+    topo = topology if topology is not None else CellTopology.of(previous, len(points))
+    if not _interior_edges_delaunay(points, topo, angle_tolerance):
+        return None
+    tree = cKDTree(points)
+    if not (_boundary_cells_delaunay(points, tree, previous, topo, angle_tolerance)
+            and _no_new_cells(points, h, alpha, tree, topo)):
+        return None
+    return Triangulation(cells=previous.cells, boundary_edges=previous.boundary_edges,
+                         edge_normals=_outward_normals(points, previous.boundary_edges),
+                         boundary_edge_cells=previous.boundary_edge_cells,
+                         boundary_particles=previous.boundary_particles,
+                         isolated=previous.isolated)
