@@ -35,6 +35,12 @@ DEFAULT_PETSC_OPTIONS = {
 # backtracking line search accepts them after one residual evaluation per iterate, where
 # "l2" spends two more (7.5 instead of 3.2 residuals per step on the fine cantilever).
 SMOOTH_PROBLEM_LINE_SEARCH = "bt"
+# On one rank and up to this many unknowns PETSc's own LU (quotient minimum degree
+# ordering, no pivoting: for the smooth problems above, whose tangent is dominated by the
+# positive stiffness and mass) factorises faster than MUMPS: 0.3 vs 1.1 ms at 1122
+# unknowns, 3.2 vs 4.6 ms at 4242; MUMPS wins from about 1e4 (27 vs 32 ms at 16482).
+SMALL_PROBLEM_UNKNOWNS = 8000
+SMALL_PROBLEM_LU = {"pc_factor_mat_solver_type": "petsc", "pc_factor_mat_ordering_type": "qmd"}
 SNES_CALLBACK_FAILED = -100   # our reason code: a constitutive update raised
 log = logging.getLogger("pfem_dolfinx")
 
@@ -93,12 +99,15 @@ class StepProblem:
         self.A = create_matrix(self.forms.jacobian)
         self.b = create_vector(self.spaces.U)
         self.x = self.b.duplicate()
+        self._owned_u_dofs = self.spaces.u_dofs[: 2 * self.n_owned_blocks]
+        self._last_residual = None
         self.snes = self._create_snes(petsc_options, prefix)
         n_cells = len(pmesh.cell_particles)
         self.eps_p_n = np.zeros(n_cells)          # equivalent plastic strain, step start
         self.eps_p_new = np.zeros(n_cells)
         self.dt = 1.0
         self._area_n = None
+        self._body_cell_nodes = self._orientation = None
         self.transfer_cache = {}     # Step II patches of this mesh (transfer.py)
 
     # -- set-up ---------------------------------------------------------------------
@@ -271,6 +280,9 @@ class StepProblem:
             with b.localForm() as local:
                 self.contact.add_residual(local.array)
         b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        # the residual before its Dirichlet rows are replaced: at the converged iterate
+        # (SNES evaluates the residual there last) it gives the support forces
+        self._last_residual = (x.array_r.copy(), b.array_r[self._owned_u_dofs].copy())
         set_bc(b, self.bcs, x, -1.0)
 
     def _jacobian(self, snes, x, A, P):
@@ -319,7 +331,11 @@ class StepProblem:
 
     def support_forces(self) -> np.ndarray:
         """Residual at the current unknown without Dirichlet rows, per owned V block
-        (N/m): at supported dofs it is the force the supports exert on the body."""
+        (N/m): at supported dofs it is the force the supports exert on the body. Taken
+        from the last SNES residual evaluation when that was at the current unknown."""
+        if self._last_residual is not None and np.array_equal(self._last_residual[0],
+                                                              self.x.array_r):
+            return self._last_residual[1].reshape(-1, 2)
         r = create_vector(self.spaces.U)
         with r.localForm() as local:
             local.set(0.0)
@@ -341,11 +357,15 @@ class StepProblem:
 
     def end_of_step_cell_areas(self, du_blocks) -> np.ndarray:
         """Signed cell areas at x_n + du, sign-normalised so that step-start cells are
-        positive: a value <= 0 means the increment inverts that cell (m^2)."""
-        cells = self.pmesh.mesh.geometry.dofmaps[0][self.body_cell]
+        positive: a value <= 0 means the increment inverts that cell (m^2). (The sign of
+        a cell's vertex order is that of the mesh's first step: accepted increments
+        never invert a cell.)"""
         x = self.pmesh.mesh.geometry.x[:, :2]
-        return _signed_areas(x + self._node_values(du_blocks), cells) * np.sign(
-            _signed_areas(x, cells))
+        if self._body_cell_nodes is None:
+            self._body_cell_nodes = self.pmesh.mesh.geometry.dofmaps[0][self.body_cell]
+            self._orientation = np.sign(_signed_areas(x, self._body_cell_nodes))
+        return _signed_areas(x + self._node_values(du_blocks), self._body_cell_nodes) * \
+            self._orientation
 
     def commit_fields(self, dt, beta, gamma, quasi_static):
         """Newmark a_{n+1}, v_{n+1} at the dofs (kept until `advance`); returns the owned
