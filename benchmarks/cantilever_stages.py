@@ -14,10 +14,16 @@ the one-off PETSc/first-assembly costs and is reported on its own):
     transfer         Step II-III: smoothing, particle update, energies  times["transfer"]
     other            wall time of sim.step() minus the stages above
 
-plus the total per step and the cost per particle per step (us). Reference (issue 6): the
-remeshing stages (Delaunay + alpha + mesh creation + transfer) should be <= 30 % of a step
-at 5e4 particles. Runs on 1 or 2 ranks (mpiexec -n 2); prints on rank 0. Writes
-results/cantilever_stages.{json,md} (with _np<N> on N > 1 ranks, _quick with --quick).
+plus the total per step, the cost per particle per step (us) and the remeshing share
+(Delaunay+alpha + mesh creation + form creation + transfer, % of the step). Reference
+(issue 6): the remeshing stages should be <= 30 % of a step at 5e4 particles.
+
+--ladder: the particle-count ladder 1e3 ... 2e5 instead (spacing 1/n m with
+n = round(sqrt(N / 5)), so N = (5 n + 1)(n + 1) particles), fewer steps where a step is
+long (--steps at N <= 1e4, then 10, 6 and 4 steps from 3e4, 5e4 and 1e5 particles).
+Runs on 1 or 2 ranks (mpiexec -n 2); prints on rank 0. Writes
+results/cantilever_stages.{json,md} (with _ladder for --ladder, _np<N> on N > 1 ranks,
+_quick with --quick).
 """
 import argparse
 import json
@@ -37,6 +43,21 @@ from mpi4py import MPI  # noqa: E402
 
 STAGES = {"delaunay_alpha": "Delaunay+alpha", "mesh_creation": "mesh creation",
           "form_creation": "form creation", "solve": "assembly+solve", "transfer": "transfer"}
+REMESHING = ("delaunay_alpha", "mesh_creation", "form_creation", "transfer")
+LADDER = (1e3, 3e3, 1e4, 3e4, 5e4, 1e5, 2e5)
+
+
+def ladder_spacing(n_particles):
+    """Spacing 1/n (m) of the beam grid with about n_particles = (5 n + 1)(n + 1)."""
+    return 1.0 / round(np.sqrt(n_particles / 5.0))
+
+
+def ladder_steps(n_particles, steps):
+    """Steps per ladder rung: `steps` up to 1e4 particles, fewer above."""
+    for limit, rung_steps in ((1e4, steps), (3e4, 10), (5e4, 6)):
+        if n_particles <= limit * 1.05:
+            return min(steps, rung_steps)
+    return min(steps, 4)
 
 
 def measure(spacing, steps, comm):
@@ -63,38 +84,53 @@ def main():
     p.add_argument("--steps", type=int, default=50)
     p.add_argument("--spacings", type=float, nargs="+", default=[0.1, 0.05, 0.025])
     p.add_argument("--quick", action="store_true", help="10 steps, spacings 0.1 and 0.05")
+    p.add_argument("--ladder", action="store_true",
+                   help="particle counts 1e3 ... 2e5 (see the docstring)")
+    p.add_argument("--max-particles", type=float, default=2e5,
+                   help="with --ladder: stop after this many particles")
     a = p.parse_args()
     if a.quick:
         a.steps, a.spacings = 10, [0.1, 0.05]
+    plan = [(h, a.steps) for h in a.spacings]
+    if a.ladder:
+        plan = [(ladder_spacing(n), ladder_steps(n, a.steps)) for n in LADDER
+                if n <= a.max_particles]
     comm = MPI.COMM_WORLD
     names = list(STAGES.values()) + ["other"]
     results = []
-    for h in a.spacings:
-        n, setup, rows, newton = measure(h, a.steps, comm)
+    for h, steps in plan:
+        n, setup, rows, newton = measure(h, steps, comm)
         mean = rows[1:].mean(axis=0) if len(rows) > 1 else rows[0]
-        results.append(dict(spacing=h, particles=n, steps=a.steps, setup_s=setup,
+        remeshing = sum(mean[list(STAGES).index(s)] for s in REMESHING)
+        results.append(dict(spacing=h, particles=n, steps=steps, setup_s=setup,
                             first_step_s=rows[0, -1], newton_per_step=newton,
                             ms_per_step={k: 1e3 * v for k, v in zip(names, mean[:-1])},
                             total_ms_per_step=1e3 * mean[-1],
-                            us_per_particle_step=1e6 * mean[-1] / n))
+                            us_per_particle_step=1e6 * mean[-1] / n,
+                            remeshing_pct=100 * remeshing / mean[-1]))
+        if comm.rank == 0:
+            print(f"spacing {h:.4g}: {n} particles, {steps} steps, "
+                  f"{1e3 * mean[-1]:.1f} ms/step", flush=True)
     if comm.rank != 0:
         return
-    header = ["spacing", "particles"] + [f"{s} ms (%)" for s in names] + [
-        "total ms/step", "us/particle/step", "Newton it/step", "step 1 s", "set-up s"]
-    table = [[r["spacing"], r["particles"]]
+    header = ["spacing", "particles", "steps"] + [f"{s} ms (%)" for s in names] + [
+        "total ms/step", "us/particle/step", "remeshing %", "Newton it/step", "step 1 s",
+        "set-up s"]
+    table = [[f"{r['spacing']:.4g}", r["particles"], r["steps"]]
              + [f"{v:.2f} ({100 * v / r['total_ms_per_step']:.0f}%)" for v in r["ms_per_step"].values()]
              + [f"{r['total_ms_per_step']:.2f}", f"{r['us_per_particle_step']:.2f}",
-                f"{r['newton_per_step']:.2f}", f"{r['first_step_s']:.3f}", f"{r['setup_s']:.3f}"]
+                f"{r['remeshing_pct']:.0f}", f"{r['newton_per_step']:.2f}",
+                f"{r['first_step_s']:.3f}", f"{r['setup_s']:.3f}"]
              for r in results]
     md = cl.markdown_table(header, table)
-    info = (f"remesh='always', {a.steps} steps (mean over steps 2..{a.steps}, max over "
-            f"{comm.size} rank(s)), OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}, "
+    info = (f"remesh='always', mean over steps 2..N (max over {comm.size} rank(s)), "
+            f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}, "
             f"load average at end {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     print(md + "\n" + info)
     out = HERE / "results"
     out.mkdir(exist_ok=True)
-    stem = ("cantilever_stages" + (f"_np{comm.size}" if comm.size > 1 else "")
-            + ("_quick" if a.quick else ""))
+    stem = ("cantilever_stages" + ("_ladder" if a.ladder else "")
+            + (f"_np{comm.size}" if comm.size > 1 else "") + ("_quick" if a.quick else ""))
     (out / f"{stem}.json").write_text(json.dumps(dict(ranks=comm.size, info=info,
                                                       results=results), indent=2))
     (out / f"{stem}.md").write_text(f"# PFEM cantilever: wall time per step by stage\n\n"
