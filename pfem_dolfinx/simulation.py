@@ -26,7 +26,7 @@ from .remesh.reuse import CellTopology, kept_alpha_shape
 from .remesh.quality import needs_remesh
 from .scene_checks import overlapping_bodies
 from .solver import (DEFAULT_PETSC_OPTIONS, SMALL_PROBLEM_LU, SMALL_PROBLEM_UNKNOWNS,
-                     SMOOTH_PROBLEM_LINE_SEARCH, StepProblem)
+                     SMOOTH_PROBLEM_OPTIONS, StepProblem)
 from .transfer import (carried_over_values, cell_keys, gauss_values_from_particles,
                        patch_recovered_increments, smoothed_increments)
 from .validation import finite_number, finite_vector, positive_number
@@ -122,8 +122,8 @@ class Simulation:
     checkpoint_every, checkpoint_dir: write a restartable checkpoint every N steps
     (`Simulation.restart(path)` resumes);
     quasi_static: drop inertia; petsc_options: SNES/KSP options (override the defaults:
-    newtonls, MUMPS LU, "l2" line search; "bt" without contact and plasticity, then
-    also PETSc's LU on one rank up to 8000 unknowns); max_retries, min_dt: a step that
+    newtonls, MUMPS LU, "l2" line search; "bt" and the tangent of every third iterate
+    without contact and plasticity, then also PETSc's LU on one rank up to 8000 unknowns); max_retries, min_dt: a step that
     does not converge is retried with dt/2 up to max_retries times, never below min_dt
     (default dt / 2**max_retries);
     transfer: "particles" re-initialises every Gauss point from the
@@ -214,12 +214,13 @@ class Simulation:
     def _default_petsc_options(self) -> dict:
         """DEFAULT_PETSC_OPTIONS ("l2" line search, for stick-slip switches and stiff
         contact); a scene with no contact pair and no plastic body has a smooth residual
-        and takes the cheaper backtracking line search, and on one rank with few unknowns
-        (displacement formulation) PETSc's own LU instead of MUMPS (solver.py)."""
+        and takes the cheaper backtracking line search and a tangent refreshed every third
+        iterate, and on one rank with few unknowns (displacement formulation) PETSc's own
+        LU instead of MUMPS (solver.py)."""
         smooth = not len(self._contact_pairs()) and not any(map(_is_plastic, self._materials))
         options = dict(DEFAULT_PETSC_OPTIONS)
         if smooth:
-            options["snes_linesearch_type"] = SMOOTH_PROBLEM_LINE_SEARCH
+            options.update(SMOOTH_PROBLEM_OPTIONS)
         small = 2 * len(self.particles.x) <= SMALL_PROBLEM_UNKNOWNS
         if smooth and small and self.comm.size == 1 and not self._mixed_bodies.any():
             options.update(SMALL_PROBLEM_LU)

@@ -34,7 +34,12 @@ DEFAULT_PETSC_OPTIONS = {
 # Without contact or plasticity the residual is smooth and Newton takes full steps: the
 # backtracking line search accepts them after one residual evaluation per iterate, where
 # "l2" spends two more (7.5 instead of 3.2 residuals per step on the fine cantilever).
-SMOOTH_PROBLEM_LINE_SEARCH = "bt"
+# The tangent also changes little from one iterate and step to the next, so it is
+# assembled and factorised every third iterate only, counting on across steps (modified
+# Newton, to the same tolerances): on the cantilever 3.1 iterates with 1.05
+# factorisations per step instead of 2.2 with 2.2 (-18 % step time at 8241 particles).
+SMOOTH_PROBLEM_OPTIONS = {"snes_linesearch_type": "bt", "snes_lag_jacobian": 3,
+                          "snes_lag_jacobian_persists": "true"}
 # On one rank and up to this many unknowns PETSc's own LU (quotient minimum degree
 # ordering, no pivoting: for the smooth problems above, whose tangent is dominated by the
 # positive stiffness and mass) factorises faster than MUMPS: 0.3 vs 1.1 ms at 1122
