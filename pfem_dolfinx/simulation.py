@@ -520,10 +520,19 @@ class Simulation:
         # high-frequency noise in a_n, which raised the first residual 60-fold and the
         # Newton count from 3 to 7 on the fine cantilever.)
         guess = dt * prob.fields.v_n.x.array.reshape(-1, 2)
-        reason, iterations = prob.solve(guess, dt, self._absolute_tolerance())
-        du = prob.du()
-        ok = reason > 0 and np.isfinite(du).all() and not self._inverts_cells(prob, du)
-        return reason, iterations, bool(self.comm.allreduce(ok, op=MPI.LAND))
+        for exact_tangent in (False, True):
+            reason, iterations = prob.solve(guess, dt, self._absolute_tolerance(),
+                                            exact_tangent=exact_tangent)
+            du = prob.du()
+            ok = reason > 0 and np.isfinite(du).all() and not self._inverts_cells(prob, du)
+            ok = bool(self.comm.allreduce(ok, op=MPI.LAND))
+            # a lagged tangent (modified Newton) that fails gets the same dt again with
+            # the exact tangent of every iterate before dt is halved
+            if ok or not prob.lags_tangent:
+                break
+            log.info("step %d at t=%.6g: SNES reason %d with a lagged tangent; retrying "
+                     "with the exact one", self.step_index + 1, self.time, reason)
+        return reason, iterations, ok
 
     @staticmethod
     def _inverts_cells(prob, du):

@@ -98,6 +98,9 @@ class StepProblem:
         self.support_dofs = self._support_dofs(supports, n_particles)
         self.g = fem.Function(V)          # prescribed increments on supported blocks
         self.bcs = self._dirichlet_conditions()
+        self._bc_dofs = np.unique(np.concatenate(
+            [bc.dof_indices()[0] for bc in self.bcs] + [np.zeros(0, np.int32)]))
+        self._bc_values = np.zeros(len(self._bc_dofs))
         self.particle_block = np.full(n_particles, -1, np.int64)
         self.particle_block[self.block_particle] = np.arange(len(self.block_particle))
         self.contact = self._contact_assembler(interface, x_start, n_particles)
@@ -107,6 +110,9 @@ class StepProblem:
         self._owned_u_dofs = self.spaces.u_dofs[: 2 * self.n_owned_blocks]
         self._last_residual = None
         self.snes = self._create_snes(petsc_options, prefix)
+        self._tangent_lag = int(petsc_options.get("snes_lag_jacobian", 1))
+        self._exact_snes = None      # the same SNES without the lag, made when needed
+        self._petsc_options, self._prefix = petsc_options, prefix
         n_cells = len(pmesh.cell_particles)
         self.eps_p_n = np.zeros(n_cells)          # equivalent plastic strain, step start
         self.eps_p_new = np.zeros(n_cells)
@@ -279,7 +285,11 @@ class StepProblem:
         with b.localForm() as local:
             local.set(0.0)
         assemble_vector(b, self.forms.residual)
-        apply_lifting(b, [self.forms.jacobian], bcs=[self.bcs], x0=[x], alpha=-1.0)
+        # lifting adds -J[:, bc] (g - x)[bc]: exactly zero while x holds the prescribed
+        # values, which Newton keeps (the Dirichlet rows of J are identity rows with zero
+        # residual); it is applied only if they have drifted
+        if not np.array_equal(self.fields.unknown.x.array[self._bc_dofs], self._bc_values):
+            apply_lifting(b, [self.forms.jacobian], bcs=[self.bcs], x0=[x], alpha=-1.0)
         if self.contact is not None:
             self._contact_response()
             with b.localForm() as local:
@@ -310,19 +320,34 @@ class StepProblem:
         """The displacement increment per local V dof block (copy), (nblocks, 2)."""
         return self.fields.unknown.x.array[self.spaces.u_dofs].reshape(-1, 2)
 
-    def solve(self, initial_du: np.ndarray, dt: float, absolute_tolerance: float):
-        """Newton from the given du (all local blocks). Returns (reason, iterations)."""
+    @property
+    def lags_tangent(self) -> bool:
+        """Whether SNES reuses the tangent over several iterates (snes_lag_jacobian > 1)."""
+        return self._tangent_lag > 1
+
+    def solve(self, initial_du: np.ndarray, dt: float, absolute_tolerance: float,
+              exact_tangent: bool = False):
+        """Newton from the given du (all local blocks); exact_tangent: assemble the
+        tangent at every iterate, whatever snes_lag_jacobian says. Returns (reason,
+        iterations)."""
         self.dt = dt
+        snes = self.snes
+        if exact_tangent and self.lags_tangent:
+            if self._exact_snes is None:
+                self._exact_snes = self._create_snes(
+                    {**self._petsc_options, "snes_lag_jacobian": 1}, self._prefix + "exact_")
+            snes = self._exact_snes
         unknown = self.fields.unknown
         unknown.x.array[:] = 0.0
         unknown.x.array[self.spaces.u_dofs] = initial_du.ravel()
         for bc in self.bcs:
             bc.set(unknown.x.array)
+        self._bc_values = unknown.x.array[self._bc_dofs].copy()
         unknown.x.petsc_vec.copy(self.x)
-        self.snes.setTolerances(atol=absolute_tolerance)
+        snes.setTolerances(atol=absolute_tolerance)
         try:
-            self.snes.solve(None, self.x)
-            reason = self.snes.getConvergedReason()
+            snes.solve(None, self.x)
+            reason = snes.getConvergedReason()
         except (PETSc.Error, RuntimeError, FloatingPointError) as exc:
             log.info("SNES solve raised %s: %s", type(exc).__name__, exc)
             reason = SNES_CALLBACK_FAILED
@@ -331,8 +356,8 @@ class StepProblem:
             self.x = self.b.duplicate()
             unknown.x.petsc_vec.copy(self.x)
         self._copy_to_unknown(self.x)
-        self.residual_norms = np.array(self.snes.getConvergenceHistory()[0])
-        return reason, self.snes.getIterationNumber()
+        self.residual_norms = np.array(snes.getConvergenceHistory()[0])
+        return reason, snes.getIterationNumber()
 
     def support_forces(self) -> np.ndarray:
         """Residual at the current unknown without Dirichlet rows, per owned V block
@@ -460,7 +485,9 @@ class StepProblem:
                          for f in (self.forms.momentum_x, self.forms.momentum_y)])
 
     def destroy(self):
-        for obj in (self.snes, self.A, self.b, self.x):
+        for obj in (self.snes, self._exact_snes, self.A, self.b, self.x):
+            if obj is None:
+                continue
             obj.destroy()
 
 
