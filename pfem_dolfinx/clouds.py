@@ -49,7 +49,6 @@ import threading
 from collections.abc import Iterator, Mapping
 from types import ModuleType
 
-import gmsh
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -208,6 +207,7 @@ def _gmsh_scratch_model(options: Mapping[str, float]) -> Iterator[str]:
     makes the caller's model current again, restores the previous option values and
     finalises gmsh if it was initialised here. Yields the scratch model's name.
     """
+    import gmsh  # here, not at module level: runs without gmsh clouds skip its import
     with _GMSH_LOCK:
         initialised_here = not gmsh.isInitialized()
         if initialised_here:
@@ -244,6 +244,7 @@ def _nodes_of_current_model_2d_elements(source: str) -> np.ndarray:
 
     Sorted by ascending node tag. ``source`` names the model in error messages.
     """
+    import gmsh  # here, not at module level: runs without gmsh clouds skip its import
     _, _, element_node_tags = gmsh.model.mesh.getElements(dim=2)
     if len(element_node_tags) == 0 or sum(len(tags) for tags in element_node_tags) == 0:
         raise ValueError(
@@ -274,6 +275,7 @@ def _nodes_of_current_model_2d_elements(source: str) -> np.ndarray:
 
 def _mesh_scratch_surface(description: str) -> np.ndarray:
     """Synchronise and mesh the scratch model's geometry in 2D; return its 2D nodes."""
+    import gmsh  # here, not at module level: runs without gmsh clouds skip its import
     gmsh.model.geo.synchronize()
     try:
         gmsh.model.mesh.generate(2)
@@ -316,6 +318,7 @@ def disk_cloud(center, radius: float, spacing: float) -> np.ndarray:
     RuntimeError
         If gmsh fails to mesh the disk.
     """
+    import gmsh  # here, not at module level: runs without gmsh clouds skip its import
     center = _finite_point(center, "center")
     radius = _positive_finite(radius, "radius")
     spacing = _positive_finite(spacing, "spacing")
@@ -475,6 +478,7 @@ def polygon_cloud(vertices, spacing: float) -> np.ndarray:
     RuntimeError
         If gmsh fails to mesh the polygon.
     """
+    import gmsh  # here, not at module level: runs without gmsh clouds skip its import
     polygon = _validated_polygon(vertices)
     spacing = _positive_finite(spacing, "spacing")
     polygon_size = float(np.ptp(polygon, axis=0).max())
@@ -525,6 +529,7 @@ def gmsh_cloud(model_or_msh_file: ModuleType | str | os.PathLike | None = None) 
     TypeError
         For any other kind of argument.
     """
+    import gmsh  # here, not at module level: runs without gmsh clouds skip its import
     if model_or_msh_file is None or model_or_msh_file is gmsh.model:
         with _GMSH_LOCK:
             if not gmsh.isInitialized():
