@@ -86,14 +86,18 @@ def patch_matrix(incidence):
 
 
 def _patch_topology(comm, cell_particles, n_particles, cache):
-    """The gathered cells, their incidence and the patch pattern, kept in `cache` (a
-    dict that lives as long as the mesh)."""
+    """The gathered cells, their incidence and this rank's rows of the patch pattern
+    (particles bounds[rank] ... bounds[rank + 1] - 1: each rank fits its own block of
+    particles), kept in `cache` (a dict that lives as long as the mesh)."""
     if "patch" not in cache:
         cells = np.concatenate(comm.allgather(cell_particles))
         incidence = incidence_matrix(cells, n_particles)
-        patch = patch_matrix(incidence)
-        cache.update(cells=cells, incidence=incidence, patch=patch,
-                     patch_size=np.diff(patch.indptr))
+        bounds = np.arange(comm.size + 1) * n_particles // comm.size
+        lo, hi = bounds[comm.rank], bounds[comm.rank + 1]
+        patch = patch_matrix(incidence)[lo:hi]
+        patch.sort_indices()
+        cache.update(cells=cells, incidence=incidence, patch=patch, rows=slice(lo, hi),
+                     bounds=bounds, patch_size=np.diff(patch.indptr))
     return cache
 
 
@@ -108,7 +112,8 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
     so softens bending; elsewhere it agrees with the lumped projection to O(h^2).
     Particles whose patch cannot fix a plane (fewer than 3 non-collinear centroids) take
     the lumped projection. Inputs are this rank's owned cells; the fit runs on the
-    gathered cells (every rank gets the same result). `cache`, a dict living as long as
+    gathered cells, each rank for its block of particles, and the blocks are gathered
+    (every rank gets the same result, that of one rank). `cache`, a dict living as long as
     the mesh, keeps the gathered cells and patch pattern between steps. Returns the
     recovered (n_particles, k) increments and, computed on the way, the lumped projection.
 
@@ -131,11 +136,11 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
     lumped[touched] = sums[touched] / mass[touched, None]
 
     centroids = x[cells].mean(axis=1)
-    cell, per_node = patch.indices, topo["patch_size"]
-    inv_h = np.repeat(1.0 / h, per_node)
+    cell, per_node, rows = patch.indices, topo["patch_size"], topo["rows"]
+    inv_h = np.repeat(1.0 / h[rows], per_node)
     # scaled offsets, O(1), per (particle, patch cell) pair
-    d_x = (np.take(centroids[:, 0], cell) - np.repeat(x[:, 0], per_node)) * inv_h
-    d_y = (np.take(centroids[:, 1], cell) - np.repeat(x[:, 1], per_node)) * inv_h
+    d_x = (np.take(centroids[:, 0], cell) - np.repeat(x[rows, 0], per_node)) * inv_h
+    d_y = (np.take(centroids[:, 1], cell) - np.repeat(x[rows, 1], per_node)) * inv_h
     pairs = lambda data: sp.csr_matrix((data, cell, patch.indptr), shape=patch.shape)
     sum_1, sum_x, sum_y = patch @ weighted, pairs(d_x) @ weighted, pairs(d_y) @ weighted
     n_xx, n_xy, n_yy = (pairs(data) @ areas for data in (d_x * d_x, d_x * d_y, d_y * d_y))
@@ -146,10 +151,15 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
     c_y = n_0x * n_xy - n_0y * n_xx
     det = n_00 * c_0 + n_0x * c_x + n_0y * c_y
     scale = np.maximum(n_00, 1e-300)
-    well_posed = np.abs(det) > 1e-8 * scale**3
-    out = lumped.copy()
-    wp = well_posed
-    out[wp] = (c_0[wp, None] * sum_1[wp, 1:] + c_x[wp, None] * sum_x[wp, 1:]
-               + c_y[wp, None] * sum_y[wp, 1:]) / det[wp, None]
-    out[~touched] = 0.0
+    wp = np.abs(det) > 1e-8 * scale**3         # well posed
+    mine = lumped[rows].copy()
+    mine[wp] = (c_0[wp, None] * sum_1[wp, 1:] + c_x[wp, None] * sum_x[wp, 1:]
+                + c_y[wp, None] * sum_y[wp, 1:]) / det[wp, None]
+    mine[~touched[rows]] = 0.0
+    if comm.size == 1:
+        return mine, lumped
+    out = np.empty_like(lumped)
+    counts = np.diff(topo["bounds"]) * lumped.shape[1]
+    comm.Allgatherv(np.ascontiguousarray(mine), [out, counts, counts.cumsum() - counts,
+                                                 MPI.DOUBLE])
     return out, lumped
