@@ -43,7 +43,10 @@ sys.path.insert(0, str(DRIVERS))
 import cantilever as cl  # noqa: E402
 import kratos_env  # noqa: E402
 
-KRATOS_SCRIPT = HERE.parent / ".." / "shared" / "peers" / "kratos" / "kratos_cantilever.py"
+# ../shared next to the repository (a git worktree may sit one level deeper: ../../shared)
+_SHARED = [HERE.parents[1] / "shared", HERE.parents[2] / "shared"]
+KRATOS_SCRIPT = next((s for s in _SHARED if (s / "peers" / "kratos").is_dir()),
+                     _SHARED[0]) / "peers" / "kratos" / "kratos_cantilever.py"
 KRATOS_OPTIONS = ["--element", "UpdatedLagrangianElement2D3N", "--law",
                   "HyperElasticPlaneStrain2DLaw", "--scheme", "newmark", "--tol", "1e-6"]
 TARGET_KRATOS = {0.1: 0.5, 0.025: 0.33}
