@@ -21,15 +21,20 @@ plus the total per step, the cost per particle per step (us) and the remeshing s
 --ladder: the particle-count ladder 1e3 ... 2e5 instead (spacing 1/n m with
 n = round(sqrt(N / 5)), so N = (5 n + 1)(n + 1) particles), fewer steps where a step is
 long (--steps at N <= 1e4, then 10, 6 and 4 steps from 3e4, 5e4 and 1e5 particles).
+--cpu-time: every timer (the library's stage timers too) reads the process's CPU time
+instead of the wall clock: on a machine shared with other jobs that is, for one rank and
+one thread, the wall time a quiet machine would show (not for several ranks, whose waits
+for each other it leaves out).
 Runs on 1 or 2 ranks (mpiexec -n 2); prints on rank 0. Writes
-results/cantilever_stages.{json,md} (with _ladder for --ladder, _np<N> on N > 1 ranks,
-_quick with --quick).
+results/cantilever_stages.{json,md} (with _ladder for --ladder, _cpu for --cpu-time,
+_np<N> on N > 1 ranks, _quick with --quick).
 """
 import argparse
 import json
 import os
 import sys
 import time
+import types
 from pathlib import Path
 
 import numpy as np
@@ -60,18 +65,21 @@ def ladder_steps(n_particles, steps):
     return min(steps, 4)
 
 
+CLOCK = time.perf_counter
+
+
 def measure(spacing, steps, comm):
     """(particles, set-up s, per-step array [stages..., other, total] max over ranks, Newton)."""
     body, _ = cl.beam(spacing)
-    t0 = time.perf_counter()
+    t0 = CLOCK()
     sim = pfem.Simulation(pfem.Scene([body], gravity=(0.0, -cl.G)), dt=cl.DT, remesh="always",
                           progress=False, comm=comm)
-    setup = time.perf_counter() - t0
+    setup = CLOCK() - t0
     rows = np.zeros((steps, len(STAGES) + 2))
     for k in range(steps):
-        t0 = time.perf_counter()
+        t0 = CLOCK()
         rec = sim.step()
-        rows[k, -1] = time.perf_counter() - t0
+        rows[k, -1] = CLOCK() - t0
         rows[k, :len(STAGES)] = [rec.times.get(s, 0.0) for s in STAGES]
         rows[k, -2] = rows[k, -1] - rows[k, :len(STAGES)].sum()
     comm.Allreduce(MPI.IN_PLACE, rows, op=MPI.MAX)
@@ -88,7 +96,14 @@ def main():
                    help="particle counts 1e3 ... 2e5 (see the docstring)")
     p.add_argument("--max-particles", type=float, default=2e5,
                    help="with --ladder: stop after this many particles")
+    p.add_argument("--cpu-time", action="store_true",
+                   help="time with the process's CPU time (see the docstring)")
     a = p.parse_args()
+    if a.cpu_time:
+        global CLOCK
+        CLOCK = time.process_time
+        import pfem_dolfinx.simulation as simulation
+        simulation.time = types.SimpleNamespace(perf_counter=time.process_time)
     if a.quick:
         a.steps, a.spacings = 10, [0.1, 0.05]
     plan = [(h, a.steps) for h in a.spacings]
@@ -123,13 +138,14 @@ def main():
                 f"{r['first_step_s']:.3f}", f"{r['setup_s']:.3f}"]
              for r in results]
     md = cl.markdown_table(header, table)
-    info = (f"remesh='always', mean over steps 2..N (max over {comm.size} rank(s)), "
+    info = (f"remesh='always', {'CPU' if a.cpu_time else 'wall'} time, mean over steps "
+            f"2..N (max over {comm.size} rank(s)), "
             f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}, "
             f"load average at end {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     print(md + "\n" + info)
     out = HERE / "results"
     out.mkdir(exist_ok=True)
-    stem = ("cantilever_stages" + ("_ladder" if a.ladder else "")
+    stem = ("cantilever_stages" + ("_ladder" if a.ladder else "") + ("_cpu" if a.cpu_time else "")
             + (f"_np{comm.size}" if comm.size > 1 else "") + ("_quick" if a.quick else ""))
     (out / f"{stem}.json").write_text(json.dumps(dict(ranks=comm.size, info=info,
                                                       results=results), indent=2))
