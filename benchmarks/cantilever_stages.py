@@ -143,13 +143,14 @@ def main():
             f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}, "
             f"load average at end {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     print(md + "\n" + info)
+    clock = "CPU" if a.cpu_time else "wall"
     out = HERE / "results"
     out.mkdir(exist_ok=True)
     stem = ("cantilever_stages" + ("_ladder" if a.ladder else "") + ("_cpu" if a.cpu_time else "")
             + (f"_np{comm.size}" if comm.size > 1 else "") + ("_quick" if a.quick else ""))
     (out / f"{stem}.json").write_text(json.dumps(dict(ranks=comm.size, info=info,
                                                       results=results), indent=2))
-    (out / f"{stem}.md").write_text(f"# PFEM cantilever: wall time per step by stage\n\n"
+    (out / f"{stem}.md").write_text(f"# PFEM cantilever: {clock} time per step by stage\n\n"
                                     f"{md}\n\n{info}\n\nStages: see the docstring of "
                                     f"benchmarks/cantilever_stages.py.\n")
 
