@@ -22,11 +22,13 @@ from .compiled_forms import CompiledForms
 from .particles import ParticleState
 from .remesh import alpha_shape_triangles
 from .remesh.hysteresis import keep_previous_diagonals
+from .remesh.reuse import CellTopology, kept_alpha_shape
 from .remesh.quality import needs_remesh
 from .remesh.triggers import cells_failing_alpha, non_delaunay_edges, surface_would_close
 from .contact.interface import anticipation_distance, bounding_boxes_overlap
 from .scene_checks import overlapping_bodies
-from .solver import DEFAULT_PETSC_OPTIONS, StepProblem
+from .solver import (DEFAULT_PETSC_OPTIONS, SMALL_PROBLEM_LU, SMALL_PROBLEM_UNKNOWNS,
+                     SMOOTH_PROBLEM_OPTIONS, StepProblem)
 from .transfer import (carried_over_values, cell_keys, gauss_values_from_particles,
                        patch_recovered_increments, smoothed_increments)
 from .validation import finite_number, finite_vector, positive_number
@@ -125,8 +127,10 @@ class Simulation:
     checkpoint_every, checkpoint_dir: write a restartable checkpoint every N steps
     (`Simulation.restart(path)` resumes);
     quasi_static: drop inertia; petsc_options: SNES/KSP options (override the defaults:
-    newtonls, MUMPS LU); max_retries, min_dt: a step that does not converge is retried
-    with dt/2 up to max_retries times, never below min_dt (default dt / 2**max_retries);
+    newtonls, MUMPS LU, "l2" line search; "bt" and the tangent of every third iterate
+    without contact and plasticity, then also PETSc's LU on one rank up to 8000
+    unknowns); max_retries, min_dt: a step that does not converge is retried with dt/2
+    up to max_retries times, never below min_dt (default dt / 2**max_retries);
     transfer: "particles" re-initialises every Gauss point from the
     particles at each remesh (the method's Step II alone), "persist" (default) keeps the
     Gauss history of triangles that survive the remesh unchanged; smoothing: how Step II
@@ -167,7 +171,6 @@ class Simulation:
         self._restart_gauss = None
         self.min_dt = (self.dt * 0.5**self.max_retries if min_dt is None
                        else positive_number("min_dt", min_dt, "s"))
-        self.petsc_options = {**DEFAULT_PETSC_OPTIONS, **(petsc_options or {})}
         for body in scene.bodies:
             if not hasattr(body.material, "lame"):
                 raise ValueError(f"body {body.name!r}: material must be a pfem material "
@@ -177,6 +180,7 @@ class Simulation:
         self._materials = [b.material for b in scene.bodies]
         self._hold_rigid_bodies()
         self._mixed_bodies = self._choose_formulation(formulation)
+        self.petsc_options = {**self._default_petsc_options(), **(petsc_options or {})}
         self._supports = self._global_supports()
         self._particle_density_constants = self._density_constants()
         self._loads = [(i, load) for i, b in enumerate(scene.bodies) for load in b.loads]
@@ -194,6 +198,7 @@ class Simulation:
         self._reactions = np.zeros((len(scene.bodies), 2))
         self._particle_reactions = np.zeros_like(self.particles.x)
         self._triangulation = None
+        self._cell_topology = {}   # per body: adjacency of its current cells (reuse.py)
         self._mesh_keys = None
         self._friction_history = None
         self._contact_forces = {}
@@ -211,6 +216,21 @@ class Simulation:
                                  "particles, body.prescribe(velocity=lambda t: (vx, vy))")
             if not moving:
                 body.supports[:] = [Support(np.arange(len(body.points)), (0, 1))]
+
+    def _default_petsc_options(self) -> dict:
+        """DEFAULT_PETSC_OPTIONS ("l2" line search, for stick-slip switches and stiff
+        contact); a scene with no contact pair and no plastic body has a smooth residual
+        and takes the cheaper backtracking line search and a tangent refreshed every third
+        iterate, and on one rank with few unknowns (displacement formulation) PETSc's own
+        LU instead of MUMPS (solver.py)."""
+        smooth = not len(self._contact_pairs()) and not any(map(_is_plastic, self._materials))
+        options = dict(DEFAULT_PETSC_OPTIONS)
+        if smooth:
+            options.update(SMOOTH_PROBLEM_OPTIONS)
+        small = 2 * len(self.particles.x) <= SMALL_PROBLEM_UNKNOWNS
+        if smooth and small and self.comm.size == 1 and not self._mixed_bodies.any():
+            options.update(SMALL_PROBLEM_LU)
+        return options
 
     def _contact_pairs(self) -> np.ndarray:
         """Body pairs that take part in contact (two rigid bodies never do)."""
@@ -274,16 +294,28 @@ class Simulation:
         tris = []
         for i, body in enumerate(self.scene.bodies):
             sl = p.body_slice(i)
-            try:
-                tri = alpha_shape_triangles(p.x[sl], p.h[sl], self.alpha)
-            except ValueError as exc:
-                raise ValueError(f"body {body.name!r}: {exc}") from None
-            if self._triangulation is not None and self.transfer == "persist":
+            persist = self._triangulation is not None and self.transfer == "persist"
+            tri = self._kept_triangulation(i, p.x[sl], p.h[sl]) if persist else None
+            if tri is None:
+                try:
+                    tri = alpha_shape_triangles(p.x[sl], p.h[sl], self.alpha)
+                except ValueError as exc:
+                    raise ValueError(f"body {body.name!r}: {exc}") from None
+            if persist and tri.cells is not self._triangulation[i][0].cells:
                 previous = self._triangulation[i][0].cells
                 tri = dataclasses.replace(tri, cells=keep_previous_diagonals(
                     p.x[sl], tri.cells, previous, self.flip_tolerance))
             tris.append((tri, sl.start))
         return tris
+
+    def _kept_triangulation(self, i, x, h):
+        """Body i's previous alpha shape if the moved particles still have it (within
+        the flip tolerance; remesh/reuse.py), else None."""
+        previous = self._triangulation[i][0]
+        topology = self._cell_topology.get(i)
+        if topology is None or topology.cells is not previous.cells:
+            topology = self._cell_topology[i] = CellTopology.of(previous, len(x))
+        return kept_alpha_shape(x, h, self.alpha, previous, self.flip_tolerance, topology)
 
     def _check_initial_overlap(self):
         def check():
@@ -304,11 +336,17 @@ class Simulation:
         t0 = time.perf_counter()
         cells, interface, unchanged = None, None, False
         if self.comm.rank == 0:
+            previous = self._triangulation
             self._triangulation = self._triangulate()
             cells = np.concatenate([t.cells + off for t, off in self._triangulation])
             interface = self._interface_elements()
             cells = np.concatenate([cells, interface.nodes])
-            keys = np.sort(cell_keys(cells, len(self.particles.x)))
+            # every body kept its cells (reuse.py) and no interface now or before: same keys
+            kept = (previous is not None and self._mesh_keys is not None
+                    and len(interface) == 0 and len(self._mesh_keys) == len(cells)
+                    and all(new.cells is old.cells
+                            for (new, _), (old, _) in zip(self._triangulation, previous)))
+            keys = self._mesh_keys if kept else np.sort(cell_keys(cells, len(self.particles.x)))
             unchanged = (self._problem is not None and self.transfer == "persist"
                          and len(interface) == 0 and self._problem.contact is None
                          and np.array_equal(keys, self._mesh_keys))
@@ -520,10 +558,19 @@ class Simulation:
         # high-frequency noise in a_n, which raised the first residual 60-fold and the
         # Newton count from 3 to 7 on the fine cantilever.)
         guess = dt * prob.fields.v_n.x.array.reshape(-1, 2)
-        reason, iterations = prob.solve(guess, dt, self._absolute_tolerance())
-        du = prob.du()
-        ok = reason > 0 and np.isfinite(du).all() and not self._inverts_cells(prob, du)
-        return reason, iterations, bool(self.comm.allreduce(ok, op=MPI.LAND))
+        for exact_tangent in (False, True):
+            reason, iterations = prob.solve(guess, dt, self._absolute_tolerance(),
+                                            exact_tangent=exact_tangent)
+            du = prob.du()
+            ok = reason > 0 and np.isfinite(du).all() and not self._inverts_cells(prob, du)
+            ok = bool(self.comm.allreduce(ok, op=MPI.LAND))
+            # a lagged tangent (modified Newton) that fails gets the same dt again with
+            # the exact tangent of every iterate before dt is halved
+            if ok or not prob.lags_tangent:
+                break
+            log.info("step %d at t=%.6g: SNES reason %d with a lagged tangent; retrying "
+                     "with the exact one", self.step_index + 1, self.time, reason)
+        return reason, iterations, ok
 
     @staticmethod
     def _inverts_cells(prob, du):

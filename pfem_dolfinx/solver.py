@@ -32,6 +32,21 @@ DEFAULT_PETSC_OPTIONS = {
     "pc_type": "lu",
     "pc_factor_mat_solver_type": "mumps",
 }
+# Without contact or plasticity the residual is smooth and Newton takes full steps: the
+# backtracking line search accepts them after one residual evaluation per iterate, where
+# "l2" spends two more (7.5 instead of 3.2 residuals per step on the fine cantilever).
+# The tangent also changes little from one iterate and step to the next, so it is
+# assembled and factorised every third iterate only, counting on across steps (modified
+# Newton, to the same tolerances): on the cantilever 3.1 iterates with 1.05
+# factorisations per step instead of 2.2 with 2.2 (-18 % step time at 8241 particles).
+SMOOTH_PROBLEM_OPTIONS = {"snes_linesearch_type": "bt", "snes_lag_jacobian": 3,
+                          "snes_lag_jacobian_persists": "true"}
+# On one rank and up to this many unknowns PETSc's own LU (quotient minimum degree
+# ordering, no pivoting: for the smooth problems above, whose tangent is dominated by the
+# positive stiffness and mass) factorises faster than MUMPS: 0.3 vs 1.1 ms at 1122
+# unknowns, 3.2 vs 4.6 ms at 4242; MUMPS wins from about 1e4 (27 vs 32 ms at 16482).
+SMALL_PROBLEM_UNKNOWNS = 8000
+SMALL_PROBLEM_LU = {"pc_factor_mat_solver_type": "petsc", "pc_factor_mat_ordering_type": "qmd"}
 SNES_CALLBACK_FAILED = -100   # our reason code: a constitutive update raised
 log = logging.getLogger("pfem_dolfinx")
 
@@ -84,18 +99,27 @@ class StepProblem:
         self.support_dofs = self._support_dofs(supports, n_particles)
         self.g = fem.Function(V)          # prescribed increments on supported blocks
         self.bcs = self._dirichlet_conditions()
+        self._bc_dofs = np.unique(np.concatenate(
+            [bc.dof_indices()[0] for bc in self.bcs] + [np.zeros(0, np.int32)]))
+        self._bc_values = np.zeros(len(self._bc_dofs))
         self.particle_block = np.full(n_particles, -1, np.int64)
         self.particle_block[self.block_particle] = np.arange(len(self.block_particle))
         self.contact = self._contact_assembler(interface, x_start, n_particles)
         self.A = create_matrix(self.forms.jacobian)
         self.b = create_vector(self.spaces.U)
         self.x = self.b.duplicate()
+        self._owned_u_dofs = self.spaces.u_dofs[: 2 * self.n_owned_blocks]
+        self._last_residual = None
         self.snes = self._create_snes(petsc_options, prefix)
+        self._tangent_lag = int(petsc_options.get("snes_lag_jacobian", 1))
+        self._exact_snes = None      # the same SNES without the lag, made when needed
+        self._petsc_options, self._prefix = petsc_options, prefix
         n_cells = len(pmesh.cell_particles)
         self.eps_p_n = np.zeros(n_cells)          # equivalent plastic strain, step start
         self.eps_p_new = np.zeros(n_cells)
         self.dt = 1.0
         self._area_n = None
+        self._body_cell_nodes = self._orientation = None
         self.transfer_cache = {}     # Step II patches of this mesh (transfer.py)
 
     # -- set-up ---------------------------------------------------------------------
@@ -265,12 +289,19 @@ class StepProblem:
         with b.localForm() as local:
             local.set(0.0)
         assemble_vector(b, self.forms.residual)
-        apply_lifting(b, [self.forms.jacobian], bcs=[self.bcs], x0=[x], alpha=-1.0)
+        # lifting adds -J[:, bc] (g - x)[bc]: exactly zero while x holds the prescribed
+        # values, which Newton keeps (the Dirichlet rows of J are identity rows with zero
+        # residual); it is applied only if they have drifted
+        if not np.array_equal(self.fields.unknown.x.array[self._bc_dofs], self._bc_values):
+            apply_lifting(b, [self.forms.jacobian], bcs=[self.bcs], x0=[x], alpha=-1.0)
         if self.contact is not None:
             self._contact_response()
             with b.localForm() as local:
                 self.contact.add_residual(local.array)
         b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        # the residual before its Dirichlet rows are replaced: at the converged iterate
+        # (SNES evaluates the residual there last) it gives the support forces
+        self._last_residual = (x.array_r.copy(), b.array_r[self._owned_u_dofs].copy())
         set_bc(b, self.bcs, x, -1.0)
 
     def _jacobian(self, snes, x, A, P):
@@ -293,19 +324,34 @@ class StepProblem:
         """The displacement increment per local V dof block (copy), (nblocks, 2)."""
         return self.fields.unknown.x.array[self.spaces.u_dofs].reshape(-1, 2)
 
-    def solve(self, initial_du: np.ndarray, dt: float, absolute_tolerance: float):
-        """Newton from the given du (all local blocks). Returns (reason, iterations)."""
+    @property
+    def lags_tangent(self) -> bool:
+        """Whether SNES reuses the tangent over several iterates (snes_lag_jacobian > 1)."""
+        return self._tangent_lag > 1
+
+    def solve(self, initial_du: np.ndarray, dt: float, absolute_tolerance: float,
+              exact_tangent: bool = False):
+        """Newton from the given du (all local blocks); exact_tangent: assemble the
+        tangent at every iterate, whatever snes_lag_jacobian says. Returns (reason,
+        iterations)."""
         self.dt = dt
+        snes = self.snes
+        if exact_tangent and self.lags_tangent:
+            if self._exact_snes is None:
+                self._exact_snes = self._create_snes(
+                    {**self._petsc_options, "snes_lag_jacobian": 1}, self._prefix + "exact_")
+            snes = self._exact_snes
         unknown = self.fields.unknown
         unknown.x.array[:] = 0.0
         unknown.x.array[self.spaces.u_dofs] = initial_du.ravel()
         for bc in self.bcs:
             bc.set(unknown.x.array)
+        self._bc_values = unknown.x.array[self._bc_dofs].copy()
         unknown.x.petsc_vec.copy(self.x)
-        self.snes.setTolerances(atol=absolute_tolerance)
+        snes.setTolerances(atol=absolute_tolerance)
         try:
-            self.snes.solve(None, self.x)
-            reason = self.snes.getConvergedReason()
+            snes.solve(None, self.x)
+            reason = snes.getConvergedReason()
         except (PETSc.Error, RuntimeError, FloatingPointError) as exc:
             log.info("SNES solve raised %s: %s", type(exc).__name__, exc)
             reason = SNES_CALLBACK_FAILED
@@ -314,12 +360,16 @@ class StepProblem:
             self.x = self.b.duplicate()
             unknown.x.petsc_vec.copy(self.x)
         self._copy_to_unknown(self.x)
-        self.residual_norms = np.array(self.snes.getConvergenceHistory()[0])
-        return reason, self.snes.getIterationNumber()
+        self.residual_norms = np.array(snes.getConvergenceHistory()[0])
+        return reason, snes.getIterationNumber()
 
     def support_forces(self) -> np.ndarray:
         """Residual at the current unknown without Dirichlet rows, per owned V block
-        (N/m): at supported dofs it is the force the supports exert on the body."""
+        (N/m): at supported dofs it is the force the supports exert on the body. Taken
+        from the last SNES residual evaluation when that was at the current unknown."""
+        if self._last_residual is not None and np.array_equal(self._last_residual[0],
+                                                              self.x.array_r):
+            return self._last_residual[1].reshape(-1, 2)
         r = create_vector(self.spaces.U)
         with r.localForm() as local:
             local.set(0.0)
@@ -341,11 +391,15 @@ class StepProblem:
 
     def end_of_step_cell_areas(self, du_blocks) -> np.ndarray:
         """Signed cell areas at x_n + du, sign-normalised so that step-start cells are
-        positive: a value <= 0 means the increment inverts that cell (m^2)."""
-        cells = self.pmesh.mesh.geometry.dofmaps[0][self.body_cell]
+        positive: a value <= 0 means the increment inverts that cell (m^2). (The sign of
+        a cell's vertex order is that of the mesh's first step: accepted increments
+        never invert a cell.)"""
         x = self.pmesh.mesh.geometry.x[:, :2]
-        return _signed_areas(x + self._node_values(du_blocks), cells) * np.sign(
-            _signed_areas(x, cells))
+        if self._body_cell_nodes is None:
+            self._body_cell_nodes = self.pmesh.mesh.geometry.dofmaps[0][self.body_cell]
+            self._orientation = np.sign(_signed_areas(x, self._body_cell_nodes))
+        return _signed_areas(x + self._node_values(du_blocks), self._body_cell_nodes) * \
+            self._orientation
 
     def commit_fields(self, dt, beta, gamma, quasi_static):
         """Newmark a_{n+1}, v_{n+1} at the dofs (kept until `advance`); returns the owned
@@ -435,7 +489,9 @@ class StepProblem:
                          for f in (self.forms.momentum_x, self.forms.momentum_y)])
 
     def destroy(self):
-        for obj in (self.snes, self.A, self.b, self.x):
+        for obj in (self.snes, self._exact_snes, self.A, self.b, self.x):
+            if obj is None:
+                continue
             obj.destroy()
 
 
