@@ -13,6 +13,7 @@ from dolfinx import fem, la
 from dolfinx import mesh as dmesh
 from dolfinx.fem.petsc import (apply_lifting, assemble_matrix, assemble_vector, create_matrix,
                                create_vector, set_bc)
+from mpi4py import MPI
 from petsc4py import PETSc
 
 from .compiled_forms import CompiledForms, Fields, Spaces
@@ -121,6 +122,9 @@ class StepProblem:
             PlasticGroup(m, np.flatnonzero(cell_body == i).astype(np.int32),
                          np.linalg.inv(elastic_tangent(m.E, m.nu)))
             for i, m in enumerate(materials) if plastic[i] and (cell_body == i).any()]
+        # The trial stress is assembled collectively: every rank must take part when any
+        # rank has plastic cells (a rank holding only rigid or elastic cells deadlocked).
+        self.any_plastic = bool(self.comm.allreduce(bool(self.plastic_groups), op=MPI.LOR))
 
     def _load_facets(self, load_selections):
         """Per load: (owned body cell, local facet) pairs, flattened, of the bodies'
@@ -237,7 +241,7 @@ class StepProblem:
 
     def update_plastic_stress(self, sigma_trial=None):
         """Return the trial stress of plastic cells (sigma_q, P_q, trial eps_p)."""
-        if not self.plastic_groups:
+        if not self.any_plastic:
             return
         sigma_trial = self.trial_stress() if sigma_trial is None else sigma_trial
         sigma_q = self.fields.sigma_q.x.array.reshape(-1, 4)
