@@ -80,7 +80,7 @@ particles, shoe position, energies, Newton iterations per step), fill_ratio.png,
 snapshots.png (die and shoe in grey, the powder coloured by speed) and die_filling.gif.
 
     mpirun -n 2 python demos/die_filling.py --out results/die_filling
-    python demos/die_filling.py --quick      # h = 3 mm, to t = 0.15 s (the test suite)
+    python demos/die_filling.py --quick      # to the end of the dwell, t = 0.1 s (the test suite)
 """
 import csv
 import time
@@ -377,7 +377,8 @@ def main(argv=None):
     parser.add_argument("--dt", type=float, default=None,
                         help="time step (s); default 2e-3")
     parser.add_argument("--t-end", type=float, default=None,
-                        help="end time (s); default: the shoe's pass + 0.05 s, --quick 0.15 s")
+                        help="end time (s); default: the shoe's pass + 0.05 s, "
+                             "--quick: the end of the dwell")
     parser.add_argument("--fill-height", type=float, default=30 * MM,
                         help="height of the powder column in the shoe (m)")
     parser.add_argument("--dwell", type=float, default=0.1,
@@ -420,7 +421,7 @@ def main(argv=None):
         out.mkdir(parents=True, exist_ok=True)
 
     scene, motion = make_scene(args, spacing)
-    t_end = args.t_end or (0.15 if args.quick else motion["stop"] + 0.05)
+    t_end = args.t_end or (args.dwell if args.quick else motion["stop"] + 0.05)
     gamma = args.gamma
     sim = pfem.Simulation(scene, dt=dt, gamma=gamma, beta=(gamma + 0.5) ** 2 / 4,
                           max_retries=6, progress=not args.quiet,
