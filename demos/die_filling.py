@@ -33,7 +33,7 @@ so E barely changes the fill, while it sets the stiffness Newton has to resolve:
 contact penalty (10 E) and the elastic stress wave of the landing (rho c v = 28 kPa at
 v = sqrt(2 g D) = 0.63 m/s, far past the cohesion, so the landing is plastic anyway).
 A softer powder keeps dt at 1-2 ms through the landing; nothing here resolves the
-elastic waves (c = 30 m/s crosses the cavity in 0.7 ms), Newmark gamma = 0.6 damps them.
+elastic waves (c = 30 m/s crosses the cavity in 0.7 ms), Newmark gamma = 0.7 damps them (and the landing).
 
 Initial acceleration. The column starts at rest in free fall, so its consistent initial
 acceleration is g; the particles are given a_0 = g (the core starts every particle at
@@ -395,7 +395,11 @@ def main(argv=None):
                         help="Coulomb friction coefficient powder-die and powder-shoe")
     parser.add_argument("--penalty-factor", type=float, default=10.0,
                         help="contact penalty / powder E")
-    parser.add_argument("--gamma", type=float, default=0.6,
+    # The powder's landing is an impact: with gamma 0.6 its ringing left Newton on the
+    # edge (quick run after the speed work: 65 dt halvings, a particle through the die
+    # wall, fill ratio dropping 0.09 below its maximum); gamma 0.7 damps it (29
+    # halvings, median 4 Newton iterations, nothing through the die, drop 0.004).
+    parser.add_argument("--gamma", type=float, default=0.7,
                         help="Newmark gamma, beta = (gamma + 1/2)^2 / 4")
     args = parse(parser, argv, checks=[
         (lambda a: 0 < a.spacing <= 4 * MM, "--spacing must be in (0, 4e-3] m"),
