@@ -21,7 +21,7 @@ $(VENV)/.installed: pyproject.toml
 	@touch $@
 
 demo: venv
-	$(MPIEXEC) -n 2 $(PY) demos/cantilever.py --out results/cantilever
+	$(MPIEXEC) -n 2 $(PY) demos/forging.py --out results/forging
 
 test: test-serial test-mpi
 

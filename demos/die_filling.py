@@ -90,7 +90,7 @@ import numpy as np
 from mpi4py import MPI
 
 import pfem_dolfinx as pfem
-from pfem_dolfinx.cli import demo_parser, parse
+from pfem_dolfinx.cli import demo_parser, parse, resume
 from pfem_dolfinx.output import ParaViewSeries, write_history_csv
 from pfem_dolfinx.scene_checks import particles_inside_body
 
@@ -429,12 +429,15 @@ def main(argv=None):
     gamma = args.gamma
     sim = pfem.Simulation(scene, dt=dt, gamma=gamma, beta=(gamma + 0.5) ** 2 / 4,
                           max_retries=6, progress=not args.quiet,
-                          petsc_options={"snes_max_it": 60})
+                          petsc_options={"snes_max_it": 60},
+                          checkpoint_every=args.checkpoint_every, checkpoint_dir=out)
     # The column starts at rest in free fall: its consistent initial acceleration is g
     # (M a_0 = f_ext, no contact force yet). With a_0 = 0 Newmark's first step gives
     # v_1 = gamma dt g instead of dt g, and the column lags free fall by
     # (1 - gamma) dt g t ever after (0.8 mm/s x t: -5 % of the fill ratio at t = 0.03 s).
     sim.particles.a[sim.particles.body_slice(NAMES.index("powder"))] = scene.gravity
+    if args.restart:        # histories below then cover the resumed part of the run
+        resume(sim, args.restart, t_end)
     series = ParaViewSeries(out, comm) if args.output_every else None
     frame_every = max(1, int(round(0.005 / dt)))
     rows, frames = [], []

@@ -109,7 +109,7 @@ import numpy as np
 from mpi4py import MPI
 
 import pfem_dolfinx as pfem
-from pfem_dolfinx.cli import demo_parser, parse
+from pfem_dolfinx.cli import demo_parser, parse, resume
 from pfem_dolfinx.output import ParaViewSeries, write_history_csv
 
 WIDTH, HEIGHT, VELOCITY = 1.0, 1.5, 1.0                 # mm, mm, mm/s
@@ -290,7 +290,10 @@ def main(argv=None):
     t_end = args.reduction * HEIGHT / VELOCITY
     sim = pfem.Simulation(scene, dt=t_end / args.steps, quasi_static=True, alpha=args.alpha,
                           petsc_options={"snes_linesearch_type": "bt"},
-                          progress=not args.quiet)
+                          progress=not args.quiet, checkpoint_every=args.checkpoint_every,
+                          checkpoint_dir=out)
+    if args.restart:        # histories below then cover the resumed part of the run
+        resume(sim, args.restart, t_end)
     series = ParaViewSeries(out, comm) if args.output_every else None
     frame_every = max(1, args.steps // (10 if args.quick else 50))
     rows, frames = [], []

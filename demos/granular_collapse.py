@@ -106,7 +106,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 import pfem_dolfinx as pfem
-from pfem_dolfinx.cli import demo_parser, parse
+from pfem_dolfinx.cli import demo_parser, parse, resume
 from pfem_dolfinx.clouds import rectangle_cloud
 from pfem_dolfinx.output import ParaViewSeries, write_history_csv
 
@@ -255,7 +255,10 @@ def run_case(aspect, args, out, comm):
     gamma = args.gamma
     sim = pfem.Simulation(scene, dt=args.dt, gamma=gamma, beta=(gamma + 0.5) ** 2 / 4,
                           alpha=args.alpha, progress=not args.quiet,
-                          petsc_options={"snes_linesearch_type": args.linesearch})
+                          petsc_options={"snes_linesearch_type": args.linesearch},
+                          checkpoint_every=args.checkpoint_every, checkpoint_dir=out)
+    if args.restart:        # histories below then cover the resumed part of the run
+        resume(sim, args.restart, t_end)
     if comm.rank == 0:
         out.mkdir(parents=True, exist_ok=True)
     series = ParaViewSeries(out, comm) if args.output_every else None

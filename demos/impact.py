@@ -70,7 +70,7 @@ import numpy as np
 from mpi4py import MPI
 
 import pfem_dolfinx as pfem
-from pfem_dolfinx.cli import demo_parser, parse
+from pfem_dolfinx.cli import demo_parser, parse, resume
 from pfem_dolfinx.output import ParaViewSeries, particle_fields, write_history_csv
 from pfem_dolfinx.remesh import alpha_shape_triangles
 from pfem_dolfinx.scene_checks import particles_inside_body
@@ -167,10 +167,13 @@ def main(argv=None):
                        contact=pfem.Contact(penalty_factor=args.penalty_factor))
     gamma = args.gamma
     sim = pfem.Simulation(scene, dt=dt, gamma=gamma, beta=(gamma + 0.5) ** 2 / 4,
-                          progress=not args.quiet)
+                          progress=not args.quiet, checkpoint_every=args.checkpoint_every,
+                          checkpoint_dir=out)
     # Initial velocities: the first step's mesh takes its v_n from sim.particles.v.
     for i, v in enumerate(args.speed):
         sim.particles.v[sim.particles.body_slice(i)] = (v, 0.0)
+    if args.restart:        # histories below then cover the resumed part of the run
+        resume(sim, args.restart, t_end)
     # p(0), E(0): exact for the consistent mass on the first mesh (same alpha shapes).
     areas = [float(np.sum(_areas(b.points, alpha_shape_triangles(
         b.points, np.full(len(b.points), spacing), sim.alpha).cells))) for b in bodies]

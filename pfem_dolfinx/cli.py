@@ -42,6 +42,19 @@ def parse(parser: argparse.ArgumentParser, argv=None, checks=()):
     return args
 
 
+def resume(sim, folder, t_end):
+    """--restart FOLDER: continue `sim` from the checkpoint in FOLDER; a checkpoint that
+    is already at t_end (s) leaves nothing to run: exit code 2 with a message, on every
+    rank alike."""
+    sim.restart(folder)
+    if sim.time >= t_end * (1.0 - 1e-12):
+        if MPI.COMM_WORLD.rank == 0:
+            print(f"--restart: the checkpoint in {folder} is at t = {sim.time:.6g} s, already "
+                  f"at the end time {t_end:.6g} s: nothing left to run (give a later end "
+                  "time or an earlier checkpoint)", file=sys.stderr)
+        raise SystemExit(2)
+
+
 def main(argv=None):
     """`pfem-dolfinx`: print the versions of the stack this installation runs on."""
     import dolfinx
