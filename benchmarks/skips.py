@@ -425,10 +425,10 @@ def notes(raw):
             "- Row 2: with the default transfer=\"persist\", remesh=\"always\" already keeps the "
             f"mesh ({raw['2']['without']['meshes_built']} mesh built in {raw['2']['without']['steps']} "
             "steps), so \"auto\" (the default) saves the per-step Delaunay + alpha shape + "
-            "cell-key comparison; its triggers (remesh/triggers.py: an edge a fresh Delaunay "
-            "would flip, a cell failing the alpha test, a closing surface, contact range, "
-            "poor cells, every 10 steps) fire exactly when Step I would build other cells, so "
-            "the results agree with \"always\".\n")
+            "cell-key comparison; it remeshes when remesh/reuse.py finds that the moved "
+            "particles no longer have their alpha shape (the same exact test that lets "
+            "\"always\" skip the Delaunay), on contact range, poor cells and every 10 steps, "
+            "so the results agree with \"always\".\n")
     if "4" in raw:
         r = raw["4"]
         out.append(

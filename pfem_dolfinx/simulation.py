@@ -24,7 +24,6 @@ from .remesh import alpha_shape_triangles
 from .remesh.hysteresis import keep_previous_diagonals
 from .remesh.reuse import CellTopology, kept_alpha_shape
 from .remesh.quality import needs_remesh
-from .remesh.triggers import cells_failing_alpha, non_delaunay_edges, surface_would_close
 from .contact.interface import anticipation_distance, bounding_boxes_overlap
 from .scene_checks import overlapping_bodies
 from .solver import (DEFAULT_PETSC_OPTIONS, SMALL_PROBLEM_LU, SMALL_PROBLEM_UNKNOWNS,
@@ -449,21 +448,23 @@ class Simulation:
 
     def _alpha_shape_outdated(self) -> bool:
         """Rank 0, remesh="auto": whether the moved mesh is no longer what Step I would
-        build: an inverted or poor cell (quality.py), an edge Delaunay would flip, a cell
-        failing the alpha test or a surface about to close (triggers.py), or two bodies close enough for contact
-        (the interface mesh is rebuilt with the triangulation)."""
+        build: an inverted or poor cell (quality.py), a body whose moved particles no
+        longer have its alpha shape (the exact test of remesh/reuse.py: cells failing
+        the alpha test, edges Delaunay would flip, new triangles where a surface closes
+        or a free particle lands), or two bodies close enough for contact (the interface
+        mesh is rebuilt with the triangulation)."""
         p = self.particles
         cells = np.concatenate([t.cells + off for t, off in self._triangulation])
-        if (needs_remesh(p.x, cells)[0] or cells_failing_alpha(p.x, cells, p.h, self.alpha).any()
-                or non_delaunay_edges(p.x, cells, self.flip_tolerance).any()):
+        if needs_remesh(p.x, cells)[0]:
             return True
-        edges = np.concatenate([t.boundary_edges + off for t, off in self._triangulation])
-        free = np.concatenate([t.isolated + off for t, off in self._triangulation])
-        if surface_would_close(p.x, edges, free, p.body, p.h, self.alpha):
-            return True
+        for i in range(len(self.scene.bodies)):
+            sl = p.body_slice(i)
+            if self._kept_triangulation(i, p.x[sl], p.h[sl]) is None:
+                return True
         pairs = self._contact_pairs()
         if len(pairs) == 0:
             return False
+        edges = np.concatenate([t.boundary_edges + off for t, off in self._triangulation])
         grow = anticipation_distance(p.h, self.scene.contact.alpha)
         return bool(bounding_boxes_overlap(p.x, p.body, np.unique(edges), pairs, grow).any())
 

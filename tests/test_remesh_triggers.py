@@ -1,13 +1,15 @@
-"""remesh="auto": the triggers that tell when the alpha shape of the moved particles
-differs from the mesh they carry (pfem_dolfinx/remesh/triggers.py)."""
+"""remesh="auto": it rebuilds the mesh exactly when the moved particles no longer have
+the alpha shape they carry (remesh/reuse.py decides), checked against a fresh alpha shape
+on the cases that change it (a surface closing a notch, a drop landing, a grain front
+running onto a floor) and in a simulation (a bar that tears)."""
 import numpy as np
 
 import pfem_dolfinx as pfem
 from pfem_dolfinx.remesh import alpha_shape_triangles
 from pfem_dolfinx.remesh.alpha_shape import triangle_areas
-from pfem_dolfinx.remesh.triggers import cells_failing_alpha, non_delaunay_edges, surface_would_close
+from pfem_dolfinx.remesh.reuse import kept_alpha_shape
 
-ALPHA = 1.3
+ALPHA, TOLERANCE = 1.3, 0.05
 
 
 def grid(nx, ny, h=1.0, origin=(0.0, 0.0)):
@@ -16,50 +18,10 @@ def grid(nx, ny, h=1.0, origin=(0.0, 0.0)):
 
 
 def surface_closes(points, moved=None, h=1.0):
-    """Triangulate `points`, then ask whether that surface, carried to `moved`, closes."""
+    """Triangulate `points`; would that alpha shape, carried to `moved`, be rebuilt?"""
     tri = alpha_shape_triangles(points, np.full(len(points), h), ALPHA)
     moved = points if moved is None else moved
-    return surface_would_close(moved, tri.boundary_edges, tri.isolated,
-                               np.zeros(len(points), int), np.full(len(points), h), ALPHA)
-
-
-def test_stretched_cell_fails_the_alpha_test():
-    points = grid(4, 3)
-    h = np.ones(len(points))
-    tri = alpha_shape_triangles(points, h, ALPHA)
-    assert not cells_failing_alpha(points, tri.cells, h, ALPHA).any()
-    pulled = points.copy()
-    pulled[pulled[:, 0] > 2.5, 0] += 1.5           # the last column moves 1.5 h away
-    failing = cells_failing_alpha(pulled, tri.cells, h, ALPHA)
-    # exactly the cells joining the last column to the rest are now too large
-    spans = (pulled[tri.cells, 0].max(axis=1) > 3.5) & (pulled[tri.cells, 0].min(axis=1) < 2.5)
-    np.testing.assert_array_equal(failing, spans)
-
-
-def test_a_sheared_grid_has_edges_delaunay_would_flip():
-    points = grid(3, 3)
-    h = np.ones(len(points))
-    cells = alpha_shape_triangles(points, h, ALPHA).cells
-    assert not non_delaunay_edges(points, cells, 0.05).any()
-    sheared = points + np.column_stack([0.8 * points[:, 1], np.zeros(len(points))])
-    flips = non_delaunay_edges(sheared, cells, 0.05)
-    fresh = alpha_shape_triangles(sheared, h, ALPHA).cells
-    same = np.array_equal(np.sort(np.sort(fresh, axis=1), axis=0), np.sort(np.sort(cells, axis=1), axis=0))
-    # the trigger fires exactly when a fresh Delaunay gives other cells
-    assert flips.any() and not same
-    # sheared the other way, the diagonals are the short ones: nothing to flip
-    sheared = points - np.column_stack([0.8 * points[:, 1], np.zeros(len(points))])
-    fresh = alpha_shape_triangles(sheared, h, ALPHA).cells
-    same = np.array_equal(np.sort(np.sort(fresh, axis=1), axis=0), np.sort(np.sort(cells, axis=1), axis=0))
-    assert non_delaunay_edges(sheared, cells, 0.05).any() != same
-
-
-def test_straight_and_curved_surfaces_do_not_close():
-    assert not surface_closes(grid(20, 3))
-    angle = np.linspace(0.0, 2 * np.pi, 40, endpoint=False)
-    ring = np.concatenate([r * np.column_stack([np.cos(angle), np.sin(angle)])
-                           for r in (40 / (2 * np.pi), 40 / (2 * np.pi) - 1.0)])
-    assert not surface_closes(ring)
+    return kept_alpha_shape(moved, np.full(len(points), h), ALPHA, tri, TOLERANCE) is None
 
 
 def meshed_area(points, cells):
