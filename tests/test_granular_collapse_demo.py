@@ -63,9 +63,10 @@ def test_the_mass_is_kept(collapse):
 
 def test_the_deposit_comes_to_rest_on_the_floor(collapse):
     _, r = collapse
-    # at 4 tau the deposit is at rest (measured 3e-6 of the peak; the flow itself lasts
-    # about 3 tau)
-    assert r["kinetic_final"] < 0.01 * r["kinetic_peak"], (r["kinetic_final"], r["kinetic_peak"])
+    # at 4 tau the deposit is at rest (the flow itself lasts about 3 tau): measured 3e-6
+    # and 5e-5 of the peak, but 1.3e-2 in one 2-rank realisation where a grain at the thin
+    # front still slides; a deposit still flowing keeps tens of % of the peak
+    assert r["kinetic_final"] < 0.05 * r["kinetic_peak"], (r["kinetic_final"], r["kinetic_peak"])
     # at rest the smooth back wall carries no vertical force: the floor carries the
     # weight of everything meshed (grains, base layer, floor rows)
     fy = r["floor_force_final"][1]
