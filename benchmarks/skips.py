@@ -41,6 +41,7 @@ from mpi4py import MPI
 
 import pfem_dolfinx as pfem
 import pfem_dolfinx.contact.interface as contact_interface
+import pfem_dolfinx.contact.setup as contact_setup
 import pfem_dolfinx.simulation as simulation_module
 from pfem_dolfinx.output import ParaViewSeries
 
@@ -126,13 +127,13 @@ def run_block(steps, friction=0.0, far_body=False, box_filter=True):
     sim._interface_elements = timed_interface
 
     original_filter = contact_interface.bounding_boxes_overlap
-    original_interface = simulation_module.interface_elements
+    original_interface = contact_setup.interface_elements
 
     def recording_interface(*args, **kwargs):
         mesh = original_interface(*args, **kwargs)
         pairs_seen.append(len(mesh.body_pairs))
         return mesh
-    simulation_module.interface_elements = recording_interface
+    contact_setup.interface_elements = recording_interface
     if not box_filter:   # "without": every requested pair goes on to the interface work
         contact_interface.bounding_boxes_overlap = \
             lambda points, body_id, boundary, pairs, grow: np.ones(len(np.asarray(pairs).reshape(-1, 2)), bool)
@@ -143,7 +144,7 @@ def run_block(steps, friction=0.0, far_body=False, box_filter=True):
         elapsed = time.perf_counter() - t0
     finally:
         contact_interface.bounding_boxes_overlap = original_filter
-        simulation_module.interface_elements = original_interface
+        contact_setup.interface_elements = original_interface
     u = sim.displacements("block")
     return elapsed, dict(interface_time_per_step=spent[0] / steps, steps=steps,
                          pairs_after_filter=int(max(pairs_seen)) if pairs_seen else 0,

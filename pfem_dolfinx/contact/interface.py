@@ -592,7 +592,8 @@ def interface_elements(
     candidates = np.flatnonzero(keep)
     key = slave[candidates] * np.int64(edges.shape[0]) + edge_index[candidates]
     order = np.lexsort((~wedge[candidates], key))
-    first = np.r_[True, key[order][1:] != key[order][:-1]]
+    first = np.ones(len(order), bool)          # (empty when no candidate survives)
+    first[1:] = key[order][1:] != key[order][:-1]
     keep = np.sort(candidates[order[first]])
     return InterfaceMesh(
         slave=slave[keep],
