@@ -56,25 +56,8 @@ def parabolic_minimum(t, y, window=0.04):
     return float(t_peak), float(np.polyval(c, t_peak))
 
 
-def cantilever_peak(spacing, dt, t_end=0.75, what="value"):
-    """First peak of u_y(5, 0.5) (m), or its time (s) with what="time"."""
-    beam = cantilever_body(spacing)
-    sim = pfem.Simulation(pfem.Scene([beam], gravity=(0.0, -G)), dt=dt, progress=False,
-                          comm=MPI.COMM_SELF)
-    tip = tip_index(beam)
-    t, uy = [0.0], [0.0]
-    while sim.time < t_end - 1e-12:
-        sim.step()
-        t.append(sim.time)
-        uy.append(sim.displacements("beam")[tip, 1])
-    t_peak, peak = parabolic_minimum(np.array(t), np.array(uy))
-    return t_peak if what == "time" else peak
-
-
-def cantilever_period(dt, spacing=0.2, t_end=3.0, gravity=0.01 * G):
-    """Mean period (s) of the bending swing of the tip about its mean, under 1 % of g
-    (small deflection: the period does not depend on the amplitude, so Newmark's
-    period error is all that dt changes), from a two-mode fit of u_y(t)."""
+def tip_history(spacing, dt, t_end, gravity=G):
+    """(t, u_y(5, 0.5)) of the cantilever under gravity (m/s^2) to t_end (s)."""
     beam = cantilever_body(spacing)
     sim = pfem.Simulation(pfem.Scene([beam], gravity=(0.0, -gravity)), dt=dt, progress=False,
                           comm=MPI.COMM_SELF)
@@ -84,7 +67,20 @@ def cantilever_period(dt, spacing=0.2, t_end=3.0, gravity=0.01 * G):
         sim.step()
         t.append(sim.time)
         uy.append(sim.displacements("beam")[tip, 1])
-    return fitted_period(np.array(t), np.array(uy))
+    return np.array(t), np.array(uy)
+
+
+def cantilever_peak(spacing, dt, t_end=0.75, what="value"):
+    """First peak of u_y(5, 0.5) (m), or its time (s) with what="time"."""
+    t_peak, peak = parabolic_minimum(*tip_history(spacing, dt, t_end))
+    return t_peak if what == "time" else peak
+
+
+def cantilever_period(dt, spacing=0.2, t_end=3.0, gravity=0.01 * G):
+    """Mean period (s) of the bending swing of the tip about its mean, under 1 % of g
+    (small deflection: the period does not depend on the amplitude, so Newmark's
+    period error is all that dt changes), from a two-mode fit of u_y(t)."""
+    return fitted_period(*tip_history(spacing, dt, t_end, gravity))
 
 
 def fitted_period(t, u):

@@ -105,6 +105,7 @@ from mpi4py import MPI
 import pfem_dolfinx as pfem
 from pfem_dolfinx.cli import demo_parser, parse
 from pfem_dolfinx.output import ParaViewSeries, particle_fields, write_history_csv
+from pfem_dolfinx.remesh.alpha_shape import triangle_areas
 
 STEEL = dict(E=200e3, nu=0.3, rho=7.85e-9, yield_stress=300.0, hardening=50.0,
              saturation_stress=450.0, saturation_rate=5.0)     # MPa, t/mm^3
@@ -193,10 +194,7 @@ def chip_measures(x_work, meshed, surface, edge, rake_dir, contact_nodes, spacin
 
 def plastic_strain_integral(x, eps_p, cells):
     """int eps_p dA (mm^2) over the triangles `cells` (N, 3), eps_p linear per triangle."""
-    p0, p1, p2 = x[cells[:, 0]], x[cells[:, 1]], x[cells[:, 2]]
-    area = 0.5 * np.abs((p1[:, 0] - p0[:, 0]) * (p2[:, 1] - p0[:, 1])
-                        - (p1[:, 1] - p0[:, 1]) * (p2[:, 0] - p0[:, 0]))
-    return float(np.sum(area * eps_p[cells].mean(axis=1)))
+    return float(np.sum(triangle_areas(x, cells) * eps_p[cells].mean(axis=1)))
 
 
 def main(argv=None):

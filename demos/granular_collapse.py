@@ -109,6 +109,7 @@ import pfem_dolfinx as pfem
 from pfem_dolfinx.cli import demo_parser, parse, resume
 from pfem_dolfinx.clouds import rectangle_cloud
 from pfem_dolfinx.output import ParaViewSeries, write_history_csv
+from pfem_dolfinx.remesh.alpha_shape import triangle_areas
 
 G = 9.81                 # m/s^2
 WIDTH = 0.1              # L0 (m)
@@ -177,12 +178,6 @@ def main_mass(x, meshed, reach):
     main = np.zeros(len(x), bool)
     main[ids[label == np.argmax(np.bincount(label))]] = True
     return main
-
-
-def triangle_areas(x, cells):
-    p0, p1, p2 = x[cells[:, 0]], x[cells[:, 1]], x[cells[:, 2]]
-    return 0.5 * np.abs((p1[:, 0] - p0[:, 0]) * (p2[:, 1] - p0[:, 1])
-                        - (p1[:, 1] - p0[:, 1]) * (p2[:, 0] - p0[:, 0]))
 
 
 def thickness_profile(x, cells, grains, spacing):

@@ -73,6 +73,7 @@ import pfem_dolfinx as pfem
 from pfem_dolfinx.cli import demo_parser, parse, resume
 from pfem_dolfinx.output import ParaViewSeries, particle_fields, write_history_csv
 from pfem_dolfinx.remesh import alpha_shape_triangles
+from pfem_dolfinx.remesh.alpha_shape import triangle_areas
 from pfem_dolfinx.scene_checks import particles_inside_body
 
 NAMES = ("left", "right")
@@ -175,7 +176,7 @@ def main(argv=None):
     if args.restart:        # histories below then cover the resumed part of the run
         resume(sim, args.restart, t_end)
     # p(0), E(0): exact for the consistent mass on the first mesh (same alpha shapes).
-    areas = [float(np.sum(_areas(b.points, alpha_shape_triangles(
+    areas = [float(np.sum(triangle_areas(b.points, alpha_shape_triangles(
         b.points, np.full(len(b.points), spacing), sim.alpha).cells))) for b in bodies]
     p0 = np.array([sum(rho * a * v for a, v in zip(areas, args.speed)), 0.0])
     K0 = sum(0.5 * rho * a * v * v for a, v in zip(areas, args.speed))
@@ -267,12 +268,6 @@ def main(argv=None):
               f"  {sim.step_index} steps ({r['retries']} dt halvings) in {wall:.1f} s on "
               f"{comm.size} rank(s); results in {out}/")
     return result
-
-
-def _areas(x, cells):
-    p0, p1, p2 = x[cells[:, 0]], x[cells[:, 1]], x[cells[:, 2]]
-    return 0.5 * np.abs((p1[:, 0] - p0[:, 0]) * (p2[:, 1] - p0[:, 1])
-                        - (p1[:, 1] - p0[:, 1]) * (p2[:, 0] - p0[:, 0]))
 
 
 def _plot_energies(path, h, K0, gamma):
