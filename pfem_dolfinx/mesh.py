@@ -10,6 +10,8 @@ import numpy as np
 import ufl
 from dolfinx import mesh as dmesh
 
+# Bound on the cells sharing a facet (a body cell and the interface elements on it).
+MAX_CELLS_PER_FACET = 8
 COORDINATE_ELEMENT = basix.ufl.element("Lagrange", "triangle", 1, shape=(2,))
 
 
@@ -43,35 +45,21 @@ def create_particle_mesh(comm, domain, points, cells) -> ParticleMesh:
     """
     if comm.rank != 0:
         points, cells = np.empty((0, 2)), np.empty((0, 3), np.int64)
-    bound = comm.bcast(cells_per_facet_bound(cells) if comm.rank == 0 else None, root=0)
-    # cells per facet: interface elements of several slaves share a master face.
+    # up to 8 cells per facet: interface elements of several slaves share a master face.
     # create_mesh needs the bound too: it takes a facet with fewer local cells than the
     # bound as a possible process boundary; with the default 2, a facet with two cells on
     # this rank and a third (interface) cell on another hid their shared vertex, which
     # then got a dof on each rank (a loose dof: singular matrix, seen on 2 ranks).
     # (Measured on 2 ranks, 22500 particles: create_mesh's bound costs nothing, 0.75 s
-    # with 2 or 8; the partitioner's bound 8 takes 5.5 s instead of 0.8 s: so the bound
-    # is the mesh's own, 2 without interface elements.)
-    partitioner = dmesh.create_cell_partitioner(dmesh.GhostMode.shared_facet, bound)
+    # with 2 or 8; the partitioner's bound 8 takes 5.5 s instead of 0.8 s.)
+    partitioner = dmesh.create_cell_partitioner(dmesh.GhostMode.shared_facet, MAX_CELLS_PER_FACET)
     msh = dmesh.create_mesh(comm, np.asarray(cells, np.int64), domain,
                             np.ascontiguousarray(points, np.float64), partitioner=partitioner,
-                            max_facet_to_cell_links=bound)
+                            max_facet_to_cell_links=MAX_CELLS_PER_FACET)
     node_particle = np.asarray(msh.geometry.input_global_indices, dtype=np.int64)
     cell_nodes = msh.geometry.dofmaps[0]
     cell_map = msh.topology.index_map(2)
     return ParticleMesh(msh, node_particle, node_particle[cell_nodes], cell_map.size_local)
-
-
-def cells_per_facet_bound(cells) -> int:
-    """The largest number of triangles sharing an edge in `cells` (M, 3), at least 2: a
-    body mesh has 2; interface elements on a face add more (usually up to 8)."""
-    cells = np.asarray(cells, np.int64)
-    if len(cells) == 0:
-        return 2
-    a, b = cells.ravel(), np.roll(cells, -1, axis=1).ravel()
-    n = int(cells.max()) + 1
-    _, counts = np.unique(np.minimum(a, b) * n + np.maximum(a, b), return_counts=True)
-    return max(2, int(counts.max()))
 
 
 def node_to_dof_block(msh, V) -> np.ndarray:
