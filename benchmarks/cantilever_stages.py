@@ -81,6 +81,7 @@ def measure(spacing, steps, comm, every_step_mesh=False):
     if every_step_mesh:
         sim.flip_tolerance = -1.0                       # no hysteresis
         sim._kept_triangulation = lambda *args: None    # no reuse.py test: fresh Delaunay
+        sim._flipped_triangulation = lambda *args: None  # and no repair by flips
     rows = np.zeros((steps, len(STAGES) + 2))
     for k in range(steps):
         if every_step_mesh:

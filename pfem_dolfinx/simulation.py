@@ -24,6 +24,7 @@ from .remesh import alpha_shape_triangles
 from .remesh.hysteresis import keep_previous_diagonals
 from .remesh.insertion import (Refinement, crowded_particles, insertion_edges, key_digits,
                                refined_arrays, remap_keys, split_cells)
+from .remesh.repair import flipped_alpha_shape
 from .remesh.reuse import CellTopology, kept_alpha_shape
 from .remesh.quality import needs_remesh
 from .contact.interface import anticipation_distance, bounding_boxes_overlap
@@ -309,14 +310,19 @@ class Simulation:
             persist = self._triangulation is not None and self.transfer == "persist"
             # a refined body's cells changed ids: fresh alpha shape, old diagonals kept
             remapped = self._remapped_cells.pop(i, None)
-            tri = (self._kept_triangulation(i, p.x[sl], p.h[sl])
-                   if persist and remapped is None else None)
+            tri, flipped = None, False
+            if persist and remapped is None:
+                tri = self._kept_triangulation(i, p.x[sl], p.h[sl])
+                if tri is None:
+                    tri = self._flipped_triangulation(i, p.x[sl], p.h[sl])
+                    flipped = tri is not None
             if tri is None:
                 try:
                     tri = alpha_shape_triangles(p.x[sl], p.h[sl], self.alpha)
                 except ValueError as exc:
                     raise ValueError(f"body {body.name!r}: {exc}") from None
-            if persist and tri.cells is not self._triangulation[i][0].cells:
+            # flips (repair.py) keep every diagonal within the tolerance already
+            if persist and not flipped and tri.cells is not self._triangulation[i][0].cells:
                 previous = self._triangulation[i][0].cells if remapped is None else remapped
                 tri = dataclasses.replace(tri, cells=keep_previous_diagonals(
                     p.x[sl], tri.cells, previous, self.flip_tolerance))
@@ -331,6 +337,15 @@ class Simulation:
         if topology is None or topology.cells is not previous.cells:
             topology = self._cell_topology[i] = CellTopology.of(previous, len(x))
         return kept_alpha_shape(x, h, self.alpha, previous, self.flip_tolerance, topology)
+
+    def _flipped_triangulation(self, i, x, h):
+        """Body i's previous alpha shape repaired by edge flips (remesh/repair.py), or
+        None when flips cannot give the alpha shape (then: a fresh Delaunay)."""
+        previous = self._triangulation[i][0]
+        topology = self._cell_topology.get(i)
+        if topology is not None and topology.cells is not previous.cells:
+            topology = None
+        return flipped_alpha_shape(x, h, self.alpha, previous, self.flip_tolerance, topology)
 
     def _check_initial_overlap(self):
         """Bodies must not overlap at t = 0 (and every body's cloud must triangulate:

@@ -35,7 +35,7 @@ from pfem_dolfinx.remesh.alpha_shape import (SLIVER_AREA_FACTOR, Triangulation,
                                              circumradii, triangle_areas)
 from pfem_dolfinx.remesh.hysteresis import _keys3
 
-__all__ = ["CellTopology", "kept_alpha_shape"]
+__all__ = ["CellTopology", "delaunay_within", "kept_alpha_shape"]
 
 # A point at distance < (1 - EMPTY_CIRCLE_MARGIN) R from a circumcentre is inside the
 # circle; the margin keeps a triangle's own vertices (at R up to round-off) out.
@@ -49,6 +49,7 @@ class CellTopology:
     cells: np.ndarray             # (M, 3) the cells it belongs to (same object)
     interior_edges: np.ndarray    # (E, 2) p, q of the edges shared by two cells
     opposite: np.ndarray          # (E, 2) c, d: the vertex of each of the two cells off p-q
+    edge_cells: np.ndarray        # (E, 2) the two cells (rows of `cells`) of each such edge
     boundary_third: np.ndarray    # (B,) vertex of the owning cell off each boundary edge
     outside: np.ndarray           # particles on the boundary or in no cell
     keys: np.ndarray              # sorted cell keys
@@ -69,6 +70,7 @@ class CellTopology:
         owner_third = third[tri.boundary_edge_cells * 3 + _edge_slot(cells, tri)]
         return cls(cells=cells, interior_edges=np.column_stack([lo[first], hi[first]]),
                    opposite=np.column_stack([third[first], third[second]]),
+                   edge_cells=np.column_stack([first // 3, second // 3]),
                    boundary_third=owner_third,
                    outside=np.union1d(tri.boundary_particles, tri.isolated),
                    keys=np.sort(_keys3(cells, n_points)),
@@ -109,13 +111,13 @@ def _cells_pass(points, h, alpha, cells):
     return bool(np.all(abc2 < (4.0 * area * alpha * h_cell)**2))
 
 
-def _delaunay_within(points, p, q, c, d, tolerance):
-    """angle(p c q) + angle(p d q) <= pi + tolerance (< pi / 2) for every row, c and d
+def delaunay_within(points, p, q, c, d, tolerance):
+    """angle(p c q) + angle(p d q) <= pi + tolerance (< pi / 2) of each row, c and d
     on either side of p-q. With u, v from an apex to p and q, sin and cos of the angle
     sum are S = (|u_c x v_c| u_d.v_d + u_c.v_c |u_d x v_d|) / n and
     C = (u_c.v_c u_d.v_d - |u_c x v_c| |u_d x v_d|) / n, n = |u_c||v_c||u_d||v_d|; the
     sum (in (0, 2 pi)) is <= pi where S >= 0, and within (pi, pi + tol] where S < 0,
-    C < 0 and S >= -sin(tol)."""
+    C < 0 and S >= -sin(tol). Returns the (E,) mask of the rows that are."""
     x, y = np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1])
     xp, yp, xq, yq = x[p], y[p], x[q], y[q]
 
@@ -127,8 +129,11 @@ def _delaunay_within(points, p, q, c, d, tolerance):
     (x_c, d_c, n_c), (x_d, d_d, n_d) = cross_dot_norm2(c), cross_dot_norm2(d)
     sine = x_c * d_d + d_c * x_d
     cosine = d_c * d_d - x_c * x_d
-    return bool(np.all((sine >= 0.0) | ((cosine < 0.0)
-                                        & (sine >= -np.sin(tolerance) * np.sqrt(n_c * n_d)))))
+    return (sine >= 0.0) | ((cosine < 0.0) & (sine >= -np.sin(tolerance) * np.sqrt(n_c * n_d)))
+
+
+def _delaunay_within(points, p, q, c, d, tolerance):
+    return bool(np.all(delaunay_within(points, p, q, c, d, tolerance)))
 
 
 def _interior_edges_delaunay(points, topo, tolerance):
