@@ -31,6 +31,13 @@ DEFAULT_PETSC_OPTIONS = {
     "ksp_type": "preonly",
     "pc_type": "lu",
     "pc_factor_mat_solver_type": "mumps",
+    # Approximate minimum degree with quasi-dense row detection (QAMD) for the fill-in
+    # ordering, not MUMPS's automatic choice (METIS here). Every new mesh is a new
+    # matrix and needs a new analysis: at 1e5 particles (cantilever, 2e5 unknowns, CPU
+    # time, best of 3) the analysis takes 0.09 s instead of 0.50 s on 1 and on 2 ranks
+    # (sequential analysis on rank 0 either way), and the factorisation as long (0.56
+    # vs 0.53 s on 1 rank, 0.36 vs 0.34 s on 2); 0.12 vs 0.21 s for both at 2.5e4.
+    "mat_mumps_icntl_7": 6,
 }
 # Without contact or plasticity the residual is smooth and Newton takes full steps: the
 # backtracking line search accepts them after one residual evaluation per iterate, where
@@ -219,6 +226,7 @@ class StepProblem:
         snes.setConvergenceHistory(reset=True)   # one history per solve
         for key in petsc_options:     # keep the global options table clean for other runs
             options.delValue(prefix + key)
+        _set_mumps_controls(snes, self.A, petsc_options)
         return snes
 
     def _contact_assembler(self, interface, x_start, n_particles):
@@ -493,6 +501,22 @@ class StepProblem:
             if obj is None:
                 continue
             obj.destroy()
+
+
+def _set_mumps_controls(snes, A, petsc_options):
+    """Apply the mat_mumps_icntl_<i> options on the factor matrix itself: MUMPS reads
+    them from the options table only when the factor is first set up, after
+    _create_snes has removed them again."""
+    controls = {int(key.rsplit("_", 1)[1]): int(value) for key, value in petsc_options.items()
+                if key.startswith("mat_mumps_icntl_")}
+    pc = snes.getKSP().getPC()
+    if not controls or pc.getType() not in ("lu", "cholesky") or pc.getFactorSolverType() != "mumps":
+        return
+    snes.getKSP().setOperators(A)
+    pc.setFactorSetUpSolverType()
+    factor = pc.getFactorMatrix()
+    for index, value in controls.items():
+        factor.setMumpsIcntl(index, value)
 
 
 def _signed_areas(x, cells):
