@@ -76,10 +76,11 @@ def incidence_matrix(cells, n_particles):
                          shape=(n_particles, m))
 
 
-def patch_matrix(incidence):
-    """(n_particles, n_cells) CSR pattern of the two-ring patches: the cells touching a
-    particle or any of its neighbours (sparse incidence products), column indices sorted."""
-    neighbours = (incidence @ incidence.T).astype(bool).astype(np.float64)
+def patch_matrix(incidence, rows=slice(None)):
+    """(n_rows, n_cells) CSR pattern of the two-ring patches of the particles `rows`: the
+    cells touching a particle or any of its neighbours (sparse incidence products),
+    column indices sorted. Only the rows asked for are multiplied out."""
+    neighbours = (incidence[rows] @ incidence.T).astype(bool).astype(np.float64)
     patch = (neighbours @ incidence).astype(bool).astype(np.float64).tocsr()
     patch.sort_indices()
     return patch
@@ -94,8 +95,7 @@ def _patch_topology(comm, cell_particles, n_particles, cache):
         incidence = incidence_matrix(cells, n_particles)
         bounds = np.arange(comm.size + 1) * n_particles // comm.size
         lo, hi = bounds[comm.rank], bounds[comm.rank + 1]
-        patch = patch_matrix(incidence)[lo:hi]
-        patch.sort_indices()
+        patch = patch_matrix(incidence, slice(lo, hi))
         cache.update(cells=cells, incidence=incidence, patch=patch, rows=slice(lo, hi),
                      bounds=bounds, patch_size=np.diff(patch.indptr))
     return cache
