@@ -70,3 +70,42 @@ def test_an_inverted_cell_or_a_new_boundary_is_left_to_the_full_pipeline():
     loose[-1, 1] = 0.4 + 0.6 * H
     assert flipped_alpha_shape(loose, H, ALPHA, previous, TOLERANCE) is None
     assert not same_cells(full_pipeline_cells(loose, previous), previous.cells, len(loose))
+
+
+def test_the_bending_cantilever_remeshes_to_the_same_cells_with_and_without_flips():
+    """In a run, the cells the flips give are the full pipeline's at every step: the
+    cantilever (spacing 0.05, 2121 particles) under gravity for 80 steps, whose bending
+    flips diagonals (twice), with the repair and with Qhull instead (measured at 25632
+    particles too: the same cells in all 40 steps, positions equal to 9e-16 m)."""
+    from mpi4py import MPI
+
+    import pfem_dolfinx as pfem
+    from conftest import cantilever_body
+    from pfem_dolfinx.transfer import cell_keys
+
+    comm = MPI.COMM_WORLD
+    runs = []
+    for repair in (True, False):
+        sim = pfem.Simulation(pfem.Scene([cantilever_body(0.05)], gravity=(0.0, -9.81)),
+                              dt=0.01, remesh="always", progress=False, comm=comm)
+        flips = [0]
+        if repair:
+            original = sim._flipped_triangulation
+
+            def counted(*args):
+                tri = original(*args)
+                flips[0] += tri is not None and tri.cells is not sim._triangulation[0][0].cells
+                return tri
+            sim._flipped_triangulation = counted
+        else:
+            sim._flipped_triangulation = lambda *args: None
+        keys = []
+        for _ in range(80):
+            sim.step()
+            if comm.rank == 0:
+                keys.append(np.sort(cell_keys(sim.current_cells(), len(sim.particles.x))))
+        runs.append((keys, sim.particles.x.copy(), comm.bcast(flips[0], root=0)))
+    (with_keys, with_x, flips), (without_keys, without_x, _) = runs
+    assert flips >= 1, "the run never repaired by flips: the test tests nothing"
+    assert all(np.array_equal(a, b) for a, b in zip(with_keys, without_keys))
+    assert np.abs(with_x - without_x).max() < 1e-12

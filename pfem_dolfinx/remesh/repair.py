@@ -19,9 +19,9 @@ choice of diagonal of quads co-circular within the tolerance). Otherwise - an in
 cell, more than MAX_FLIP_ROUNDS rounds of flips, a boundary that changes - it returns
 None and the caller runs the full pipeline.
 
-Cost (1e5-particle grid, one core): 0.23-0.26 s when anything from 85 % to all of the
+Cost (1e5-particle grid, one core): 0.19-0.24 s when anything from 85 % to all of the
 cells change (noise 0.2-2 % of the spacing, a shear of 5 %: 2 rounds each), against
-0.61-0.84 s for Qhull and the alpha test, plus the hysteresis, of the same clouds.
+0.63-0.82 s for Qhull and the alpha test, plus the hysteresis, of the same clouds.
 
 Written here rather than taken from a library: scipy's Delaunay (Qhull) has no
 incremental repair of a given triangulation, and the flips are a few vectorised numpy
@@ -36,7 +36,7 @@ from pfem_dolfinx.remesh.reuse import CellTopology, delaunay_within, kept_alpha_
 
 __all__ = ["MAX_FLIP_ROUNDS", "flipped_alpha_shape"]
 
-# A round costs about a tenth of a Qhull of the same particles (a new CellTopology);
+# A round costs about a twentieth of a Qhull of the same particles (a new CellTopology);
 # uniform shear up to 1.5 and noise up to 10 % of the spacing took 2-3 rounds.
 MAX_FLIP_ROUNDS = 8
 

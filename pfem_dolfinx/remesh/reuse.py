@@ -26,6 +26,7 @@ particles only if their circumcircle is empty, which is tested. Any failed test,
 doubt (a co-circular candidate), returns None: the caller then runs the full pipeline.
 """
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -44,17 +45,16 @@ EMPTY_CIRCLE_MARGIN = 1e-9
 
 @dataclass(frozen=True, eq=False)
 class CellTopology:
-    """The adjacency of a cell set that the tests need, computed once per cell set."""
+    """The adjacency of a cell set that the tests need, computed once per cell set (the
+    parts only test (iv) needs on first use: repair.py's rounds of flips skip them)."""
 
     cells: np.ndarray             # (M, 3) the cells it belongs to (same object)
+    n_points: int
     interior_edges: np.ndarray    # (E, 2) p, q of the edges shared by two cells
     opposite: np.ndarray          # (E, 2) c, d: the vertex of each of the two cells off p-q
     edge_cells: np.ndarray        # (E, 2) the two cells (rows of `cells`) of each such edge
     boundary_third: np.ndarray    # (B,) vertex of the owning cell off each boundary edge
     outside: np.ndarray           # particles on the boundary or in no cell
-    keys: np.ndarray              # sorted cell keys
-    star_ptr: np.ndarray          # (N + 1,) CSR offsets of the cells around each particle
-    star: np.ndarray              # their cells
 
     @classmethod
     def of(cls, tri: Triangulation, n_points: int) -> "CellTopology":
@@ -64,19 +64,32 @@ class CellTopology:
         third = cells[:, (local + 2) % 3].ravel()
         lo, hi = np.minimum(a, b), np.maximum(a, b)
         edge = lo * np.int64(n_points) + hi
-        order = np.argsort(edge, kind="stable")
+        order = np.argsort(edge)
         twin = np.flatnonzero(edge[order][1:] == edge[order][:-1])
         first, second = order[twin], order[twin + 1]
         owner_third = third[tri.boundary_edge_cells * 3 + _edge_slot(cells, tri)]
-        return cls(cells=cells, interior_edges=np.column_stack([lo[first], hi[first]]),
+        return cls(cells=cells, n_points=n_points,
+                   interior_edges=np.column_stack([lo[first], hi[first]]),
                    opposite=np.column_stack([third[first], third[second]]),
                    edge_cells=np.column_stack([first // 3, second // 3]),
                    boundary_third=owner_third,
-                   outside=np.union1d(tri.boundary_particles, tri.isolated),
-                   keys=np.sort(_keys3(cells, n_points)),
-                   star_ptr=np.concatenate([[0], np.cumsum(np.bincount(cells.ravel(),
-                                                                       minlength=n_points))]),
-                   star=np.argsort(cells.ravel(), kind="stable") // 3)
+                   outside=np.union1d(tri.boundary_particles, tri.isolated))
+
+    @cached_property
+    def keys(self) -> np.ndarray:
+        """Sorted cell keys."""
+        return np.sort(_keys3(self.cells, self.n_points))
+
+    @cached_property
+    def star_ptr(self) -> np.ndarray:
+        """(N + 1,) CSR offsets of the cells around each particle."""
+        counts = np.bincount(self.cells.ravel(), minlength=self.n_points)
+        return np.concatenate([[0], np.cumsum(counts)])
+
+    @cached_property
+    def star(self) -> np.ndarray:
+        """The cells around each particle, in star_ptr's order."""
+        return np.argsort(self.cells.ravel()) // 3
 
 
 def _edge_slot(cells, tri):
