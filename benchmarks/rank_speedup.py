@@ -16,8 +16,8 @@ steps. Printed and written to results/rank_speedup{,_quick,_<N>_steps}.{json,md}
 
 Target (issue 6): speed-up >= 1.6 at 1e5 particles. In the first ~10 steps the cells
 do not change (the mesh is kept: no mesh creation, the reuse test instead of Qhull);
-with --steps 30 the bending beam's cells flip and the run remeshes, and rank 0's Qhull
-of all particles becomes the serial share.
+with --steps 30 the bending beam's cells flip and the run remeshes: rank 0 repairs the
+cells by edge flips (remesh/repair.py) and a new mesh, matrix and MUMPS analysis follow.
 """
 import argparse
 import json
