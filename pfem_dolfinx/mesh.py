@@ -52,8 +52,14 @@ def partition_rank0_cells(comm, nparts, cell_types, cells):
     a bound above 2 it takes every facet with fewer cells as a possible process
     boundary and matches them all across ranks: 59 s instead of 0.1 s for 2e5 cells on
     2 ranks (measured, dolfinx 0.11), the same graph. The graph partitioner and the
-    ghosting (graph.partitioner_scotch with ghosting) are the library's.
+    ghosting (graph.partitioner_scotch with ghosting) are the library's. Into one part
+    there is nothing to partition: every cell goes to rank 0 with no ghost (dolfinx
+    calls the partitioner on one rank too; the dual graph cost 0.08 s at 2e5 cells).
     """
+    if nparts == 1:
+        n_cells = len(cells[0]) // 3
+        return graph.adjacencylist(np.zeros(n_cells, np.int32),
+                                   np.arange(n_cells + 1, dtype=np.int32))._cpp_object
     dual = build_dual_graph(MPI.COMM_SELF, cell_types, cells, None)
     return graph.partitioner_scotch()(comm, nparts, dual, True)
 
