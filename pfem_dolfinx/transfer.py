@@ -87,7 +87,7 @@ def patch_matrix(incidence, rows=slice(None)):
 
 
 def _patch_topology(comm, cell_particles, n_particles, cache):
-    """The gathered cells, their incidence and this rank's rows of the patch pattern
+    """This rank's rows of the gathered cells' incidence and of the patch pattern
     (particles bounds[rank] ... bounds[rank + 1] - 1: each rank fits its own block of
     particles), kept in `cache` (a dict that lives as long as the mesh)."""
     if "patch" not in cache:
@@ -96,7 +96,7 @@ def _patch_topology(comm, cell_particles, n_particles, cache):
         bounds = np.arange(comm.size + 1) * n_particles // comm.size
         lo, hi = bounds[comm.rank], bounds[comm.rank + 1]
         patch = patch_matrix(incidence, slice(lo, hi))
-        cache.update(cells=cells, incidence=incidence, patch=patch, rows=slice(lo, hi),
+        cache.update(incidence_rows=incidence[lo:hi], patch=patch, rows=slice(lo, hi),
                      bounds=bounds, patch_size=np.diff(patch.indptr))
     return cache
 
@@ -114,7 +114,7 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
     the lumped projection. Inputs are this rank's owned cells; the fit runs on the
     gathered cells, each rank for its block of particles, and the blocks are gathered
     (every rank gets the same result, that of one rank). `cache`, a dict living as long as
-    the mesh, keeps the gathered cells and patch pattern between steps. Returns the
+    the mesh, keeps this rank's rows of the incidence and patch pattern. Returns the
     recovered (n_particles, k) increments and, computed on the way, the lumped projection.
 
     With d = (y_c - x_I) / h_I the scaled centroid offsets and w_c the cell areas, the
@@ -124,19 +124,20 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
     import scipy.sparse as sp
 
     topo = _patch_topology(comm, cell_particles, n_particles, {} if cache is None else cache)
-    cells, patch = topo["cells"], topo["patch"]
-    incs = np.concatenate(comm.allgather(cell_increments))
-    areas = np.concatenate(comm.allgather(cell_areas))
-    # lumped projection (M_L^-1 int N_I dsigma) from the gathered cells: no reduction
-    mass = topo["incidence"] @ (areas / 3.0)
+    patch, rows, incidence = topo["patch"], topo["rows"], topo["incidence_rows"]
+    # every rank's cells: areas, centroids (of the positions x), increments, gathered once
+    own = np.column_stack([cell_areas, x[cell_particles].mean(axis=1), cell_increments])
+    gathered = np.concatenate(comm.allgather(own)) if comm.size > 1 else own
+    areas, centroids, incs = gathered[:, 0], gathered[:, 1:3], gathered[:, 3:]
+    # lumped projection (M_L^-1 int N_I dsigma) of this rank's particles
+    mass = incidence @ (areas / 3.0)
     weighted = np.column_stack([areas, areas[:, None] * incs])     # (nc, 1 + k): w, w dsigma
-    sums = topo["incidence"] @ (weighted[:, 1:] / 3.0)
+    sums = incidence @ (weighted[:, 1:] / 3.0)
     lumped = np.zeros_like(sums)
     touched = mass > 0.0
     lumped[touched] = sums[touched] / mass[touched, None]
 
-    centroids = x[cells].mean(axis=1)
-    cell, per_node, rows = patch.indices, topo["patch_size"], topo["rows"]
+    cell, per_node = patch.indices, topo["patch_size"]
     inv_h = np.repeat(1.0 / h[rows], per_node)
     # scaled offsets, O(1), per (particle, patch cell) pair
     d_x = (np.take(centroids[:, 0], cell) - np.repeat(x[rows, 0], per_node)) * inv_h
@@ -152,14 +153,15 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
     det = n_00 * c_0 + n_0x * c_x + n_0y * c_y
     scale = np.maximum(n_00, 1e-300)
     wp = np.abs(det) > 1e-8 * scale**3         # well posed
-    mine = lumped[rows].copy()
+    mine = lumped.copy()
     mine[wp] = (c_0[wp, None] * sum_1[wp, 1:] + c_x[wp, None] * sum_x[wp, 1:]
                 + c_y[wp, None] * sum_y[wp, 1:]) / det[wp, None]
-    mine[~touched[rows]] = 0.0
+    mine[~touched] = 0.0
     if comm.size == 1:
         return mine, lumped
-    out = np.empty_like(lumped)
-    counts = np.diff(topo["bounds"]) * lumped.shape[1]
-    comm.Allgatherv(np.ascontiguousarray(mine), [out, counts, counts.cumsum() - counts,
-                                                 MPI.DOUBLE])
-    return out, lumped
+    k = lumped.shape[1]
+    out = np.empty((n_particles, 2 * k))
+    counts = np.diff(topo["bounds"]) * 2 * k
+    comm.Allgatherv(np.ascontiguousarray(np.hstack([mine, lumped])),
+                    [out, counts, counts.cumsum() - counts, MPI.DOUBLE])
+    return out[:, :k], out[:, k:]
