@@ -8,7 +8,9 @@ spacing 1/141 m (100252 particles), N steps (--steps, default 8; --quick: spacin
 shape, compiled forms),
 the first step (it partitions the first mesh and assembles the first PETSc objects),
 the steady step (mean of steps 2..N, max over ranks) and the whole run, set-up + all N
-steps. Printed and written to results/rank_speedup{,_quick,_<N>_steps}.{json,md}:
+steps. --repeat R runs R such pairs, 1 rank and 2 alternately, and reports the median of
+each figure (and each pair's speed-up: runs of the same code on these shared machines
+differ by about 3 %). Printed and written to results/rank_speedup{,_quick,_<N>_steps}.{json,md}:
 
     speed-up        (time on 1 rank) / (time on 2 ranks), steady step and whole run
     serial share    the stages only rank 0 does (Delaunay + alpha shape of all
@@ -26,6 +28,8 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE / "drivers"))
@@ -63,10 +67,22 @@ def run(ranks, spacing, steps):
         return json.loads(path.read_text())
 
 
+def median_run(runs):
+    """The figures of several runs of one rank count: the median of each."""
+    med = lambda values: float(np.median(values))
+    out = dict(runs[0])
+    for key in ("setup_s", "first_step_s", "steady_step_s", "whole_run_s"):
+        out[key] = med([r[key] for r in runs])
+    out["stage_ms"] = {s: med([r["stage_ms"][s] for r in runs]) for s in runs[0]["stage_ms"]}
+    return out
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--steps", type=int, default=8)
     p.add_argument("--quick", action="store_true", help="25632 particles, 4 steps")
+    p.add_argument("--repeat", type=int, default=1,
+                   help="pairs of runs (1 rank, 2 ranks, alternately); medians are reported")
     p.add_argument("--spacing", type=float, default=None, help=argparse.SUPPRESS)
     p.add_argument("--child", default=None, help=argparse.SUPPRESS)
     a = p.parse_args()
@@ -74,15 +90,18 @@ def main():
     steps = 4 if a.quick else a.steps
     if a.child:
         return child(spacing, steps, a.child)
-    one, two = run(1, spacing, steps), run(2, spacing, steps)
+    pairs = [(run(1, spacing, steps), run(2, spacing, steps)) for _ in range(a.repeat)]
+    one, two = (median_run([pair[i] for pair in pairs]) for i in (0, 1))
     serial = sum(two["stage_ms"][s] for s in SERIAL_STAGES) / (1e3 * two["steady_step_s"])
-    rows = [[label, f"{one[k]:.3f}", f"{two[k]:.3f}", f"{one[k] / two[k]:.2f}"]
-            for label, k in (("set-up s", "setup_s"), ("first step s", "first_step_s"),
-                             ("steady step s (mean of 2..N)", "steady_step_s"),
-                             (f"whole run s (set-up + {steps} steps)", "whole_run_s"))]
-    md = cl.markdown_table(["", "1 rank", "2 ranks", "speed-up"], rows)
+    keys = (("set-up s", "setup_s"), ("first step s", "first_step_s"),
+            ("steady step s (mean of 2..N)", "steady_step_s"),
+            (f"whole run s (set-up + {steps} steps)", "whole_run_s"))
+    rows = [[label, f"{one[k]:.3f}", f"{two[k]:.3f}", f"{one[k] / two[k]:.2f}",
+             ", ".join(f"{o[k] / t[k]:.2f}" for o, t in pairs)] for label, k in keys]
+    md = cl.markdown_table(["", "1 rank", "2 ranks", "speed-up", "speed-up of each pair"], rows)
     info = (f"{one['particles']} particles, {steps} steps, remesh='always', wall time (max "
-            f"over ranks), OMP_NUM_THREADS=1; serial share (rank-0 Delaunay + alpha shape) "
+            f"over ranks), OMP_NUM_THREADS=1, median of {a.repeat} pair(s) of runs (1 rank, "
+            f"then 2, alternately); serial share (rank-0 Delaunay + alpha shape) "
             f"{100 * serial:.0f} % of the 2-rank steady step; Newton {one['newton_per_step']:.2f}"
             f" / {two['newton_per_step']:.2f} iterations per step; load average at end "
             f"{os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
