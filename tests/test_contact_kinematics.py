@@ -436,3 +436,32 @@ def test_convex_corners_meeting_head_on(distance):
         np.testing.assert_allclose(mesh.gap[mine], distance / np.sqrt(2.0), rtol=1e-9)
     if distance > 0.0:
         np.testing.assert_allclose(weight[np.isin(mesh.slave, tips)].sum(), 0.1, rtol=1e-9)
+
+
+@pytest.mark.parametrize("height", [0.05, 0.1, 0.12])
+def test_no_penetration_claimed_beside_a_convex_corner(height):
+    """Rule 7. A slave square B leans on the left face of square A (A = [0, 1]^2, spacing
+    0.1) with its top right corner P = (0.0005, height): 0.0005 behind A's left face,
+    `height` above A's bottom left corner Q = (0, 0), beside the left face and outside
+    A's bottom side. The Delaunay joins P to Q, whose bottom face P projects on at its
+    end (xi = 0) within the anticipation distance, with the gap -height; likewise Q
+    projects on B's top face. The bodies' true overlap is the 0.0005 strip: every element
+    has a gap >= -0.0005, and P keeps its elements on A's left face with that gap (without
+    rule 7 P and Q were pushed by `height` through the other body)."""
+    side, spacing, penetration = 0.48, 0.12, 5e-4
+    a = grid_square(np.zeros(2), 1.0, 0.1, 0, 0)
+    corner = np.array([penetration, height])
+    b = grid_square(corner - side, side, spacing, a[0].shape[0], 1)
+    points, body_id, edges, h = (np.concatenate(v) for v in zip(a, b))
+    tangent = points[edges[:, 1]] - points[edges[:, 0]]
+    normals = np.column_stack([tangent[:, 1], -tangent[:, 0]])
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    mesh = interface_elements(points, body_id, edges, normals, h, CONTACT_ALPHA)
+    check_mesh_consistency(mesh, points, body_id)
+    assert mesh.gap.min() >= -penetration * (1 + 1e-9), mesh.gap.min()
+    p = np.flatnonzero(np.all(np.isclose(points, corner, rtol=0, atol=1e-12), axis=1))
+    assert len(p) == 1
+    on_left_face = (mesh.slave == p[0]) & np.isclose(points[mesh.master_edge[:, 0], 0], 0.0) \
+        & np.isclose(points[mesh.master_edge[:, 1], 0], 0.0)
+    assert on_left_face.sum() >= 1      # two at height 0.1, where P faces a vertex of A
+    np.testing.assert_allclose(mesh.gap[on_left_face], -penetration, rtol=1e-9)

@@ -63,6 +63,17 @@ The boundary particles of all bodies that can touch are then triangulated togeth
    limit: the face is fixed for the step, so a wedge slave sliding round the corner
    within one step to the other face's side meets the chosen face's line (a spurious
    push for that step).
+7. no penetration through a face beside a convex corner that the slave is not behind:
+   an element with a negative gap g is dropped when its face meets another boundary
+   edge at a convex corner (Q1 or Q2) and the slave's gap g' to that edge's line is
+   larger by more than 0.1 h (``CORNER_DEPTH_MARGIN``): near the corner the body is the
+   intersection of the two half-planes and the slave's signed distance max(g, g') = g'.
+   A slave resting against a wall's side face just above the wall's foot (within the
+   anticipation distance of the foot's bottom face) projects on the bottom face too, at
+   its end, with g = minus its height above the foot: without rule 7 that element
+   pushed it down through the wall by its height in one step (demos/die_filling.py: a
+   kinetic-energy kick of x1000 in a dt-halved step, 17 J/m of penalty energy with no
+   particle deeper than 0.003 mm in any body).
 
 Topology on shrunk positions. As in Kratos (``ShrankAlphaShape``), the Delaunay and alpha
 test see the boundary particles shifted inward by ``shrink_ratio * h``; the shift is a
@@ -123,6 +134,13 @@ DEFAULT_SHRINK_RATIO = 0.1
 DEFAULT_PROJECTION_TOLERANCE = 1.0e-6
 # Test 4 (outside the slave body): n . n_P < -NORMAL_OPPOSITION (dimensionless).
 NORMAL_OPPOSITION = 0.1
+# Rule 7: a face's element is dropped when its slave is shallower behind the line of the
+# face meeting it at a convex corner by more than CORNER_DEPTH_MARGIN * h (dimensionless).
+# Penalty penetrations stay far below it (0.003-0.02 mm at h = 3 mm in the demos, under
+# 0.01 h), so the depths of a penetrating slave behind the two faces of a corner differ
+# by less; a slave beside the other face, outside this one's side, differs by its
+# distance from the corner along that face (of order h).
+CORNER_DEPTH_MARGIN = 0.1
 # Cap of the mitre length of the shrink at sharp corners, in units of the shrink distance.
 MITER_LIMIT = 2.0
 # Two particles closer than this fraction of their spacing are coincident.
@@ -412,7 +430,7 @@ def interface_elements(
 ) -> InterfaceMesh:
     """Build the interface (contact domain) elements (P; Q1, Q2) between bodies.
 
-    See the module docstring for the selection rules 1-6, the shrink and the handling of
+    See the module docstring for the selection rules 1-7, the shrink and the handling of
     coincident particles.
 
     Args:
@@ -595,6 +613,11 @@ def interface_elements(
     first = np.ones(len(order), bool)          # (empty when no candidate survives)
     first[1:] = key[order][1:] != key[order][:-1]
     keep = np.sort(candidates[order[first]])
+    # Rule 7: no penetration claimed through a face beside a convex corner the slave is
+    # not behind.
+    beside = _beside_convex_corner(points, edges, slave[keep], edge_index[keep], gap[keep],
+                                   CORNER_DEPTH_MARGIN * h_element[keep])
+    keep = keep[~beside]
     return InterfaceMesh(
         slave=slave[keep],
         master_edge=np.column_stack([q1, q2])[keep],
@@ -652,6 +675,35 @@ def _in_convex_wedge(points, slave, edges, edge_index, kin, projection_tolerance
     along_next = np.einsum("ed,ed->e", t_next, points[slave] - points[edges[edge_index, 1]])
     before_next = along_next < -projection_tolerance * np.where(found, length, 0.0)
     return beyond & found & left_turn & before_next, following
+
+
+def _beside_convex_corner(points, edges, slave, edge_index, gap, margin):
+    """Rule 7: (E,) bool, the elements (P; Q1, Q2) with a negative gap g whose face meets
+    another boundary edge at a convex corner (Q1 or Q2, a left turn) behind whose line P
+    is shallower by more than `margin` (E,) (m): g' > g + margin, g' = n' . (x_P - x_Q).
+    Near a convex corner the body is the intersection of the two faces' half-planes, so
+    P's signed distance to it is max(g, g') > g: P is not that deep behind this face."""
+    q1, q2 = edges[edge_index, 0], edges[edge_index, 1]
+    tangent = _unit(points[q2] - points[q1])
+    beside = np.zeros(slave.shape, bool)
+    for corner, ends, arriving in ((q1, edges[:, 1], True), (q2, edges[:, 0], False)):
+        order = np.argsort(ends, kind="stable")
+        position, found = _lookup(ends[order], corner)
+        neighbour = order[position]
+        t_n = _unit(points[edges[neighbour, 1]] - points[edges[neighbour, 0]])
+        first, second = (t_n, tangent) if arriving else (tangent, t_n)
+        convex = first[:, 0] * second[:, 1] - first[:, 1] * second[:, 0] > 0.0
+        normal = np.column_stack([t_n[:, 1], -t_n[:, 0]])
+        g_n = np.einsum("ed,ed->e", normal, points[slave] - points[corner])
+        beside |= found & (neighbour != edge_index) & convex & (gap < 0.0) & (g_n > gap + margin)
+    return beside
+
+
+def _unit(vectors):
+    """Rows of `vectors` (E, 2) scaled to unit length (zero rows stay zero)."""
+    length = np.linalg.norm(vectors, axis=1)
+    return np.divide(vectors, length[:, None], out=np.zeros_like(vectors),
+                     where=length[:, None] > 0.0)
 
 
 def _empty_mesh(body_pairs: npt.NDArray[np.int64]) -> InterfaceMesh:
