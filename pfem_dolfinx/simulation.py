@@ -16,6 +16,7 @@ from . import mesh as pmesh
 from .bodies import Body, Support, particle_mask
 from .contact.assembly import InterfaceData
 from .contact.config import Contact
+from .contact.free_flight import stop_at_rigid_surfaces
 from .contact.setup import interface_data
 from .materials import is_rigid
 from .compiled_forms import CompiledForms
@@ -808,14 +809,40 @@ class Simulation:
         p = self.particles
         in_mesh = np.zeros(len(p.x), bool)
         in_mesh[pid] = True
-        free = ~in_mesh
-        g = np.asarray(self.scene.gravity)
-        p.x[free] += dt * p.v[free] + 0.5 * dt**2 * g
-        p.v[free] += dt * g
-        p.a[free] = g
+        free = np.flatnonzero(~in_mesh)
         p.x[pid] += du
         p.v[pid] = v
         p.a[pid] = a
+        g = np.asarray(self.scene.gravity)
+        x_start = p.x[free].copy()
+        p.x[free] += dt * p.v[free] + 0.5 * dt**2 * g
+        p.v[free] += dt * g
+        p.a[free] = g
+        if free.size:
+            self._stop_free_particles_at_rigid_bodies(free, x_start)
+
+    def _stop_free_particles_at_rigid_bodies(self, free, x_start):
+        """A free flight that ends inside a rigid body stops on its surface with the
+        velocity's normal part removed (contact/free_flight.py): a free particle has no
+        interface element, and flew through rigid walls."""
+        rigid = [i for i, m in enumerate(self._materials) if is_rigid(m)]
+        if not rigid:
+            return
+        p = self.particles
+
+        def catch():
+            if self._triangulation is None:         # no alpha shape yet: nothing to stop at
+                return free[:0], np.zeros((0, 2)), np.zeros((0, 2))
+            parts = [self._triangulation[i] for i in rigid]
+            cells = np.concatenate([t.cells + off for t, off in parts])
+            edges = np.concatenate([t.boundary_edges + off for t, off in parts])
+            boundary = np.concatenate([t.boundary_particles + off for t, off in parts])
+            caught, x, v = stop_at_rigid_surfaces(x_start, p.x[free], p.v[free], p.x, cells,
+                                                  edges, boundary, 1e-3 * p.h[free].min())
+            return free[caught], x, v
+
+        rows, x, v = self._on_rank0(catch)
+        p.x[rows], p.v[rows] = x, v
 
     # -- the loop and queries -------------------------------------------------------
     def run(self, t_end: float, callback=None):
