@@ -6,7 +6,8 @@ Plane strain, SI units, three bodies remeshed every step:
   and a W x D = 20 x 20 mm cavity at x in [0, 20 mm]. The two cavity edges are rounded
   (`--edge-radius` = 2 spacings, 4 segments): a particle facing an exact convex corner of
   another body gets no interface element (contact/interface.py, test 5), a round leaves
-  no corner to face.
+  no corner to face. `--far-edge chamfer` cuts the far edge at 45 deg instead (see
+  die_outline; measured below, not the default: its quick run is not measured).
 * shoe: rigid, two walls 2 h thick (a box open at the bottom and the top, inner width
   `--shoe-width` = 40 mm), their feet on the plate (`--lift` = 0). It starts beside the
   die, its front wall's inner face 3 spacings before the cavity's edge, rests
@@ -70,87 +71,93 @@ deeper than h/2 (through a wall) and how many of those were free (a free particl
 ballistically in the core and takes part in no contact: its nodal normal is zero), the
 bed's mean x (carried with the shoe) and the highest powder particle over the mouth.
 
-Measured (defaults: h = 3 mm, dt = 2 ms, to t = 0.86 s; a machine shared with 4-8
-other jobs, so wall times are high and noisy):
+Measured (defaults: h = 3 mm, dt = 2 ms, to t = 0.86 s; wall times on a shared machine).
+This session's code: contact rule 7 (contact/interface.py) and free particles stopped at
+rigid surfaces (contact/free_flight.py) in the core; "round" / "chamfer" the far edge:
 
-    1 rank               fill ratio 0 until the bed's nose passes the cavity's edge
-                         (t = 0.12 s), 0.31 at 0.25 s, 0.89 at 0.30 s, 0.972 at 0.32 s
-                         (the front wall at the far edge: the end of --quick; a strictly
-                         monotone rise), peak 0.972 at 0.33 s, 0.969 at 0.42 s, 0.958
-                         when the trailing wall reaches the cavity (0.52 s); the
-                         strike-off then drags the top of the cavity's contents out:
-                         0.89 at 0.63 s, 0.773 at the end. Powder mesh area -1.45 %; no
-                         free particle; deepest penetration into the die 0.007 mm, into
-                         the shoe 0.010 mm; Newton median 10 per step (max 60); 345 dt
-                         halvings in 658 steps (64 of them to t = 0.32 s); 565 s (solve
-                         463 s, mesh and form creation 61 s)
-    2 ranks, run A       0.965 at 0.32 s (monotone), peak 0.965, 0.955 at 0.42 s, 0.953
-                         at 0.52 s, 0.75 at 0.70 s, 0.816 at the end (powder left
-                         behind the trailing wall on the near edge's round falls back
-                         in); mesh area +10 %; 1 free particle (during the strike-off);
-                         deepest penetration 0.011 mm (die), 0.019 mm (shoe); Newton
-                         median 12; 230 halvings in 566 steps; 1592 s (solve 1400 s)
-    2 ranks, run B       0.973 at 0.32 s (monotone); at t = 0.353 s the kinetic energy
-                         jumps 700-fold within one step (0.0055 to 3.9 J/m; the steps
-                         before converged, one of them in 58 Newton iterations), the
-                         powder blows apart (110 particles cut loose, some flying 0.2 m
-                         high, the mesh area falls from 1171 to 293 mm^2), 2 particles
-                         go through the die (3.5 mm) and 2 through the shoe (3.0 mm), and
-                         the run stops in StepFailed (SNES reason -5) at t = 0.613 s
-                         after 552 halvings in 709 steps
-    2 ranks, run C       0.967 at 0.32 s (monotone), peak 0.970; at t = 0.3559 s the
-                         same jump as in run B (0.037 to 4.05 J/m in one step, dt = 0.125
-                         ms after 4 halvings), 15 particles cut loose, 2 through the die
-                         and 1 through the shoe (2.9 mm), all free; it runs on to the end:
-                         0.561 at 0.42 s, 0.739 at the end, mesh area +36 %; Newton median
-                         12; 674 halvings in 888 steps; 1085 s (solve 988 s)
+    1 rank, round,       fill ratio 0 until the bed's nose passes the cavity's edge
+      rule 7             (t = 0.12 s), 0.972 at 0.32 s (a strictly monotone rise), peak
+                         0.972, 0.969 at 0.42 s, 0.958 at 0.52 s (the trailing wall at the
+                         cavity), 0.778 at 0.70 s, 0.773 at the end; mesh area -1.45 %; no
+                         free particle, none through a wall, deepest penetration 0.007 mm
+                         (die), 0.010 mm (shoe); Newton median 10 (max 60); 345 dt halvings
+                         in 658 steps; 225 s. The same figures as before rule 7 to the last
+                         printed digit: on 1 rank rule 7 never acted.
+    1 rank, chamfer      killed at t = 0.34 s, not measured (a benchmark on the machine
+                         paused it and no time was left)
+    2 ranks, round,      0.976 at 0.32 s (monotone), peak 0.977; kinetic-energy jumps at
+      rule 7 (run D)     t = 0.438 and 0.4455 s (0.0055 to 0.93 J/m, the trailing wall's
+                         inner face at x = -8 mm, before the near edge), the fill ratio
+                         falls to 0.84 by 0.448 s; 9 particles cut loose, one of them 2.9 mm
+                         inside the die (before the free-particle stop); StepFailed at
+                         t = 0.713 s (step 654, 458 halvings); 496 s
+    2 ranks, round,      to t = 0.5 s only (with checkpoints): 0.968 at 0.32 s (monotone),
+      rule 7 (run D')    0.948 at 0.42 s, 0.970 at 0.5 s, no jump (kinetic energy at most
+                         0.055 J/m), no free particle; 135 halvings in 325 steps; 182 s
+    2 ranks, round,      0.971 at 0.32 s (monotone), no jump (kinetic energy at most 0.056
+      both (run E)       J/m); StepFailed at t = 0.375 s (step 241): Newton fails down to
+                         dt / 64 with the front wall's inner face at x = 25.5 mm, its foot
+                         over the last 0.5 mm of the far round, where the gap under it is
+                         below 0.03 mm: the pinch of a particle between foot and round
+                         that the chamfer removes; 94 halvings in 240 steps; 84 s
+    2 ranks, chamfer,    0.970 at 0.32 s (monotone), passes the far edge; jumps at t =
+      both (run F)       0.357 s (to 0.26 J/m; fill ratio 0.784 at 0.42 s, 0.904 at 0.52 s
+                         as the powder settles back) and at t = 0.685 s (0.0076 to 6.7 J/m
+                         in two dt-halved steps, the trailing wall's inner face at x = 16.5
+                         mm over the cavity, fill ratio 0.645): StepFailed at t = 0.685 s
+                         (step 683, reason: converged to an increment that inverts a cell);
+                         4 particles cut loose at most, none through a wall (deepest 0.08 mm
+                         in the die, 0.90 mm in the shoe); 505 halvings in 682 steps; 812 s
     --quick (t = 0.32 s) 1 rank: fill ratio 0.972, monotone, 194 steps, 63 halvings,
-                         Newton median 11, deepest penetration 0.0025 mm (die), 0.0011
-                         mm (shoe), 168 s for its test; 2 ranks: 0.971, monotone, 196
-                         steps, 65 halvings, median 10, 0.0026 / 0.0011 mm, 357 s
+                         Newton median 11, deepest penetration 0.003 mm (die), 0.001 mm
+                         (shoe), no free particle, 39.5 s (its test 50 s); 2 ranks:
+                         0.971, monotone, 197 steps, 69 halvings, median 10, 0.003 /
+                         0.001 mm, 99.7 s (its test 153 s)
 
-Powder through a wall. In all three runs measured here in which powder went through a wall
-(runs B and C, and the cohesionless run above), every particle deeper than h/2 inside the die
-or the shoe was a free one, at every step (the die_filling.csv columns through_die,
-through_shoe, through_free). The earlier set-up's 2-rank run that lost powder through
-the die was not re-run; the same mechanism is likely there, not verified. A particle
-cut loose from its body's alpha shape is in no cell, so it has no dofs and no interface
-element; the core flies it ballistically (simulation.py, _update_particles) and nothing
-stops it at a wall. The particles are cut loose by a sudden energy jump in one step
-(runs B and C, and the cohesionless runs), not by contact being missed: in the runs without
-such a jump the deepest penetration is 0.019 mm. Two 2-rank runs of the same set-up
-differ from the first steps by round-off (the partitioned assembly) and part ways where
-the powder flows, so one may meet that jump and the other not (1-rank runs repeat to
-the last digit). A catch of free particles on rigid surfaces (put back on the surface,
-normal velocity removed) was tried in the core and reverted: the cohesionless run then
-blew up earlier (kinetic energy 42 J/m at t = 0.24 s, an inverted cell at 0.246 s
-instead of 0.326 s).
+Earlier code (before rule 7 and the free-particle stop, round far edge): 1 rank the same
+as above; 2-rank runs A (0.816 at the end, 1592 s), B (a jump to 3.9 J/m at t = 0.353 s,
+110 particles cut loose, 2 through the die and 2 through the shoe, all free, StepFailed at
+0.613 s) and C (the same jump at 0.356 s, 0.739 at the end); with the chamfer, 1 rank (to
+0.37 s) and 2 ranks (run G): a jump at t = 0.3588 s and 0.346 s (to 9.2 and 9.9 J/m, the
+powder blown apart in run G: final fill ratio 0.047, 107 particles cut loose, 2 through the
+die and 2 through the shoe).
 
-Where the jump comes from (runs B and C): both happen with the shoe at the same place,
-its front wall's inner face at x = 23.3 and 23.6 mm, i.e. its foot over the far edge's
-round (x = 20-26 mm), where the gap between the flat foot and the round closes to zero
-(0.6-0.9 mm under the foot's inner corner). The snapshots of run B show the powder's
-corner particle wedged there, pinched between the two rigid bodies, and one step later
-shot up as a spike 9 mm high. The 1-rank run and run A pass the same place with 5
-halvings and no kick (kinetic energy at most 0.006 J/m there). A fix would keep powder
-out of that closing wedge (a foot lifted by more than the round's depth there, or a
-die edge the foot does not overhang); not tried for time. Each jump came in a step
-that converged only after dt halvings (run B: dt = 0.125 ms after 3 failed tries, 0.054
-to 3.9 J/m; run C the same; cohesionless: dt = 0.25 ms, 32 Newton iterations, 0.0098 to
-0.099 J/m): the pinched particle's forced displacement du, divided by a small dt, becomes
-a velocity of order du / dt in Newmark's update, so the smaller the retried dt, the
-larger the kick (a reading of the figures, not tested). The cohesionless run's jump was
-not located.
+Where the jumps of runs B, C and G, and of the 1-rank chamfer run, came from (located on
+the 1-rank run, restarted from a checkpoint one step before: runs/look_step.py of this
+session): a powder particle resting against the front wall's inner face 3.76 mm above the
+foot's inner corner projected on the foot's bottom face at its end (xi = 0), within the
+interface's anticipation distance (1.3 h behind a face is taken as a penetration still
+to catch), and got an element with the gap -3.76 mm although it was outside the shoe
+(0.003 mm behind the inner face only): every dt failed down to dt / 64, where the penalty
+pushed it 1.1 mm down in 31 microseconds (contact energy 17 J/m, kinetic 9 J/m). Rule 7
+of the interface drops such elements (near a convex corner the body is the intersection
+of the two faces' half-planes; the slave's depth is the larger of its two gaps), with a
+unit test. With it the same restart runs on (kinetic energy 0.0099 J/m at that step).
 
-What does not work: the strike-off is not clean. The trailing wall's foot slides at
+Why 2-rank runs differ: MUMPS. Two 2-rank runs with MUMPS differ from the first step on
+(1e-13 relative in the energies, 15 steps to t = 0.03 s), also with ICNTL(13) = 1 (no
+ScaLAPACK root) or ICNTL(28) = 1 (sequential analysis); two with SuperLU_DIST
+(`--solver superlu_dist`) are identical to the last digit, and 1-rank runs repeat. The
+mesh partition (PT-SCOTCH on rank 0's dual graph) is the same each time. A SuperLU_DIST
+full run was slower (t = 0.39 s after 7.6 min, stopped for time), not measured to the end.
+
+Powder through a wall: in every run so far every particle deeper than h/2 inside the die
+or the shoe was a free one (in no cell: no dofs, no interface element). The core now
+stops a free particle's ballistic flight where it crosses a rigid body's surface and
+removes its normal velocity (contact/free_flight.py, tested): run F, with up to 4 free
+particles, put none through a wall. Free particles are cut loose by the jumps.
+
+What does not work: (1) the 2-rank full run is not reliable: runs D and F met kinetic-
+energy jumps that are not the rule-7 case (not located: 2-rank runs with MUMPS cannot be
+repeated; a run with --solver superlu_dist that fails could be restarted from a
+checkpoint and inspected, as the 1-rank one was), and run E the pinch under the foot at
+the far round. (2) The strike-off is not clean. The trailing wall's foot slides at
 y = 0, but a PFEM shear band is at least one element (h = 3 mm = 0.15 D) thick: the
 particles within a spacing or two below the mouth are tied by their cells to the
 surplus the wall pushes, and they are dragged out over the far edge (1 rank: the fill
-ratio loses 0.19 = 1.3 h / D between t = 0.52 s and 0.70 s and stays at 0.773; 2 ranks:
-0.816). Where the near edge is rounded the foot leaves a gap above the round and some
-powder passes under the trailing wall. A resolved strike-off needs h well below D; not
-tried at h = 2 mm for time. The full run on 2 ranks is not reliable (runs B and C: the wedge under the front wall's
-foot).
+ratio loses 0.19 = 1.3 h / D between t = 0.52 s and 0.70 s and stays at 0.773). A
+resolved strike-off needs h well below D; not tried at h = 2 mm, nor with particle
+insertion (pfem.Refinement), for time.
 
 Outputs in --out: pfem.pvd (ParaView series), history.csv (energies, Newton iterations,
 stage timings per step), die_filling.csv (the checks above, shoe position, energies,
@@ -177,6 +184,7 @@ CAVITY = dict(width=20 * MM, depth=20 * MM)        # the die cavity (m)
 NAMES = ("die", "shoe", "powder")
 G = 9.81                                             # m/s^2
 SHOE_RAMP = 0.02                                     # s, the shoe's start-up
+FAR_EDGE = dict(chamfer=1, round=4)                  # chords of the far cavity edge
 
 
 # -- geometry ---------------------------------------------------------------------------
@@ -191,14 +199,19 @@ def rounded_corner(corner, start_dir, end_dir, radius, segments):
     return centre + radius * (-np.cos(angles)[:, None] * b + np.sin(angles)[:, None] * a)
 
 
-def die_outline(width, depth, wall, plate_left, plate_right, radius, segments=4):
+def die_outline(width, depth, wall, plate_left, plate_right, radius, segments=4,
+                far_segments=4):
     """Counter-clockwise vertices (m) of a thin-walled die: a top plate at y = 0 from
     x = -plate_left to width + plate_right with a width x depth cavity at x in [0, width],
-    walls and floor `wall` thick. The two cavity edges are rounded by `radius`: a particle
-    facing an exact convex corner of another body gets no interface element
-    (contact/interface.py, test 5), a round of several segments leaves it none to face."""
+    walls and floor `wall` thick. The near (x = 0) cavity edge is rounded by `radius` in
+    `segments` chords. The far edge (x = width), which the shoe's flat feet slide over
+    with powder under them, is cut by `far_segments` chords of the same radius (1: a 45
+    deg chamfer): under a foot a round closes to a gap thinner than 0.1 mm over its last
+    1.1 mm (at radius 6 mm), where a powder particle was pinched and Newton failed (run
+    E); a chamfer's wedge closes at 45 deg, wider than the two friction angles
+    (2 atan 0.3 = 33 deg) that would jam powder in it."""
     left_edge = rounded_corner((0.0, 0.0), (1.0, 0.0), (0.0, -1.0), radius, segments)
-    right_edge = rounded_corner((width, 0.0), (0.0, 1.0), (1.0, 0.0), radius, segments)
+    right_edge = rounded_corner((width, 0.0), (0.0, 1.0), (1.0, 0.0), radius, far_segments)
     top = [(-plate_left, 0.0), *left_edge, (0.0, -depth), (width, -depth), *right_edge,
            (width + plate_right, 0.0)]
     bottom = [(width + plate_right, -wall), (width + wall, -wall), (width + wall, -depth - wall),
@@ -276,7 +289,8 @@ def make_scene(args, spacing):
     plate_left = -(back - wall) + 2 * wall
     plate_right = travel + 2.0 * wall + 10 * MM
     die = pfem.Body.polygon("die", die_outline(width, depth, wall, plate_left, plate_right,
-                                               radius=args.edge_radius * spacing), spacing,
+                                               radius=args.edge_radius * spacing,
+                                               far_segments=FAR_EDGE[args.far_edge]), spacing,
                       pfem.Rigid())
     lift = args.lift * spacing
     shoe = pfem.Body.from_points("shoe", shoe_points(back, shoe_width, args.fill_height + 10 * MM,
@@ -495,6 +509,12 @@ def main(argv=None):
                         help="height of the shoe walls' feet above the die plate (spacings)")
     parser.add_argument("--edge-radius", type=float, default=2.0,
                         help="radius of the cavity's rounded edges (spacings)")
+    parser.add_argument("--solver", choices=("mumps", "superlu_dist"), default="mumps",
+                        help="parallel LU of the Newton steps: MUMPS (default) or SuperLU_DIST, "
+                             "whose runs on 2 ranks repeat to the last digit (MUMPS's do not)")
+    parser.add_argument("--far-edge", choices=tuple(FAR_EDGE), default="round",
+                        help="the cavity's far edge, which the shoe's feet slide over with "
+                             "powder under them: a 45 deg chamfer or a round (4 chords)")
     parser.add_argument("--E", type=float, default=1e6, help="powder Young's modulus (Pa)")
     parser.add_argument("--rho", type=float, default=1500.0, help="powder density (kg/m^3)")
     parser.add_argument("--cohesion", type=float, default=100.0, help="powder cohesion (Pa)")
@@ -541,7 +561,7 @@ def main(argv=None):
     gamma = args.gamma
     sim = pfem.Simulation(scene, dt=dt, gamma=gamma, beta=(gamma + 0.5) ** 2 / 4,
                           max_retries=6, progress=not args.quiet,
-                          petsc_options={"snes_max_it": 60},
+                          petsc_options={"snes_max_it": 60, **solver_options(args.solver, comm)},
                           checkpoint_every=args.checkpoint_every, checkpoint_dir=out)
     if args.restart:        # histories below then cover the resumed part of the run
         resume(sim, args.restart, t_end)
@@ -597,6 +617,7 @@ def main(argv=None):
         shoe_penetration_max=float(h["shoe_penetration"].max()),
         through_shoe_max=int(h["through_shoe"].max()),
         through_free_max=int(h["through_free"].max()),
+        through_final=int(h["through_die"][-1] + h["through_shoe"][-1]),
         newton_median=float(np.median(h["newton"])), newton_max=int(h["newton"].max()),
         retries=int(h["retries"].sum()), steps=sim.step_index, wall=wall, ranks=comm.size,
         spacing=spacing, dt=dt, t_end=t_end, history=h, **motion)
@@ -625,11 +646,22 @@ def main(argv=None):
               f"{r['inside_die_max']}, deepest {r['penetration_max'] * 1e3:.3f} mm (shoe "
               f"{r['shoe_penetration_max'] * 1e3:.3f} mm), through a wall (deeper than h/2) "
               f"of the die {r['through_die_max']}, of the shoe {r['through_shoe_max']} "
-              f"({r['through_free_max']} of them free)\n"
+              f"({r['through_free_max']} of them free), at the end {r['through_final']}\n"
               f"  Newton iterations per step median {r['newton_median']:.0f} (max "
               f"{r['newton_max']}); {r['retries']} dt halvings; {r['steps']} steps in "
               f"{wall:.1f} s on {comm.size} rank(s); results in {out}/")
     return result
+
+
+def solver_options(solver, comm):
+    """PETSc options of the LU solver. MUMPS factorises in parallel with a dynamic
+    schedule: two 2-rank runs of this demo differed from the first step on (1e-13
+    relative in the energies; the same runs with SuperLU_DIST, and with MUMPS on 1 rank,
+    repeat to the last digit), and a realisation's round-off grows where the powder
+    flows. On 1 rank the default (MUMPS or PETSc's LU) is kept."""
+    if solver == "mumps" or comm.size == 1:
+        return {}
+    return {"pc_factor_mat_solver_type": solver}
 
 
 def write_rows(path, rows):

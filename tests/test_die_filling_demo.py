@@ -3,8 +3,8 @@ powder bed resting on the die plate in a shoe beside the die is carried at 0.1 m
 a 20 x 20 mm die cavity and falls in as the shoe's open bottom passes over it. The quick
 mode is the full run's filling: it ends when the shoe's front wall reaches the cavity's
 far edge (t = 0.32 s), before the surplus slides over the filled cavity and the trailing
-wall strikes it off (the full run's strike-off, and a 2-rank full run that blew apart
-after t = 0.35 s, are in the demo's docstring).
+wall strikes it off (the full run's strike-off, and the 2-rank full runs that did not
+reach the end, are in the demo's docstring).
 
 Fill ratio = powder area inside the cavity / cavity area, from the powder's alpha-shape
 triangles clipped exactly to the cavity rectangle (demos/die_filling.py, fill_ratio).
@@ -34,10 +34,11 @@ def test_fill_ratio_rises_monotonically_and_exceeds_0_8(die_filling):
     # Monotone up to two surface triangles (h^2 / 2 of the cavity each): where the
     # powder surface crosses the cavity's mouth at its two rounded edges the alpha shape
     # may drop or add a boundary triangle from one step to the next. Measured to
-    # t = 0.32 s: a strictly monotone rise to 0.972 on 1 rank, to 0.965 and 0.973 in two
-    # 2-rank full runs and to 0.971 in the 2-rank quick run. Later the surplus sliding
-    # over the filled cavity drags its surface (drops of 0.0045 and 0.0119 by t = 0.42 s,
-    # and 0.024 in a 2-rank quick run that ended there): the quick run stops before.
+    # t = 0.32 s: a strictly monotone rise to 0.972 on 1 rank, to 0.965-0.976 in all the
+    # 2-rank full runs measured and to 0.971 in the 2-rank quick run (rule 7 or not).
+    # Later the surplus sliding over the filled cavity drags its surface (drops of
+    # 0.0045 and 0.0119 by t = 0.42 s, and 0.024 in a 2-rank quick run that ended
+    # there): the quick run stops before.
     tolerance = r["spacing"] ** 2 / (WIDTH * DEPTH)
     assert r["fill_max_drop"] < tolerance, (r["fill_max_drop"], tolerance)
     assert fill[0] == 0.0 and r["fill_final"] > 0.8, (fill[0], r["fill_final"])
@@ -61,9 +62,9 @@ def test_no_powder_passes_through_the_die_or_the_shoe(die_filling):
     _, r = die_filling
     # No powder particle deeper than half a spacing inside the die's or the shoe's
     # triangles (measured: deepest 0.0025 mm into the die, 0.0011 mm into the shoe on 1
-    # rank, 0.0026 and 0.0011 mm on 2). A particle cut loose from the powder's alpha
-    # shape would fly through a wall (the core flies it ballistically, with no contact;
-    # it happened in a full 2-rank run that blew apart): none is cut loose here.
+    # rank, 0.0029 and 0.0011 mm on 2). A particle cut loose from the powder's alpha
+    # shape has no interface element (the core stops its ballistic flight at a rigid
+    # surface, contact/free_flight.py): none is cut loose here.
     assert r["through_die_max"] == 0, (r["through_die_max"], r["penetration_max"])
     assert r["through_shoe_max"] == 0, (r["through_shoe_max"], r["shoe_penetration_max"])
     assert r["free_max"] == 0, r["free_max"]
