@@ -122,10 +122,12 @@ as above; 2-rank runs A (0.816 at the end, 1592 s), B (a jump to 3.9 J/m at t = 
 powder blown apart in run G: final fill ratio 0.047, 107 particles cut loose, 2 through the
 die and 2 through the shoe).
 
-Where the jumps of runs B, C and G, and of the 1-rank chamfer run, came from (located on
-the 1-rank run, restarted from a checkpoint one step before: runs/look_step.py of this
-session): a powder particle resting against the front wall's inner face 3.76 mm above the
-foot's inner corner projected on the foot's bottom face at its end (xi = 0), within the
+Where the jump of the 1-rank chamfer run came from (located by restarting it from a
+checkpoint one step before and listing the step's interface elements; runs B, C and G
+had the same signature, a dt-halved step with a contact energy of several J/m and no
+particle deeper than 0.003 mm in any body, with the front wall's inner face at
+x = 22.6-23.9 mm, not verified one by one): a powder particle resting against the front
+wall's inner face 3.76 mm above the foot's inner corner projected on the foot's bottom face at its end (xi = 0), within the
 interface's anticipation distance (1.3 h behind a face is taken as a penetration still
 to catch), and got an element with the gap -3.76 mm although it was outside the shoe
 (0.003 mm behind the inner face only): every dt failed down to dt / 64, where the penalty
@@ -137,8 +139,8 @@ unit test. With it the same restart runs on (kinetic energy 0.0099 J/m at that s
 Why 2-rank runs differ: MUMPS. Two 2-rank runs with MUMPS differ from the first step on
 (1e-13 relative in the energies, 15 steps to t = 0.03 s), also with ICNTL(13) = 1 (no
 ScaLAPACK root) or ICNTL(28) = 1 (sequential analysis); two with SuperLU_DIST
-(`--solver superlu_dist`) are identical to the last digit, and 1-rank runs repeat. The
-mesh partition (PT-SCOTCH on rank 0's dual graph) is the same each time. A SuperLU_DIST
+(`--solver superlu_dist`) are identical to the last digit (the same partitioner and
+assembly: so neither differs from run to run), and 1-rank runs repeat. A SuperLU_DIST
 full run was slower (t = 0.39 s after 7.6 min, stopped for time), not measured to the end.
 
 Powder through a wall: in every run so far every particle deeper than h/2 inside the die
@@ -148,7 +150,7 @@ removes its normal velocity (contact/free_flight.py, tested): run F, with up to 
 particles, put none through a wall. Free particles are cut loose by the jumps.
 
 What does not work: (1) the 2-rank full run is not reliable: runs D and F met kinetic-
-energy jumps that are not the rule-7 case (not located: 2-rank runs with MUMPS cannot be
+energy jumps that rule 7 did not prevent (not located: 2-rank runs with MUMPS cannot be
 repeated; a run with --solver superlu_dist that fails could be restarted from a
 checkpoint and inspected, as the 1-rank one was), and run E the pinch under the foot at
 the far round. (2) The strike-off is not clean. The trailing wall's foot slides at
