@@ -78,7 +78,16 @@ two, the flow amplifies roundoff):
           2 ranks: 5.40 (+13 %)  9.52      815    13        6       1.9e-5         1031 s
 
 (Newton: the median per step; the farthest grain of the deposit's cluster, in runout
-units.) The floor carries the weight of the mesh to 1.2 % or better in every run. At
+units.) Re-measured on the code with the repair by flips (remesh/repair.py) and contact
+rule 7, quiet machine: a = 1: 0.70 (-42 %; farthest 2.04, 404 steps, 0 halvings, 11 s)
+on 1 rank, 1.10 (-8 %; 2.08, 405 steps, 2 halvings) and 0.70, 1.00 in two more 2-rank
+runs; with the flips turned off, 1 rank: 1.30 (+8 %). a = 4: 5.10 (+6.5 %; 8.95, 811
+steps, 5 halvings, 66 s) on 1 rank, 4.80 (+0.3 %; 8.84, 814 steps, 11 halvings, 61 s)
+on 2. So at a = 1 the runout of one run is known to +-0.3 (three spacings), not one: a
+hole in the porous thin end of the deposit (bins of thickness / h ... 1.58, 1.40, 0.61,
+1.37, 1.32 ... in the 1.00 run) stops the first-thin-bin front early. Taking the
+outermost bin at least a spacing thick instead was tried: a = 1 then gave 1.40 and
+a = 4 7.50 (+57 %, a lump ahead of the deposit), so it is not used. The floor carries the weight of the mesh to 1.2 % or better in every run. At
 a = 4 the particle count of the column (grains and floor rows) grows from 713
 to 881 (900 on 2 ranks); the meshed area (grains and base layer) gains 18 % / 19 % of L0 H0,
 within the 23 % / 24 % the base layer can take. At a = 1 the area gains 11.5 % (12.6 %
