@@ -31,7 +31,7 @@ import dataclasses
 
 import numpy as np
 
-from pfem_dolfinx.remesh.alpha_shape import Triangulation
+from pfem_dolfinx.remesh.alpha_shape import Triangulation, triangle_areas
 from pfem_dolfinx.remesh.reuse import CellTopology, delaunay_within, kept_alpha_shape
 
 __all__ = ["MAX_FLIP_ROUNDS", "flipped_alpha_shape"]
@@ -39,12 +39,6 @@ __all__ = ["MAX_FLIP_ROUNDS", "flipped_alpha_shape"]
 # A round costs about a twentieth of a Qhull of the same particles (a new CellTopology);
 # uniform shear up to 1.5 and noise up to 10 % of the spacing took 2-3 rounds.
 MAX_FLIP_ROUNDS = 8
-
-
-def _signed_double_areas(points, cells):
-    a, b, c = points[cells[:, 0]], points[cells[:, 1]], points[cells[:, 2]]
-    u, v = b - a, c - a
-    return u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
 
 
 def _independent(edges, edge_cells, n_cells):
@@ -64,7 +58,7 @@ def _flip(points, cells, p, q, c, d, edge_cells):
     cells = cells.copy()
     first, second = np.column_stack([c, d, p]), np.column_stack([d, c, q])
     for new in (first, second):
-        clockwise = _signed_double_areas(points, new) < 0.0
+        clockwise = triangle_areas(points, new, signed=True) < 0.0
         new[clockwise] = new[clockwise][:, [0, 2, 1]]
     cells[edge_cells[:, 0]] = first
     cells[edge_cells[:, 1]] = second
@@ -90,7 +84,7 @@ def flipped_alpha_shape(points, h, alpha, previous: Triangulation, angle_toleran
     particles are previous's."""
     points = np.asarray(points, dtype=np.float64)
     cells, n = previous.cells, len(points)
-    if not np.isfinite(points).all() or (_signed_double_areas(points, cells) <= 0.0).any():
+    if not np.isfinite(points).all() or (triangle_areas(points, cells, signed=True) <= 0.0).any():
         return None
     topo = topology if topology is not None else CellTopology.of(previous, n)
     tri = previous
