@@ -530,7 +530,10 @@ def main(argv=None):
                         help="run these aspect ratios and plot the runouts against the laws")
     parser.add_argument("--resolution", type=int, default=10,
                         help="particles across the column width: spacing h = L0 / N")
-    parser.add_argument("--dt", type=float, default=1e-3, help="time step (s)")
+    parser.add_argument("--dt", type=float, default=None,
+                        help="time step (s); default 1 ms x 10 / resolution, in proportion "
+                             "to the spacing (at resolution 20 with 1 ms the a = 1 run went "
+                             "wrong: runout 5.2, 39 dt halvings; with 0.5 ms it ran)")
     parser.add_argument("--duration", type=float, default=4.0,
                         help="run length in units of tau = sqrt(H0 / g)")
     parser.add_argument("--wall", choices=("smooth", "symmetric"), default="smooth",
@@ -559,7 +562,7 @@ def main(argv=None):
         (lambda a: a.sweep is None or all(0.25 <= s <= 8.0 for s in a.sweep),
          "--sweep: every aspect ratio must be in [0.25, 8]"),
         (lambda a: 3 <= a.resolution <= 60, "--resolution must be in [3, 60]"),
-        (lambda a: a.dt > 0, "--dt must be > 0"),
+        (lambda a: a.dt is None or a.dt > 0, "--dt must be > 0"),
         (lambda a: a.duration > 0, "--duration must be > 0"),
         (lambda a: a.floor_friction >= 0, "--floor-friction must be >= 0"),
         (lambda a: a.E > 0, "--E must be > 0"),
@@ -568,6 +571,8 @@ def main(argv=None):
         (lambda a: a.output_every >= 0, "--output-every must be >= 0")])
     if args.quick:
         args.aspect, args.resolution, args.dt, args.sweep, args.wall = 1.0, 6, 2e-3, None, "smooth"
+    if args.dt is None:     # dt with the spacing h = L0 / resolution (1 ms at L0 / 10)
+        args.dt = 1e-3 * 10 / args.resolution
     if args.refine is None:
         args.refine = not args.quick
     comm = MPI.COMM_WORLD
