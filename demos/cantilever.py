@@ -17,7 +17,7 @@ import numpy as np
 from mpi4py import MPI
 
 import pfem_dolfinx as pfem
-from pfem_dolfinx.cli import demo_parser, parse, run_with_output
+from pfem_dolfinx.cli import demo_parser, parse, run_with_output, run_demo
 from pfem_dolfinx.output import plot_von_mises, write_history_csv
 
 
@@ -74,4 +74,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    run_demo(main)

@@ -104,7 +104,7 @@ import numpy as np
 from mpi4py import MPI
 
 import pfem_dolfinx as pfem
-from pfem_dolfinx.cli import demo_parser, parse, run_with_output
+from pfem_dolfinx.cli import demo_parser, parse, run_with_output, run_demo
 from pfem_dolfinx.output import particle_fields, write_history_csv, pyplot
 from pfem_dolfinx.remesh.alpha_shape import triangle_areas
 
@@ -445,4 +445,4 @@ def _animate(path, frames, surface):
 
 
 if __name__ == "__main__":
-    main()
+    run_demo(main)

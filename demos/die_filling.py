@@ -177,7 +177,7 @@ import numpy as np
 from mpi4py import MPI
 
 import pfem_dolfinx as pfem
-from pfem_dolfinx.cli import demo_parser, parse, resume, run_with_output
+from pfem_dolfinx.cli import demo_parser, parse, resume, run_with_output, run_demo
 from pfem_dolfinx.output import write_history_csv, pyplot
 from pfem_dolfinx.scene_checks import particles_inside_body
 
@@ -680,4 +680,4 @@ def _initial_cells(sim):
 
 
 if __name__ == "__main__":
-    main()
+    run_demo(main)

@@ -108,7 +108,7 @@ import numpy as np
 from mpi4py import MPI
 
 import pfem_dolfinx as pfem
-from pfem_dolfinx.cli import demo_parser, parse, resume, run_with_output
+from pfem_dolfinx.cli import demo_parser, parse, resume, run_with_output, run_demo
 from pfem_dolfinx.output import write_history_csv, pyplot
 
 WIDTH, HEIGHT, VELOCITY = 1.0, 1.5, 1.0                 # mm, mm, mm/s
@@ -381,4 +381,4 @@ def _face_width(x, top_face, spacing):
 
 
 if __name__ == "__main__":
-    main()
+    run_demo(main)

@@ -138,7 +138,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 import pfem_dolfinx as pfem
-from pfem_dolfinx.cli import demo_parser, parse, resume, run_with_output
+from pfem_dolfinx.cli import demo_parser, parse, resume, run_with_output, run_demo
 from pfem_dolfinx.clouds import rectangle_cloud
 from pfem_dolfinx.output import write_history_csv, pyplot
 from pfem_dolfinx.remesh.alpha_shape import triangle_areas
@@ -603,4 +603,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    run_demo(main)

@@ -56,6 +56,20 @@ def resume(sim, folder, t_end):
         raise SystemExit(2)
 
 
+def run_demo(main, argv=None):
+    """A demo's `__main__`: main(argv), where a StepFailed (raised on every rank alike)
+    is reported once, on rank 0, with what to try, and ends the process with exit code 1
+    instead of a traceback from every rank."""
+    from .simulation import StepFailed
+    try:
+        main(argv)
+    except StepFailed as exc:
+        if MPI.COMM_WORLD.rank == 0:
+            print(f"StepFailed: {exc}\n(the output folder holds the run up to the last good "
+                  "step)", file=sys.stderr)
+        raise SystemExit(1) from None
+
+
 def run_with_output(sim, t_end, record, out, output_every, comm=MPI.COMM_WORLD):
     """Run `sim` to t_end (s), calling record(sim, step) after every step, and write the
     ParaView series (output.ParaViewSeries) into `out` every `output_every` steps and
