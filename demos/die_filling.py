@@ -141,7 +141,12 @@ Why 2-rank runs differ: MUMPS. Two 2-rank runs with MUMPS differ from the first 
 ScaLAPACK root) or ICNTL(28) = 1 (sequential analysis); two with SuperLU_DIST
 (`--solver superlu_dist`) are identical to the last digit (the same partitioner and
 assembly: so neither differs from run to run), and 1-rank runs repeat. A SuperLU_DIST
-full run was slower (t = 0.39 s after 7.6 min, stopped for time), not measured to the end.
+full run on 2 ranks (merged code, machine shared with 3 other processes) completed: fill
+0.974 at most, 0.754 when the back wall leaves the cavity, final 0.748, no free particle,
+none through a wall, deepest 0.006 mm in the die (0.019 mm in the shoe), 606 steps, 296
+dt halvings, Newton median 12, 553 s. Four 2-rank full runs with MUMPS stopped (D, E, F
+and one on the merged code at t = 0.484 s), so SuperLU_DIST is the default on more than
+one rank (--solver mumps for MUMPS).
 
 Powder through a wall: in every run so far every particle deeper than h/2 inside the die
 or the shoe was a free one (in no cell: no dofs, no interface element). The core now
@@ -511,9 +516,11 @@ def main(argv=None):
                         help="height of the shoe walls' feet above the die plate (spacings)")
     parser.add_argument("--edge-radius", type=float, default=2.0,
                         help="radius of the cavity's rounded edges (spacings)")
-    parser.add_argument("--solver", choices=("mumps", "superlu_dist"), default="mumps",
-                        help="parallel LU of the Newton steps: MUMPS (default) or SuperLU_DIST, "
-                             "whose runs on 2 ranks repeat to the last digit (MUMPS's do not)")
+    parser.add_argument("--solver", choices=("mumps", "superlu_dist"), default=None,
+                        help="parallel LU of the Newton steps: SuperLU_DIST (the default on "
+                             "more than one rank: its runs repeat to the last digit, MUMPS's "
+                             "do not, and its 2-rank full run completed where four with MUMPS "
+                             "stopped) or MUMPS")
     parser.add_argument("--far-edge", choices=tuple(FAR_EDGE), default="round",
                         help="the cavity's far edge, which the shoe's feet slide over with "
                              "powder under them: a 45 deg chamfer or a round (4 chords)")
@@ -661,6 +668,8 @@ def solver_options(solver, comm):
     relative in the energies; the same runs with SuperLU_DIST, and with MUMPS on 1 rank,
     repeat to the last digit), and a realisation's round-off grows where the powder
     flows. On 1 rank the default (MUMPS or PETSc's LU) is kept."""
+    if solver is None:
+        solver = "superlu_dist"
     if solver == "mumps" or comm.size == 1:
         return {}
     return {"pc_factor_mat_solver_type": solver}

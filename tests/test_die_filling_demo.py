@@ -35,7 +35,8 @@ def test_fill_ratio_rises_monotonically_and_exceeds_0_8(die_filling):
     # powder surface crosses the cavity's mouth at its two rounded edges the alpha shape
     # may drop or add a boundary triangle from one step to the next. Measured to
     # t = 0.32 s: a strictly monotone rise to 0.972 on 1 rank, to 0.965-0.976 in all the
-    # 2-rank full runs measured and to 0.971 in the 2-rank quick run (rule 7 or not).
+    # 2-rank full runs measured and to 0.971 in the 2-rank quick run (rule 7 or not; 0.969
+    # with SuperLU_DIST, now the 2-rank default: 201 steps, 71 dt halvings, 58 s).
     # Later the surplus sliding over the filled cavity drags its surface (drops of
     # 0.0045 and 0.0119 by t = 0.42 s, and 0.024 in a 2-rank quick run that ended
     # there): the quick run stops before.
