@@ -87,7 +87,10 @@ on 2. So at a = 1 the runout of one run is known to +-0.3 (three spacings), not 
 hole in the porous thin end of the deposit (bins of thickness / h ... 1.58, 1.40, 0.61,
 1.37, 1.32 ... in the 1.00 run) stops the first-thin-bin front early. Taking the
 outermost bin at least a spacing thick instead was tried: a = 1 then gave 1.40 and
-a = 4 7.50 (+57 %, a lump ahead of the deposit), so it is not used. The floor carries the weight of the mesh to 1.2 % or better in every run. At
+a = 4 7.50 (+57 %: some part beyond the first thin bin is a spacing thick; not
+inspected), so it is not used.
+
+The floor carries the weight of the mesh to 1.2 % or better in every run. At
 a = 4 the particle count of the column (grains and floor rows) grows from 713
 to 881 (900 on 2 ranks); the meshed area (grains and base layer) gains 18 % / 19 % of L0 H0,
 within the 23 % / 24 % the base layer can take. At a = 1 the area gains 11.5 % (12.6 %
