@@ -330,22 +330,25 @@ class Simulation:
             tris.append((tri, sl.start))
         return tris
 
-    def _kept_triangulation(self, i, x, h):
-        """Body i's previous alpha shape if the moved particles still have it (within
-        the flip tolerance; remesh/reuse.py), else None."""
+    def _previous_topology(self, i, n_points):
+        """(body i's previous alpha shape, the CellTopology of its cells), the latter
+        computed once per cell set."""
         previous = self._triangulation[i][0]
         topology = self._cell_topology.get(i)
         if topology is None or topology.cells is not previous.cells:
-            topology = self._cell_topology[i] = CellTopology.of(previous, len(x))
+            topology = self._cell_topology[i] = CellTopology.of(previous, n_points)
+        return previous, topology
+
+    def _kept_triangulation(self, i, x, h):
+        """Body i's previous alpha shape if the moved particles still have it (within
+        the flip tolerance; remesh/reuse.py), else None."""
+        previous, topology = self._previous_topology(i, len(x))
         return kept_alpha_shape(x, h, self.alpha, previous, self.flip_tolerance, topology)
 
     def _flipped_triangulation(self, i, x, h):
         """Body i's previous alpha shape repaired by edge flips (remesh/repair.py), or
         None when flips cannot give the alpha shape (then: a fresh Delaunay)."""
-        previous = self._triangulation[i][0]
-        topology = self._cell_topology.get(i)
-        if topology is not None and topology.cells is not previous.cells:
-            topology = None
+        previous, topology = self._previous_topology(i, len(x))
         return flipped_alpha_shape(x, h, self.alpha, previous, self.flip_tolerance, topology)
 
     def _check_initial_overlap(self):
