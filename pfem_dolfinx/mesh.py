@@ -10,8 +10,8 @@ import numpy as np
 import ufl
 from dolfinx import graph
 from dolfinx import mesh as dmesh
-from dolfinx.cpp.mesh import build_dual_graph
-from mpi4py import MPI
+
+from .partition import coordinate_bisection, facet_ghosts, owner_and_ghost_lists
 
 # Bound on the cells sharing a facet (a body cell and the interface elements on it).
 MAX_CELLS_PER_FACET = 8
@@ -41,27 +41,32 @@ class ParticleMesh:
         return self.mesh.geometry.index_map().size_local
 
 
-def partition_rank0_cells(comm, nparts, cell_types, cells):
+def rank0_cell_partitioner(points):
     """Cell partitioner (dolfinx's CellPartitionFunction) for meshes whose cells all sit
-    on rank 0, as `create_particle_mesh` gives them: owner and shared-facet ghost ranks
-    of every cell, by PT-SCOTCH on the dual graph (cells joined through a facet).
+    on rank 0, as `create_particle_mesh` gives them, over the particle coordinates
+    `points` (N, 2) on rank 0: owner and shared-facet ghost ranks of every cell by
+    recursive coordinate bisection of the cell centroids (partition.py).
 
-    All cells on one rank make the dual graph a local one, so it is built on
-    MPI.COMM_SELF with no bound on the cells per facet (interface elements put up to
-    MAX_CELLS_PER_FACET on one). dolfinx's own partitioner builds it on `comm`, and with
-    a bound above 2 it takes every facet with fewer cells as a possible process
-    boundary and matches them all across ranks: 59 s instead of 0.1 s for 2e5 cells on
-    2 ranks (measured, dolfinx 0.11), the same graph. The graph partitioner and the
-    ghosting (graph.partitioner_scotch with ghosting) are the library's. Into one part
-    there is nothing to partition: every cell goes to rank 0 with no ghost (dolfinx
-    calls the partitioner on one rank too; the dual graph cost 0.08 s at 2e5 cells).
+    (Until 2026-12 it was PT-SCOTCH on the dual graph, built on MPI.COMM_SELF because
+    dolfinx's own partitioner builds it on `comm`, and with a bound on the cells per
+    facet above 2, which the interface elements need, it takes every facet with fewer
+    cells as a possible process boundary and matches them all across ranks: 59 s
+    instead of 0.1 s for 2e5 cells on 2 ranks, dolfinx 0.11.) Into one part there is
+    nothing to partition: every cell goes to rank 0 with no ghost (dolfinx calls the
+    partitioner on one rank too).
     """
-    if nparts == 1:
-        n_cells = len(cells[0]) // 3
-        return graph.adjacencylist(np.zeros(n_cells, np.int32),
-                                   np.arange(n_cells + 1, dtype=np.int32))._cpp_object
-    dual = build_dual_graph(MPI.COMM_SELF, cell_types, cells, None)
-    return graph.partitioner_scotch()(comm, nparts, dual, True)
+    def partition(comm, nparts, cell_types, cells):
+        flat = np.asarray(cells[0]).reshape(-1, 3)
+        n_cells = len(flat)
+        if nparts == 1 or n_cells == 0:
+            return graph.adjacencylist(np.zeros(n_cells, np.int32),
+                                       np.arange(n_cells + 1, dtype=np.int32))._cpp_object
+        centroids = (points[flat[:, 0]] + points[flat[:, 1]] + points[flat[:, 2]]) / 3.0
+        owner = coordinate_bisection(centroids, nparts)
+        ghost_cell, ghost_rank = facet_ghosts(flat, owner, len(points), MAX_CELLS_PER_FACET)
+        data, offsets = owner_and_ghost_lists(owner, ghost_cell, ghost_rank)
+        return graph.adjacencylist(data, offsets)._cpp_object
+    return partition
 
 
 def create_particle_mesh(comm, domain, points, cells) -> ParticleMesh:
@@ -77,10 +82,10 @@ def create_particle_mesh(comm, domain, points, cells) -> ParticleMesh:
     # this rank and a third (interface) cell on another hid their shared vertex, which
     # then got a dof on each rank (a loose dof: singular matrix, seen on 2 ranks).
     # (Measured on 2 ranks, 22500 particles: create_mesh's bound costs nothing, 0.75 s
-    # with 2 or 8; the partitioner is partition_rank0_cells, see there.)
+    # with 2 or 8; the partitioner is rank0_cell_partitioner, see there.)
     msh = dmesh.create_mesh(comm, np.asarray(cells, np.int64), domain,
                             np.ascontiguousarray(points, np.float64),
-                            partitioner=partition_rank0_cells,
+                            partitioner=rank0_cell_partitioner(points),
                             max_facet_to_cell_links=MAX_CELLS_PER_FACET)
     node_particle = np.asarray(msh.geometry.input_global_indices, dtype=np.int64)
     cell_nodes = msh.geometry.dofmaps[0]

@@ -210,6 +210,9 @@ class Simulation:
         self._particle_reactions = np.zeros_like(self.particles.x)
         self._triangulation = None
         self._cell_topology = {}   # per body: adjacency of its current cells (reuse.py)
+        # per body, the alpha shape the other ranks hold for the parallel kept-shape test:
+        # rank 0 keeps the cells it last sent, the others the Triangulation received
+        self._shared_cells, self._replica_shapes = {}, {}
         self._pending_triangulation = None   # rank 0: the refinement's, if the cloud stayed
         self._remapped_cells = {}  # rank 0, per refined body: its previous cells, new ids
         self._index_map = None     # old -> new particle ids of the last refinement
@@ -302,9 +305,11 @@ class Simulation:
             raise error
         return result
 
-    def _triangulate(self):
-        """Per body alpha shape of the current cloud (rank 0): cells over global ids."""
-        p = self.particles
+    def _triangulate(self, kept=None):
+        """Per body alpha shape of the current cloud (rank 0): cells over global ids.
+        kept: per body, the outcome of the kept-shape test already run by all ranks
+        (_kept_shapes); the other bodies are tested here."""
+        p, kept = self.particles, kept or {}
         tris = []
         for i, body in enumerate(self.scene.bodies):
             sl = p.body_slice(i)
@@ -313,7 +318,7 @@ class Simulation:
             remapped = self._remapped_cells.pop(i, None)
             tri, flipped = None, False
             if persist and remapped is None:
-                tri = self._kept_triangulation(i, p.x[sl], p.h[sl])
+                tri = kept[i] if i in kept else self._kept_triangulation(i, p.x[sl], p.h[sl])
                 if tri is None:
                     tri = self._flipped_triangulation(i, p.x[sl], p.h[sl])
                     flipped = tri is not None
@@ -332,8 +337,8 @@ class Simulation:
 
     def _previous_topology(self, i, n_points):
         """(body i's previous alpha shape, the CellTopology of its cells), the latter
-        computed once per cell set."""
-        previous = self._triangulation[i][0]
+        computed once per cell set (on a rank other than 0: the replica of the shape)."""
+        previous = self._triangulation[i][0] if self.comm.rank == 0 else self._replica_shapes[i]
         topology = self._cell_topology.get(i)
         if topology is None or topology.cells is not previous.cells:
             topology = self._cell_topology[i] = CellTopology.of(previous, n_points)
@@ -350,6 +355,38 @@ class Simulation:
         None when flips cannot give the alpha shape (then: a fresh Delaunay)."""
         previous, topology = self._previous_topology(i, len(x))
         return flipped_alpha_shape(x, h, self.alpha, previous, self.flip_tolerance, topology)
+
+    def _kept_shapes(self) -> dict:
+        """Collective, Step I on more than one rank: per body whose previous alpha shape
+        every rank holds (and no refinement renumbered), its kept shape at the moved
+        particles or None (reuse.py), each rank testing its share of the cells and edges:
+        the test is the larger part of Step I's serial work while the mesh is kept (60 ms
+        of a 1 s step on 2 ranks at 1e5 particles). {} on one rank."""
+        if self.comm.size == 1 or self.transfer != "persist":
+            return {}
+
+        def candidates():
+            if self._triangulation is None or self._pending_triangulation is not None:
+                return []
+            return [i for i, (tri, _) in enumerate(self._triangulation)
+                    if i not in self._remapped_cells and tri.cells is self._shared_cells.get(i)]
+        p, out = self.particles, {}
+        for i in self._on_rank0(candidates):
+            sl = p.body_slice(i)
+            previous, topology = self._previous_topology(i, sl.stop - sl.start)
+            out[i] = kept_alpha_shape(p.x[sl], p.h[sl], self.alpha, previous,
+                                      self.flip_tolerance, topology, comm=self.comm)
+        return out
+
+    def _shapes_to_share(self) -> dict:
+        """Rank 0: the bodies' alpha shapes the other ranks do not hold yet (for
+        _kept_shapes), marked as sent."""
+        if self.comm.size == 1 or self.transfer != "persist":
+            return {}
+        shapes = {i: tri for i, (tri, _) in enumerate(self._triangulation)
+                  if tri.cells is not self._shared_cells.get(i)}
+        self._shared_cells.update({i: tri.cells for i, tri in shapes.items()})
+        return shapes
 
     def _check_initial_overlap(self):
         """Bodies must not overlap at t = 0 (and every body's cloud must triangulate:
@@ -376,11 +413,13 @@ class Simulation:
         that mesh: they are kept (the usual case between element flips)."""
         t0 = time.perf_counter()
         self._refine_particles()
-        cells, interface, unchanged = None, None, False
+        kept = self._kept_shapes()
+        cells, interface, unchanged, shapes = None, None, False, None
         if self.comm.rank == 0:
             previous = self._triangulation
-            self._triangulation = self._pending_triangulation or self._triangulate()
+            self._triangulation = self._pending_triangulation or self._triangulate(kept)
             self._pending_triangulation = None
+            shapes = self._shapes_to_share()
             cells = np.concatenate([t.cells + off for t, off in self._triangulation])
             interface = self._interface_elements()
             cells = np.concatenate([cells, interface.nodes])
@@ -394,7 +433,10 @@ class Simulation:
                          and len(interface) == 0 and self._problem.contact is None
                          and np.array_equal(keys, self._mesh_keys))
             self._mesh_keys = keys
-        unchanged, interface = self.comm.bcast((unchanged, None if unchanged else interface), root=0)
+        unchanged, interface, shapes = self.comm.bcast(
+            (unchanged, None if unchanged else interface, shapes), root=0)
+        if self.comm.rank != 0:
+            self._replica_shapes.update(shapes)
         times["delaunay_alpha"] = time.perf_counter() - t0
         if unchanged:
             self._steps_since_remesh = 0
@@ -698,6 +740,7 @@ class Simulation:
         self._particle_density_constants = self._density_constants()
         self._particle_reactions = np.zeros_like(self.particles.x)
         self._cell_topology, self._remapped_cells = {}, {}
+        self._shared_cells, self._replica_shapes = {}, {}
         self._pending_triangulation, self._index_map, self._split_edges = None, None, None
         if self._problem is not None:
             self._problem.destroy()

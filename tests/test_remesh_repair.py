@@ -76,7 +76,9 @@ def test_the_bending_cantilever_remeshes_to_the_same_cells_with_and_without_flip
     """In a run, the cells the flips give are the full pipeline's at every step: the
     cantilever (spacing 0.05, 2121 particles) under gravity for 80 steps, whose bending
     flips diagonals (twice), with the repair and with Qhull instead (measured at 25632
-    particles too: the same cells in all 40 steps, positions equal to 9e-16 m)."""
+    particles too: the same cells in all 40 steps, positions equal to 9e-16 m). On more
+    than one rank the first run also tests the kept shape on all ranks, each its share
+    (Simulation._kept_shapes), the second on rank 0 alone."""
     from mpi4py import MPI
 
     import pfem_dolfinx as pfem
@@ -88,8 +90,15 @@ def test_the_bending_cantilever_remeshes_to_the_same_cells_with_and_without_flip
     for repair in (True, False):
         sim = pfem.Simulation(pfem.Scene([cantilever_body(0.05)], gravity=(0.0, -9.81)),
                               dt=0.01, remesh="always", progress=False, comm=comm)
-        flips = [0]
+        flips, shared_keeps = [0], [0]
         if repair:
+            kept_shapes = sim._kept_shapes
+
+            def counted_keeps():
+                out = kept_shapes()
+                shared_keeps[0] += sum(tri is not None for tri in out.values())
+                return out
+            sim._kept_shapes = counted_keeps
             original = sim._flipped_triangulation
 
             def counted(*args):
@@ -99,13 +108,15 @@ def test_the_bending_cantilever_remeshes_to_the_same_cells_with_and_without_flip
             sim._flipped_triangulation = counted
         else:
             sim._flipped_triangulation = lambda *args: None
+            sim._kept_shapes = lambda: {}
         keys = []
         for _ in range(80):
             sim.step()
             if comm.rank == 0:
                 keys.append(np.sort(cell_keys(sim.current_cells(), len(sim.particles.x))))
-        runs.append((keys, sim.particles.x.copy(), comm.bcast(flips[0], root=0)))
-    (with_keys, with_x, flips), (without_keys, without_x, _) = runs
+        runs.append((keys, sim.particles.x.copy(), comm.bcast(flips[0], root=0), shared_keeps[0]))
+    (with_keys, with_x, flips, shared_keeps), (without_keys, without_x, _, _) = runs
     assert flips >= 1, "the run never repaired by flips: the test tests nothing"
+    assert comm.size == 1 or shared_keeps >= 60, "the kept shape was not tested on all ranks"
     assert all(np.array_equal(a, b) for a, b in zip(with_keys, without_keys))
     assert np.abs(with_x - without_x).max() < 1e-12

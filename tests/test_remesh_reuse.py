@@ -79,3 +79,25 @@ def test_a_flip_beyond_the_tolerance_or_a_stretched_cell_is_not_kept():
     assert kept_alpha_shape(sheared, H, ALPHA, previous, TOLERANCE) is None
     stretched = points * np.array([1.0, 2.5])     # R = sqrt(1 + 2.5^2) h / 2 = 1.35 h > 1.3 h
     assert kept_alpha_shape(stretched, H, ALPHA, previous, TOLERANCE) is None
+
+
+def test_the_test_split_over_ranks_gives_the_serial_verdict():
+    """comm: each rank tests its share of the cells and edges (and the last one (iv));
+    the combined verdict must be the serial one, for kept and declined clouds alike
+    (on 1 rank the split is the whole)."""
+    from mpi4py import MPI
+    comm = MPI.COMM_WORLD
+    points = grid()
+    previous = alpha_shape_triangles(points, H, ALPHA)
+    rng = np.random.default_rng(3)
+    verdicts = []
+    for amplitude in np.repeat([0.002, 0.05, 0.2], 4):
+        moved = comm.bcast(points + rng.normal(scale=amplitude * H, size=points.shape))
+        serial = kept_alpha_shape(moved, H, ALPHA, previous, TOLERANCE)
+        split = kept_alpha_shape(moved, H, ALPHA, previous, TOLERANCE, comm=comm)
+        assert (serial is None) == (split is None), f"amplitude {amplitude}"
+        if split is not None:
+            assert split.cells is previous.cells
+            assert np.array_equal(split.edge_normals, serial.edge_normals)
+        verdicts.append(serial is None)
+    assert any(verdicts) and not all(verdicts)      # both outcomes occur

@@ -149,18 +149,11 @@ def _delaunay_within(points, p, q, c, d, tolerance):
     return bool(np.all(delaunay_within(points, p, q, c, d, tolerance)))
 
 
-def _interior_edges_delaunay(points, topo, tolerance):
-    """(ii): angle(p c q) + angle(p d q) <= pi + tolerance on every shared edge."""
-    p, q = topo.interior_edges.T
-    c, d = topo.opposite.T
-    return _delaunay_within(points, p, q, c, d, tolerance)
-
-
-def _boundary_cells_delaunay(points, tree, tri, topo, tolerance):
+def _boundary_cells_delaunay(points, tree, a, b, c, tolerance):
     """(iii): particles beyond a boundary edge a-b inside the circumcircle of its cell
     (a, b, c) must satisfy angle(a c b) + angle(a d b) <= pi + tolerance."""
-    a, b = tri.boundary_edges.T
-    c = topo.boundary_third
+    if len(a) == 0:
+        return True
     centre, radius = _circumcircles(points, np.column_stack([a, b, c]))
     hits = tree.query_ball_point(centre, radius * (1.0 - EMPTY_CIRCLE_MARGIN))
     counts = np.fromiter(map(len, hits), np.int64, len(hits))
@@ -222,27 +215,51 @@ def _overlaps_cells(points, topo, triangles):
 
 
 def kept_alpha_shape(points, h, alpha, previous: Triangulation, angle_tolerance,
-                     topology: CellTopology | None = None):
+                     topology: CellTopology | None = None, comm=None):
     """The previous alpha shape at the new positions `points` (a Triangulation with the
     same cells, boundary and isolated particles, and the boundary normals of `points`),
     or None when the cells may have changed (tests (i)-(iv) of the module docstring).
 
     points (N, 2) and h (N,) as in alpha_shape_triangles; angle_tolerance (rad) as in
     keep_previous_diagonals; topology: CellTopology.of(previous, N), if already known.
+    comm: an MPI communicator whose ranks all hold the same points and previous shape
+    (collective): each rank tests its share of the cells, shared edges and boundary
+    edges, the last one also (iv), and the verdicts are combined (the same on all).
     """
     points = np.asarray(points, dtype=np.float64)
     h = np.broadcast_to(np.asarray(h, dtype=np.float64), (len(points),))
-    if not np.isfinite(points).all() or not _cells_pass(points, h, alpha, previous.cells):
-        return None
-    topo = topology if topology is not None else CellTopology.of(previous, len(points))
-    if not _interior_edges_delaunay(points, topo, angle_tolerance):
-        return None
-    tree = cKDTree(points)
-    if not (_boundary_cells_delaunay(points, tree, previous, topo, angle_tolerance)
-            and _no_new_cells(points, h, alpha, tree, topo)):
+    rank, size = (0, 1) if comm is None else (comm.rank, comm.size)
+    kept = _tests_pass(points, h, alpha, previous, angle_tolerance, topology, rank, size)
+    if comm is not None and size > 1:
+        from mpi4py import MPI
+        kept = comm.allreduce(kept, op=MPI.LAND)
+    if not kept:
         return None
     return Triangulation(cells=previous.cells, boundary_edges=previous.boundary_edges,
                          edge_normals=_outward_normals(points, previous.boundary_edges),
                          boundary_edge_cells=previous.boundary_edge_cells,
                          boundary_particles=previous.boundary_particles,
                          isolated=previous.isolated)
+
+
+def _tests_pass(points, h, alpha, previous, angle_tolerance, topology, rank, size) -> bool:
+    """Tests (i)-(iii) on share `rank` of `size` of the cells, shared edges and
+    boundary edges; (iv), on the last share's rank (it needs no split: the
+    triangulation of the particles outside the cells is small)."""
+    share = lambda rows: rows[len(rows) * rank // size: len(rows) * (rank + 1) // size]
+    if not np.isfinite(points).all() or not _cells_pass(points, h, alpha, share(previous.cells)):
+        return False
+    topo = topology if topology is not None else CellTopology.of(previous, len(points))
+    p, q = share(topo.interior_edges).T
+    c, d = share(topo.opposite).T
+    if not _delaunay_within(points, p, q, c, d, angle_tolerance):
+        return False
+    # an unbalanced tree without node shrinking: the same answers to the ball queries
+    # (the tests use only counts, all and any of them) at a third of the build time
+    # (6.5 vs 20 ms at 1e5 particles)
+    tree = cKDTree(points, balanced_tree=False, compact_nodes=False)
+    a, b = share(previous.boundary_edges).T
+    if not _boundary_cells_delaunay(points, tree, a, b, share(topo.boundary_third),
+                                    angle_tolerance):
+        return False
+    return rank != size - 1 or _no_new_cells(points, h, alpha, tree, topo)
