@@ -33,11 +33,16 @@ def smoothed_increments(comm, cell_particles, cell_increments, cell_areas, n_par
     for j in range(k):   # k <= a few components: a loop over components, not particles
         sums[:, j + 1] = np.bincount(ids, weights=weighted[:, j], minlength=n_particles)
     comm.Allreduce(MPI.IN_PLACE, sums, op=MPI.SUM)
-    mass = sums[:, 0]
-    increments = np.zeros((n_particles, k))
+    return lumped_quotient(sums[:, 0], sums[:, 1:]), sums[:, 0]
+
+
+def lumped_quotient(mass, sums):
+    """(M_L^-1)_II int N_I dsigma: the sums over each particle's cells of A_e dsigma_e / 3
+    (n, k) over its lumped masses (n,); zero where a particle touches no cell."""
+    out = np.zeros_like(sums)
     touched = mass > 0.0
-    increments[touched] = sums[touched, 1:] / mass[touched, None]
-    return increments, mass
+    out[touched] = sums[touched] / mass[touched, None]
+    return out
 
 
 def cell_keys(cell_particles: np.ndarray, n_particles: int) -> np.ndarray:
@@ -132,10 +137,8 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
     # lumped projection (M_L^-1 int N_I dsigma) of this rank's particles
     mass = incidence @ (areas / 3.0)
     weighted = np.column_stack([areas, areas[:, None] * incs])     # (nc, 1 + k): w, w dsigma
-    sums = incidence @ (weighted[:, 1:] / 3.0)
-    lumped = np.zeros_like(sums)
+    lumped = lumped_quotient(mass, incidence @ (weighted[:, 1:] / 3.0))
     touched = mass > 0.0
-    lumped[touched] = sums[touched] / mass[touched, None]
 
     cell, per_node = patch.indices, topo["patch_size"]
     inv_h = np.repeat(1.0 / h[rows], per_node)
