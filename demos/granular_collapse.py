@@ -54,15 +54,46 @@ Set-up (defaults):
   floor reaches 2.5 (else 1.6) times the law's runout beyond the face: the thin tongue
   ahead of the deposit runs to 1.7-2.0 times it, and a grain past the floor's end falls.
 
-Runout: L_inf is where the deposit's thickness, averaged over bins one spacing wide,
-first falls below one spacing going out from the wall (the thickness of a bin: the area
-of the cells of grains only whose centroid lies in it, over h). A continuum of spacing h
-does not resolve a layer thinner than h, and at the end a porous tongue of grains, one
-cell thick with holes, lies ahead of the deposit; the farthest grain of the deposit (the
-largest cluster of meshed grains each within 1.5 h of another) is printed beside L_inf.
-Both are known to about one spacing (h / L0 = 0.1 in runout units at the default
-h = L0 / 10), and both step back and forth by a spacing or more from one step to the
-next near rest, as grains at the tip join and leave the alpha shape.
+Runout: L_inf is where the deposit's thickness, averaged over strips one spacing wide,
+first falls below one spacing going out from the wall (the thickness of a strip: the area
+of the cells of grains only inside it, each cell cut exactly at the strip's edges, over
+h). The deposit at rest is a body several particle rows thick, with a straight free
+surface, and ahead of it a tongue of one row of grains on the floor (its cells: the base
+layer under the grains and the zigzag between grains at different heights, 0.6-1.2 h of
+thickness with holes), which runs on to the farthest grain. A strip at least h thick
+holds the area of a full row of cells of grains above the base layer, that is two rows
+of grains; one row of grains is no continuum at spacing h (no particle inside it, one
+cell across; it is a feature of the particle insertion: with
+--no-refine the farthest grain stayed within a spacing of the front, 1.09 against 1.00
+at a = 1, measured earlier). So the front is the end of the body the continuum
+resolves, the nearest it has to the toe of the deposit that the experiments read off
+side views. The farthest grain of the deposit (the largest cluster of meshed grains
+each within 1.5 h of another) is printed beside L_inf, and so is the front of the
+earlier measure, which put each cell's whole area in the strip of its centroid.
+
+Why that earlier measure scattered by +-3 spacings at a = 1 (measured, h = L0 / 10, 1
+and 2 ranks, the thickness profile logged every step): (1) mostly the binning: a cell of
+area ~h^2 / 2 whose centroid crosses a strip's edge moves ~h / 2 of thickness at once,
+and the thin end of the deposit is 1.2-1.6 h thick over several strips, so one cell
+flips the first thin strip by several spacings. In the 1-rank run, with the deposit
+nearly at rest (kinetic energy 4 % of its peak), the strips 1.22 h and 1.32 h became
+0.81 h and 1.74 h in the last 3 steps (their sum kept) and the front went from 1.20 to
+0.70; in the same run continued to 6 tau it went 1.20, 0.70, 1.20 around 4.2 tau. Over
+the last 40 steps of five runs it took 0.7..1.3, 1.0..1.4, 0.9..1.2, 0.9..1.3, 0.7..1.2
+(up to 8 changes); with the cells cut at the strips' edges 1.1..1.2 or 1.3 (at most one
+change). (2) The flow is not quite at rest at 4 tau at a = 1 (kinetic energy 4-6 % of
+its peak; below 0.1 % from 4.8 tau on): the exact front is the same at 4 and 6 tau in a
+1-rank (1.30) and a 2-rank run (1.40); the earlier one went 0.70 -> 1.20 and 0.90 -> 1.30
+(its flicker). (3) Realisations that differ by roundoff are different flows at the
+scale of a spacing: the kinetic energies of a 1- and a 2-rank run differ by 1e-12 of
+the peak from t = 0.06 s, 1e-8 at 0.12 s, then 1e-2 within 5 ms at 0.13-0.28 s, when
+the particle insertion makes a different choice (the particle counts differ from then
+on); the deposits' bodies end within two spacings of each other (below) and their
+farthest grains within two (1.92-2.12). The flip repair changes the realisation, not
+the spread (1.20 with it off). It is not grains joining or leaving the alpha shape at
+the tip: the farthest grain is fixed from 3.5 tau on. With the h / 2 threshold instead
+(not used; the one-row tongue is 0.6-1.2 h thick, so h / 2 falls inside it), a = 1 gives
+1.4-1.6 and a = 4 6.90 (a hole in the tongue).
 
 Measured (defaults, h = L0 / 10, refinement on; 1 rank unless said; the machine was
 shared with other jobs, so the times are loose; runs on 2 ranks differ by a spacing or
@@ -89,6 +120,24 @@ hole in the porous thin end of the deposit (bins of thickness / h ... 1.58, 1.40
 outermost bin at least a spacing thick instead was tried: a = 1 then gave 1.40 and
 a = 4 7.50 (+57 %: some part beyond the first thin bin is a spacing thick; not
 inspected), so it is not used.
+
+The table and the paragraph above used the centroid binning. With the cells cut at the
+strips' edges (the same code otherwise; shared machine, so the times are loose; the
+centroid binning's front and the farthest grain in brackets): a = 1, 1 rank: 1.30
+(+8 %; 0.70, 2.04; 404 steps, 0 halvings, 20 s), the same run to 6 tau 1.30 (1.20), with
+the flips turned off 1.20 (1.30, 2.11; 405 steps, 2 halvings); 2 ranks: 1.30 (1.40,
+1.92; 404 steps, 0 halvings, 49 s), 1.20 (1.20, 2.04; 406 steps, 4 halvings), 1.20 (1.20,
+2.12; 405 steps, 2 halvings) and a run to 6 tau 1.40 (1.30, 2.06; 606 steps, 0 halvings;
+1.40 also at 4 tau). Six realisations: 1.20 to 1.40 (0 to +17 %), where the centroid
+binning gave 0.70 to 1.40. a = 4, 1 rank: 5.50 (+15 %; 5.10, 8.95; 811 steps, 5
+halvings, 257 s): A4R2. At --resolution 20 (h = L0 / 20, dt 0.5 ms) a = 1 gives 1.50
+(+25 %; 1.45, 2.48; 812 steps, 8 halvings, 575 s, kinetic energy at the end 6 % of its
+peak): that deposit's toe tapers over more strips, and a layer thinner than L0 / 10 is
+now resolved; with the threshold at L0 / 10 (two of its spacings) on its strips the
+same deposit ends at 1.15, on strips L0 / 10 wide at 1.40. The runout read from a
+tapering toe thus moves with the thinnest layer the continuum resolves; not
+investigated further (a = 4 at resolution 20 gave 7.35 with the centroid binning, not
+re-measured).
 
 The floor carries the weight of the mesh to 1.2 % or better in every run. At
 a = 4 the particle count of the column (grains and floor rows) grows from 713
@@ -219,40 +268,70 @@ def main_mass(x, meshed, reach):
     return main
 
 
+def area_left_of(x, cells, edges):
+    """(cells, edges) array: the area (m^2) of each triangle that lies left of each
+    vertical line x = edge (m). With the vertices sorted by x, x1 <= x2 <= x3, and A the
+    triangle's area, that part is 0 for c <= x1, A (c - x1)^2 / ((x2 - x1)(x3 - x1)) for
+    x1 < c <= x2 (the tip at vertex 1 cut off by x = c is similar to the part left of
+    x = x2, whose area is A (x2 - x1) / (x3 - x1)), A - A (x3 - c)^2 / ((x3 - x1)
+    (x3 - x2)) for x2 < c < x3 (the same cut from the right) and A for c >= x3."""
+    x1, x2, x3 = np.sort(x[cells, 0], axis=1).T[:, :, None]
+    area = triangle_areas(x, cells)[:, None]
+    c = np.asarray(edges, dtype=float)[None, :]
+    # the unused branches divide by zero where two vertices share an x: guarded
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rising = area * (c - x1) ** 2 / ((x2 - x1) * (x3 - x1))
+        falling = area - area * (x3 - c) ** 2 / ((x3 - x1) * (x3 - x2))
+    return np.where(c <= x1, 0.0, np.where(c >= x3, area,
+                                           np.where(c <= x2, rising, falling)))
+
+
 def thickness_profile(x, cells, grains, spacing):
-    """Deposit thickness (m) on bins [k h, (k + 1) h) of x: the area of the cells of
-    grains only (not the base layer a particle floor meshes between the grains and its
-    rows) whose centroid lies in the bin, over h."""
+    """Deposit thickness (m) on strips [k h, (k + 1) h) of x, k = 0, 1, ...: the area of
+    the cells of grains only (not the base layer a particle floor meshes between the
+    grains and its rows) inside the strip, over h (the cells cut exactly at the strip's
+    edges, area_left_of: the thickness moves continuously with the particles)."""
+    cells = cells[grains[cells].all(axis=1)]
+    edges = spacing * np.arange(int(np.ceil(x[cells, 0].max(initial=0.0) / spacing)) + 2)
+    return np.diff(area_left_of(x, cells, edges).sum(axis=0)) / spacing
+
+
+def centroid_thickness_profile(x, cells, grains, spacing):
+    """thickness_profile with each cell's whole area put in the strip of its centroid
+    (the earlier measure, printed beside: a cell of area ~h^2 / 2 that crosses a strip's
+    edge moves ~h / 2 of thickness at once)."""
     cells = cells[grains[cells].all(axis=1)]
     centroid = x[cells].mean(axis=1)
     bins = np.floor(np.maximum(centroid[:, 0], 0.0) / spacing).astype(int)
     return np.bincount(bins, weights=triangle_areas(x, cells)) / spacing
 
 
-def side_thickness(x, cells, grains, spacing, side):
-    """thickness_profile of one side (side = +1: x >= 0, -1: x <= 0, mirrored)."""
+def side_thickness(x, cells, grains, spacing, side, profile=thickness_profile):
+    """profile (thickness_profile or centroid_thickness_profile) of one side (side = +1:
+    x >= 0, -1: x <= 0, mirrored): the cells of grains whose centroid is on that side."""
     mirrored = x * np.array([side, 1.0])
     cells = cells[grains[cells].all(axis=1)]
     cells = cells[mirrored[cells, 0].mean(axis=1) >= 0.0]
-    return thickness_profile(mirrored, cells, grains, spacing)
+    return profile(mirrored, cells, grains, spacing)
 
 
 def deposit_front(thickness, spacing):
-    """L (m): the deposit ends, going out from the wall, at the first bin thinner than
-    one spacing; L is the far edge of the bin before it."""
+    """L (m): the deposit ends, going out from the wall, at the first strip thinner than
+    one spacing; L is the far edge of the strip before it."""
     thin = np.flatnonzero(thickness < spacing)
     return spacing * (thin[0] if len(thin) else len(thickness))
 
 
 def deposit_geometry(x, cells, grains, spacing, sides=(1,)):
-    """(front L (m), farthest grain of the deposit's cluster (m), height (m), meshed
-    area of the grains (m^2), area of the base layer (m^2), grains off the cluster,
-    lowest meshed grain y (m), farthest meshed grain (m)).
+    """(front L (m), L of the centroid binning (m), farthest grain of the deposit's
+    cluster (m), height (m), meshed area of the grains (m^2), area of the base layer
+    (m^2), grains off the cluster, lowest meshed grain y (m), farthest meshed grain (m)).
 
-    L is where the deposit's thickness, averaged over one spacing, falls below one
-    spacing (thickness_profile, deposit_front): the continuum cannot resolve a layer
+    L is where the deposit's thickness, averaged over strips one spacing wide, falls below
+    one spacing (thickness_profile, deposit_front): the continuum cannot resolve a layer
     thinner than its spacing, and a porous tongue of grains one cell thick with holes
-    runs ahead of the deposit. The cluster is the largest set
+    runs ahead of the deposit. The same front of the earlier centroid binning
+    (centroid_thickness_profile) is returned beside it. The cluster is the largest set
     of meshed grains in which each lies within 1.5 spacings of another (a fixed
     distance, not the alpha shape's connectivity, which at rest flickers from one step
     to the next at the tip); its farthest grain is printed beside L. The grains' area is
@@ -265,11 +344,13 @@ def deposit_geometry(x, cells, grains, spacing, sides=(1,)):
     on_grains = grains[cells]
     area = float(triangle_areas(x, cells[on_grains.all(axis=1)]).sum())
     base = float(triangle_areas(x, cells[on_grains.any(axis=1) & ~on_grains.all(axis=1)]).sum())
-    front = np.mean([deposit_front(side_thickness(x, cells, grains, spacing, side), spacing)
-                     for side in sides])
+    front, centroid_front = (
+        np.mean([deposit_front(side_thickness(x, cells, grains, spacing, side, profile),
+                               spacing) for side in sides])
+        for profile in (thickness_profile, centroid_thickness_profile))
     tip = np.mean([float((side * x[main, 0]).max()) for side in sides])
-    return (float(front), float(tip), float(x[main, 1].max()), area, base,
-            int((grains & ~main).sum()), float(x[meshed & grains, 1].min()),
+    return (float(front), float(centroid_front), float(tip), float(x[main, 1].max()), area,
+            base, int((grains & ~main).sum()), float(x[meshed & grains, 1].min()),
             float(np.mean([(side * x[meshed & grains, 0]).max() for side in sides])))
 
 
@@ -321,14 +402,15 @@ def run_case(aspect, args, out, comm):
             frames[0].update(x=start, eps_p=np.zeros(len(x)),
                              cells=sim._on_rank0(lambda: grain_cells(sim)))
             area0[0] = sim._on_rank0(
-                lambda: deposit_geometry(start, column_cells(sim), grains, spacing, sides)[3])
-        front, tip, top, area, base, loose, lowest, reach = sim._on_rank0(
+                lambda: deposit_geometry(start, column_cells(sim), grains, spacing, sides)[4])
+        front, centroid_front, tip, top, area, base, loose, lowest, reach = sim._on_rank0(
             lambda: deposit_geometry(x, column_cells(sim), grains, spacing, sides))
         floor_force = (sim.reaction("column", where=floor_rows) if floor_rows
                        else sim.contact_force("column", "floor"))
         rows.append(dict(t=rec.t, dt=rec.dt, kinetic=rec.kinetic_energy,
                          strain=rec.strain_energy, contact=rec.contact_energy,
-                         gravity_work=rec.external_work, front=front, tip=tip, height=top,
+                         gravity_work=rec.external_work, front=front,
+                         front_centroid=centroid_front, tip=tip, height=top,
                          area=area, base_layer=base, meshed_reach=reach,
                          loose=loose, lowest=lowest, sunk=int(np.sum(x[grains, 1] < floor_top - 0.25 * spacing)),
                          floor_fx=floor_force[0], floor_fy=floor_force[1],
@@ -352,7 +434,9 @@ def run_case(aspect, args, out, comm):
     summary = dict(
         aspect=aspect, spacing=spacing, particles=int(grains.sum()), floor=args.floor,
         runout=runout, law=law,
-        runout_error=runout / law - 1.0, front=front, tip=float(h["tip"][-1]),
+        runout_error=runout / law - 1.0, front=front,
+        runout_centroid=float(h["front_centroid"][-1] - WIDTH) / WIDTH,
+        tip=float(h["tip"][-1]),
         tip_runout=float(h["tip"][-1] - WIDTH) / WIDTH, final_height=h["height"][-1],
         height0=height, area0=area0[0],
         # meshed area of grains and base layer, less the most the particle floor can add
@@ -395,7 +479,8 @@ def run_case(aspect, args, out, comm):
               f"h = {spacing:.3g} m, {s['particles']} particles, floor: {args.floor}"
               f"{'' if args.floor == 'particles' else f', mu = {args.floor_friction}'}):\n"
               f"  runout (L_inf - L0)/L0 = {runout:.3f}, Lube et al. 2005: {law:.3f} "
-              f"({100 * s['runout_error']:+.1f} %); farthest grain of the deposit: "
+              f"({100 * s['runout_error']:+.1f} %); with the cells binned by centroid "
+              f"{s['runout_centroid']:.3f}; farthest grain of the deposit: "
               f"{s['tip_runout']:.3f}\n"
               f"  final height {s['final_height']:.4f} m (H0 {height:.4f} m); meshed area: "
               f"grains {s['area0']:.4g} -> {h['area'][-1]:.4g} m^2, base layer "
@@ -594,10 +679,12 @@ def main(argv=None):
         plot_sweep(out / "runout.png", results, [a for a, _ in failed])
         with open(out / "runout.csv", "w", newline="") as fh:
             writer = csv.writer(fh)
-            writer.writerow(["aspect", "runout", "lube_2005", "relative_error", "wall_s"])
-            writer.writerows([[r["aspect"], r["runout"], r["law"], r["runout_error"], r["wall"]]
+            writer.writerow(["aspect", "runout", "lube_2005", "relative_error",
+                             "runout_centroid_binning", "farthest_grain", "wall_s"])
+            writer.writerows([[r["aspect"], r["runout"], r["law"], r["runout_error"],
+                               r["runout_centroid"], r["tip_runout"], r["wall"]]
                               for r in results])
-            writer.writerows([[a, np.nan, float(lube_runout(a)), np.nan, np.nan]
+            writer.writerows([[a, np.nan, float(lube_runout(a)), np.nan, np.nan, np.nan, np.nan]
                               for a, _ in failed])
         print("sweep: " + "; ".join(f"a = {r['aspect']:g}: {r['runout']:.2f} vs "
                                     f"{r['law']:.2f} ({100 * r['runout_error']:+.0f} %)"

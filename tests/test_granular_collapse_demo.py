@@ -1,21 +1,24 @@
 """demos/granular_collapse.py --quick (a = 1 Drucker-Prager half column, h = L0 / 6,
 floor of fixed particle rows, 4 tau), on 1 and 2 ranks: the column must really collapse
-and come to rest on the floor, with its mass kept.
+and come to rest on the floor, with its mass kept; and the deposit's thickness profile,
+from which the runout is read, must integrate the cells exactly strip by strip.
 
 Measured on the quick case, 1 rank / 2 ranks (the flow amplifies roundoff, so they
-differ): runout (L - L0) / L0 = 0.50 / 0.50 where the deposit thins below one spacing,
-1.05 / 0.60 to its farthest grain (Lube et al. 2005: 1.2; at h = L0 / 6 the front is
-known to a spacing, 0.17), final height 0.080 m of 0.1 m, meshed area +23 % of L0 H0
-of which at most 28 % can be base layer, kinetic energy at the end 3e-6 / 5e-5 of its
-peak, floor force 280.8 / 277.1 N/m against the 281.4 / 281.1 N/m weight of the mesh,
-4 / 7 of 49 grains off the deposit, 203 steps, 1 / 2 dt halvings, median 6 Newton
-iterations. With --refine (particle insertion and removal, the full runs' default;
-1 rank): runout 0.67, farthest grain 2.35 (a tongue one cell thick), final height
-0.074 m, meshed area +31 % of L0 H0 of which at most 39 % can be base layer, kinetic
-energy at the end 6e-3 of its peak, floor force 317.5 N/m against the 316.9 N/m weight
-of the mesh, 0 of 49 grains off the deposit, column particles 99 -> 116, 202 steps, no
-dt halving, median 6 Newton iterations.
+differ): runout (L - L0) / L0 = 0.50 / 0.67 where the deposit thins below one spacing
+(the same with the cells binned by centroid, the earlier measure), 1.20 / 0.81 to its
+farthest grain (Lube et al. 2005: 1.2; at h = L0 / 6 the front is known to a spacing,
+0.17), final height 0.080 / 0.082 m of 0.1 m, meshed area +18 / +20 % of L0 H0 of which
+at most 20 / 19 % can be base layer, kinetic energy at the end 3e-3 / 1.5e-3 of its peak,
+floor force / weight of the mesh (median of the last 20 steps) 1.013 / 0.994, 3 / 4 of 49
+grains off the deposit, 202 / 203 steps, 0 / 1 dt halvings, median 6 Newton iterations.
+With --refine (particle insertion and removal, the full runs' default): runout 0.67 /
+1.17 (0.67 / 0.67 binned by centroid), farthest grain 2.31 / 2.34 (a tongue one cell
+thick), final height 0.074 / 0.073 m, meshed area +31 / +33 % of L0 H0 of which at most
+38 / 39 % can be base layer, kinetic energy at the end 6e-3 / 9e-3 of its peak, floor
+force / weight 1.002 / 1.001, 0 of 49 grains off the deposit, column particles 99 -> 117
+/ 115, 203 / 202 steps, 1 / 0 dt halvings, median 6 Newton iterations.
 """
+import numpy as np
 import pytest
 from mpi4py import MPI
 
@@ -118,3 +121,35 @@ def test_bad_command_line_values_exit_with_code_2():
         with pytest.raises(SystemExit) as exit_info:
             demo.main(argv + ["--quiet"])
         assert exit_info.value.code == 2, argv
+
+
+def test_thickness_profile_cuts_cells_at_the_strip_edges():
+    """The runout is read from the thickness of strips one spacing wide: each cell's area
+    must go to the strips it covers, in proportion, so that a particle moving a little
+    moves a little thickness (a cell put whole in the strip of its centroid moves ~h / 2
+    of thickness at once when the centroid crosses a strip's edge)."""
+    demo = load_demo("granular_collapse")
+    # right triangle (0, 0), (3, 0), (0, 3): the parts on strips [0, 1), [1, 2), [2, 3)
+    # are 3 - 1/2, (4 - 1) / 2 and 1/2 (areas of the similar tips cut off at x = 1, 2, 3)
+    x = np.array([[0.0, 0.0], [3.0, 0.0], [0.0, 3.0]])
+    thickness = demo.thickness_profile(x, np.array([[0, 1, 2]]), np.ones(3, bool), 1.0)
+    assert np.allclose(thickness[:3], [2.5, 1.5, 0.5]) and np.allclose(thickness[3:], 0.0)
+    # a Delaunay mesh of scattered points: the strips add up to the area of the cells of
+    # grains only (a cell touching a non-grain, floor particle is not counted)
+    from scipy.spatial import Delaunay
+    rng = np.random.default_rng(0)
+    x = rng.random((60, 2)) * [0.3, 0.05]
+    cells = Delaunay(x).simplices
+    grains = x[:, 1] > 0.005
+    own = cells[grains[cells].all(axis=1)]
+    (ux, uy), (vx, vy) = (x[own[:, 1]] - x[own[:, 0]]).T, (x[own[:, 2]] - x[own[:, 0]]).T
+    area = 0.5 * np.abs(ux * vy - uy * vx).sum()
+    thickness = demo.thickness_profile(x, cells, grains, 0.01)
+    assert thickness.sum() * 0.01 == pytest.approx(area, rel=1e-12)
+    # continuity: a triangle whose centroid sits on a strip's edge (x = 0.01), its right
+    # vertex moved by 1e-9 m either way: the strips change by about 1e-9 of their value
+    # (the centroid binning would move the whole cell from one strip to the next)
+    x = np.array([[0.0, 0.0], [0.03, 0.0], [0.0, 0.03]])
+    left, right = (demo.thickness_profile(x + [[0, 0], [shift, 0], [0, 0]], np.array([[0, 1, 2]]),
+                                          np.ones(3, bool), 0.01) for shift in (-1e-9, 1e-9))
+    assert np.abs(left[:3] - right[:3]).max() < 1e-6 * left[:3].max()
