@@ -130,8 +130,14 @@ the flips turned off 1.20 (1.30, 2.11; 405 steps, 2 halvings); 2 ranks: 1.30 (1.
 2.12; 405 steps, 2 halvings) and a run to 6 tau 1.40 (1.30, 2.06; 606 steps, 0 halvings;
 1.40 also at 4 tau). Six realisations: 1.20 to 1.40 (0 to +17 %), where the centroid
 binning gave 0.70 to 1.40. a = 4, 1 rank: 5.50 (+15 %; 5.10, 8.95; 811 steps, 5
-halvings, 257 s): A4R2. At --resolution 20 (h = L0 / 20, dt 0.5 ms) a = 1 gives 1.50
-(+25 %; 1.45, 2.48; 812 steps, 8 halvings, 575 s, kinetic energy at the end 6 % of its
+halvings, 257 s); 2 ranks: 5.90 (+23 %; 5.30, 8.99; 813 steps, 10 halvings, ~120 s) and
+5.70 (+19 %; 5.20, 8.71; 823 steps, 29 halvings, 155 s). There the body ends in a layer
+of two rows of grains, 1.1-1.4 h thick, whose extent differs by up to 4 spacings between
+realisations (the flow's, not the measure's: the front does not change over the last 40
+steps of any of the three); the centroid binning put the front 0.4-0.6 shorter in all
+three, as a first passage below a threshold of a profile made noisy (by the binning)
+comes early. At --resolution 20 (h = L0 / 20, dt 0.5 ms) a = 1 gives 1.50 (+25 %;
+1.45, 2.48; 812 steps, 8 halvings, about 130 s, kinetic energy at the end 6 % of its
 peak): that deposit's toe tapers over more strips, and a layer thinner than L0 / 10 is
 now resolved; with the threshold at L0 / 10 (two of its spacings) on its strips the
 same deposit ends at 1.15, on strips L0 / 10 wide at 1.40. The runout read from a
