@@ -128,8 +128,9 @@ centroid binning's front and the farthest grain in brackets): a = 1, 1 rank: 1.3
 the flips turned off 1.20 (1.30, 2.11; 405 steps, 2 halvings); 2 ranks: 1.30 (1.40,
 1.92; 404 steps, 0 halvings, 49 s), 1.20 (1.20, 2.04; 406 steps, 4 halvings), 1.20 (1.20,
 2.12; 405 steps, 2 halvings) and a run to 6 tau 1.40 (1.30, 2.06; 606 steps, 0 halvings;
-1.40 also at 4 tau). Six realisations: 1.20 to 1.40 (0 to +17 %), where the centroid
-binning gave 0.70 to 1.40. a = 4, 1 rank: 5.50 (+15 %; 5.10, 8.95; 811 steps, 5
+1.40 also at 4 tau), with the flips turned off 1.40 (1.00, 2.05; 404 steps, 0
+halvings). Seven realisations: 1.20 to 1.40 (0 to +17 %), where the centroid binning
+gave 0.70 to 1.40. a = 4, 1 rank: 5.50 (+15 %; 5.10, 8.95; 811 steps, 5
 halvings, 257 s); 2 ranks: 5.90 (+23 %; 5.30, 8.99; 813 steps, 10 halvings, ~120 s) and
 5.70 (+19 %; 5.20, 8.71; 823 steps, 29 halvings, 155 s). There the body ends in a layer
 of two rows of grains, 1.1-1.4 h thick, whose extent differs by up to 4 spacings between
