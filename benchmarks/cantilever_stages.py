@@ -109,6 +109,8 @@ def main():
                    help="no remeshing skips: fresh Delaunay and a new mesh every step")
     p.add_argument("--cpu-time", action="store_true",
                    help="time with the process's CPU time (see the docstring)")
+    p.add_argument("--name", default=None,
+                   help="results/<name>.{json,md} instead of the name the options give")
     a = p.parse_args()
     if a.cpu_time:
         global CLOCK
@@ -160,6 +162,7 @@ def main():
     stem = ("cantilever_stages" + ("_ladder" if a.ladder else "") + ("_cpu" if a.cpu_time else "")
             + ("_every_step_mesh" if a.every_step_mesh else "")
             + (f"_np{comm.size}" if comm.size > 1 else "") + ("_quick" if a.quick else ""))
+    stem = a.name or stem
     (out / f"{stem}.json").write_text(json.dumps(dict(ranks=comm.size, info=info,
                                                       results=results), indent=2))
     (out / f"{stem}.md").write_text(f"# PFEM cantilever: {clock} time per step by stage\n\n"

@@ -13,13 +13,16 @@ each figure (and each pair's speed-up: runs of the same code on these shared mac
 differ by about 3 %). Printed and written to results/rank_speedup{,_quick,_<N>_steps}.{json,md}:
 
     speed-up        (time on 1 rank) / (time on 2 ranks), steady step and whole run
-    serial share    the stages only rank 0 does (Delaunay + alpha shape of all
-                    particles), % of the 2-rank steady step
+    serial share    Step I's triangulation stage (rank 0's edge flips, or Qhull and
+                    alpha shape, of all particles; the kept-shape test is split over
+                    the ranks), % of the 2-rank steady step
 
 Target (issue 6): speed-up >= 1.6 at 1e5 particles. In the first ~10 steps the cells
-do not change (the mesh is kept: no mesh creation, the reuse test instead of Qhull);
+do not change (the mesh is kept: no mesh creation, the reuse test instead of Qhull,
+each rank testing its share of the cells and edges);
 with --steps 30 the bending beam's cells flip and the run remeshes: rank 0 repairs the
-cells by edge flips (remesh/repair.py) and a new mesh, matrix and MUMPS analysis follow.
+cells by edge flips (remesh/repair.py) and a new mesh (partitioned by coordinate
+bisection, partition.py), matrix and MUMPS analysis follow.
 """
 import argparse
 import json
@@ -101,7 +104,7 @@ def main():
     md = cl.markdown_table(["", "1 rank", "2 ranks", "speed-up", "speed-up of each pair"], rows)
     info = (f"{one['particles']} particles, {steps} steps, remesh='always', wall time (max "
             f"over ranks), OMP_NUM_THREADS=1, median of {a.repeat} pair(s) of runs (1 rank, "
-            f"then 2, alternately); serial share (rank-0 Delaunay + alpha shape) "
+            f"then 2, alternately); serial share (Step I triangulation stage) "
             f"{100 * serial:.0f} % of the 2-rank steady step; Newton {one['newton_per_step']:.2f}"
             f" / {two['newton_per_step']:.2f} iterations per step; load average at end "
             f"{os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")

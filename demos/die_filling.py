@@ -148,6 +148,19 @@ dt halvings, Newton median 12, 553 s. Four 2-rank full runs with MUMPS stopped (
 and one on the merged code at t = 0.484 s), so SuperLU_DIST is the default on more than
 one rank (--solver mumps for MUMPS).
 
+The cells have since been partitioned by coordinate bisection (pfem_dolfinx/partition.py)
+instead of PT-SCOTCH: a different 2-rank realisation, and with SuperLU_DIST it stopped
+(repeated exactly, twice): StepFailed at t = 0.469 s (step 402, 254 s): Newton stalls at
+a residual of 0.16-0.25 (from 130) over 60 iterates at every dt down to dt / 64, the
+largest free residual at a powder particle 1.3 mm from the cavity's far wall and 1.7 mm
+above its floor (restarted from a checkpoint at step 400 and inspected). With 10 dt
+halvings allowed instead of 6 that step passes at dt / 128, and the run stops later, at
+t = 0.691 s (step 867, 435 s): Newton stalls (0.35-0.58 from 6) down to dt / 1024 =
+2 us, with sticking friction elements of powder on the trailing wall's inner face
+(x = 17.1 mm, over the cavity) and on the far round, whose stick/slip switch is the
+suspected cause (not verified). 6 halvings stay the default (the 1-rank run needs no
+more); neither stall is explained further.
+
 Powder through a wall: in every run so far every particle deeper than h/2 inside the die
 or the shoe was a free one (in no cell: no dofs, no interface element). The core now
 stops a free particle's ballistic flight where it crosses a rigid body's surface and
@@ -157,8 +170,9 @@ particles, put none through a wall. Free particles are cut loose by the jumps.
 What does not work: (1) the 2-rank full run is not reliable: runs D and F met kinetic-
 energy jumps that rule 7 did not prevent (not located: 2-rank runs with MUMPS cannot be
 repeated; a run with --solver superlu_dist that fails could be restarted from a
-checkpoint and inspected, as the 1-rank one was), and run E the pinch under the foot at
-the far round. (2) The strike-off is not clean. The trailing wall's foot slides at
+checkpoint and inspected, as the 1-rank one was), run E the pinch under the foot at
+the far round, and the SuperLU_DIST runs on the coordinate-bisection partition Newton
+stalls at t = 0.469 and 0.691 s (above). (2) The strike-off is not clean. The trailing wall's foot slides at
 y = 0, but a PFEM shear band is at least one element (h = 3 mm = 0.15 D) thick: the
 particles within a spacing or two below the mouth are tied by their cells to the
 surplus the wall pushes, and they are dragged out over the far edge (1 rank: the fill
