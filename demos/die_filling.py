@@ -156,10 +156,19 @@ largest free residual at a powder particle 1.3 mm from the cavity's far wall and
 above its floor (restarted from a checkpoint at step 400 and inspected). With 10 dt
 halvings allowed instead of 6 that step passes at dt / 128, and the run stops later, at
 t = 0.691 s (step 867, 435 s): Newton stalls (0.35-0.58 from 6) down to dt / 1024 =
-2 us, with sticking friction elements of powder on the trailing wall's inner face
-(x = 17.1 mm, over the cavity) and on the far round, whose stick/slip switch is the
-suspected cause (not verified). 6 halvings stay the default (the 1-rank run needs no
-more); neither stall is explained further.
+2 us. Restarted from the step-860 checkpoint and inspected: no contact, stick/slip or
+plastic state switches over the last 25 residual evaluations, and the contact elements'
+and the return mapping's tangents agree with finite differences (1e-9); the cause is
+two powder particles 1.4 um apart on the die plate at x = 55.05 mm (in the surplus the
+trailing wall drags out), whose cells are needles: areas 2e-5 h^2 and 5e-4 h^2, but
+circumradii of about 1.1 h (a needle with one tiny edge has a small circumcircle), so
+they pass the alpha test, which bounds the circumradius, not the shape. In the stalled
+iterates their trial shear stress is 2.5e5 Pa, 1000 times the powder's. Not fixed: the
+particle removal of pfem.Refinement (min_distance) spares boundary particles, which
+these are; a removal of near-coincident boundary particles, or a needle criterion in
+the alpha shape, is the next step. The t = 0.469 s stall is a different one (cell areas
+0.06-1.5 h^2, increments of 30-80 um: a flow event), not located. 6 halvings stay the
+default (the 1-rank run needs no more).
 
 Powder through a wall: in every run so far every particle deeper than h/2 inside the die
 or the shoe was a free one (in no cell: no dofs, no interface element). The core now
@@ -172,7 +181,8 @@ energy jumps that rule 7 did not prevent (not located: 2-rank runs with MUMPS ca
 repeated; a run with --solver superlu_dist that fails could be restarted from a
 checkpoint and inspected, as the 1-rank one was), run E the pinch under the foot at
 the far round, and the SuperLU_DIST runs on the coordinate-bisection partition Newton
-stalls at t = 0.469 and 0.691 s (above). (2) The strike-off is not clean. The trailing wall's foot slides at
+stalls at t = 0.469 s and at 0.691 s (needle cells of two near-coincident particles on
+the plate; above). (2) The strike-off is not clean. The trailing wall's foot slides at
 y = 0, but a PFEM shear band is at least one element (h = 3 mm = 0.15 D) thick: the
 particles within a spacing or two below the mouth are tied by their cells to the
 surplus the wall pushes, and they are dragged out over the far edge (1 rank: the fill
