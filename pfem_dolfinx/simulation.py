@@ -344,11 +344,13 @@ class Simulation:
             topology = self._cell_topology[i] = CellTopology.of(previous, n_points)
         return previous, topology
 
-    def _kept_triangulation(self, i, x, h):
+    def _kept_triangulation(self, i, x, h, comm=None):
         """Body i's previous alpha shape if the moved particles still have it (within
-        the flip tolerance; remesh/reuse.py), else None."""
+        the flip tolerance; remesh/reuse.py), else None. comm: test it on all its ranks
+        together (collective)."""
         previous, topology = self._previous_topology(i, len(x))
-        return kept_alpha_shape(x, h, self.alpha, previous, self.flip_tolerance, topology)
+        return kept_alpha_shape(x, h, self.alpha, previous, self.flip_tolerance, topology,
+                                comm=comm)
 
     def _flipped_triangulation(self, i, x, h):
         """Body i's previous alpha shape repaired by edge flips (remesh/repair.py), or
@@ -373,9 +375,9 @@ class Simulation:
         p, out = self.particles, {}
         for i in self._on_rank0(candidates):
             sl = p.body_slice(i)
-            previous, topology = self._previous_topology(i, sl.stop - sl.start)
-            out[i] = kept_alpha_shape(p.x[sl], p.h[sl], self.alpha, previous,
-                                      self.flip_tolerance, topology, comm=self.comm)
+            # through _kept_triangulation, so that what replaces it (benchmarks' switches
+            # of the remeshing skips) acts on every rank count
+            out[i] = self._kept_triangulation(i, p.x[sl], p.h[sl], self.comm)
         return out
 
     def _shapes_to_share(self) -> dict:
