@@ -25,8 +25,8 @@ __all__ = ["coordinate_bisection", "facet_ghosts", "owner_and_ghost_lists"]
 
 def coordinate_bisection(centroids: np.ndarray, nparts: int) -> np.ndarray:
     """Part (0..nparts-1) of each point of `centroids` (M, 2): recursive bisection at
-    the median across the longer side of the bounding box, part sizes within one of
-    M / nparts."""
+    the median across the longer side of the bounding box, the parts in proportion
+    (sizes within one of M / nparts per level of bisection)."""
     part = np.zeros(len(centroids), np.int32)
 
     def split(rows, first, count):

@@ -415,11 +415,11 @@ class Simulation:
         that mesh: they are kept (the usual case between element flips)."""
         t0 = time.perf_counter()
         self._refine_particles()
-        kept = self._kept_shapes()
+        tested = self._kept_shapes()
         cells, interface, unchanged, shapes = None, None, False, None
         if self.comm.rank == 0:
             previous = self._triangulation
-            self._triangulation = self._pending_triangulation or self._triangulate(kept)
+            self._triangulation = self._pending_triangulation or self._triangulate(tested)
             self._pending_triangulation = None
             shapes = self._shapes_to_share()
             cells = np.concatenate([t.cells + off for t, off in self._triangulation])
