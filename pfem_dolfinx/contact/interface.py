@@ -615,8 +615,8 @@ def interface_elements(
     keep = np.sort(candidates[order[first]])
     # Rule 7: no penetration claimed through a face beside a convex corner the slave is
     # not behind.
-    beside = _beside_convex_corner(points, edges, slave[keep], edge_index[keep], gap[keep],
-                                   CORNER_DEPTH_MARGIN * h_element[keep])
+    beside = _beside_convex_corner(points, edges, slave[keep], edge_index[keep],
+                                   kin["t"][keep], gap[keep], CORNER_DEPTH_MARGIN * h_element[keep])
     keep = keep[~beside]
     return InterfaceMesh(
         slave=slave[keep],
@@ -677,14 +677,14 @@ def _in_convex_wedge(points, slave, edges, edge_index, kin, projection_tolerance
     return beyond & found & left_turn & before_next, following
 
 
-def _beside_convex_corner(points, edges, slave, edge_index, gap, margin):
-    """Rule 7: (E,) bool, the elements (P; Q1, Q2) with a negative gap g whose face meets
-    another boundary edge at a convex corner (Q1 or Q2, a left turn) behind whose line P
-    is shallower by more than `margin` (E,) (m): g' > g + margin, g' = n' . (x_P - x_Q).
+def _beside_convex_corner(points, edges, slave, edge_index, tangent, gap, margin):
+    """Rule 7: (E,) bool, the elements (P; Q1, Q2), their faces' unit tangents
+    `tangent` (E, 2) (from _kinematics), with a negative gap g whose face meets another
+    boundary edge at a convex corner (Q1 or Q2, a left turn) behind whose line P is
+    shallower by more than `margin` (E,) (m): g' > g + margin, g' = n' . (x_P - x_Q).
     Near a convex corner the body is the intersection of the two faces' half-planes, so
     P's signed distance to it is max(g, g') > g: P is not that deep behind this face."""
     q1, q2 = edges[edge_index, 0], edges[edge_index, 1]
-    tangent = _unit(points[q2] - points[q1])
     beside = np.zeros(slave.shape, bool)
     for corner, ends, arriving in ((q1, edges[:, 1], True), (q2, edges[:, 0], False)):
         order = np.argsort(ends, kind="stable")
