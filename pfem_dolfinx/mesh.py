@@ -1,6 +1,7 @@
 """Particles -> dolfinx mesh on all ranks (nodes = particles), and the maps between them.
 
-The triangles live on rank 0 (where the alpha shape ran); `create_mesh` partitions them.
+The triangles live on rank 0 (where the alpha shape ran); it partitions them and sends
+each rank its cells, from which `create_mesh` builds the distributed mesh.
 Particles in no triangle are dropped by dolfinx and stay on the particle side.
 """
 from dataclasses import dataclass
@@ -43,50 +44,103 @@ class ParticleMesh:
 
 def rank0_cell_partitioner(points):
     """Cell partitioner (dolfinx's CellPartitionFunction) for meshes whose cells all sit
-    on rank 0, as `create_particle_mesh` gives them, over the particle coordinates
-    `points` (N, 2) on rank 0: owner and shared-facet ghost ranks of every cell by
-    recursive coordinate bisection of the cell centroids (partition.py).
+    on rank 0: owner and shared-facet ghost ranks of every cell by recursive coordinate
+    bisection of the cell centroids over the particle coordinates `points` (N, 2) on
+    rank 0 (`cell_destinations`). `create_particle_mesh` uses it on one rank, where
+    every cell goes to rank 0 with no ghost (dolfinx calls the partitioner on one rank
+    too); on several it hands dolfinx cells already sent to their owners.
 
     (Until 2026-12 it was PT-SCOTCH on the dual graph, built on MPI.COMM_SELF because
     dolfinx's own partitioner builds it on `comm`, and with a bound on the cells per
     facet above 2, which the interface elements need, it takes every facet with fewer
     cells as a possible process boundary and matches them all across ranks: 59 s
-    instead of 0.1 s for 2e5 cells on 2 ranks, dolfinx 0.11.) Into one part there is
-    nothing to partition: every cell goes to rank 0 with no ghost (dolfinx calls the
-    partitioner on one rank too).
+    instead of 0.1 s for 2e5 cells on 2 ranks, dolfinx 0.11.)
     """
     def partition(comm, nparts, cell_types, cells):
         flat = np.asarray(cells[0]).reshape(-1, 3)
-        n_cells = len(flat)
-        if nparts == 1 or n_cells == 0:
-            return graph.adjacencylist(np.zeros(n_cells, np.int32),
-                                       np.arange(n_cells + 1, dtype=np.int32))._cpp_object
-        centroids = (points[flat[:, 0]] + points[flat[:, 1]] + points[flat[:, 2]]) / 3.0
-        owner = coordinate_bisection(centroids, nparts)
-        ghost_cell, ghost_rank = facet_ghosts(flat, owner, len(points), MAX_CELLS_PER_FACET)
-        data, offsets = owner_and_ghost_lists(owner, ghost_cell, ghost_rank)
-        return graph.adjacencylist(data, offsets)._cpp_object
+        if nparts == 1 or len(flat) == 0:
+            return graph.adjacencylist(np.zeros(len(flat), np.int32),
+                                       np.arange(len(flat) + 1, dtype=np.int32))._cpp_object
+        return graph.adjacencylist(*cell_destinations(points, flat, nparts)[1:])._cpp_object
     return partition
 
 
-def create_particle_mesh(comm, domain, points, cells) -> ParticleMesh:
-    """Partition the rank-0 triangles `cells` (M, 3) over `points` (N, 2) to all ranks.
+def cell_destinations(points, cells, nparts):
+    """(owner (M,), data, offsets): each cell's owner rank by coordinate bisection of the
+    centroids, and the adjacency list of its destinations, owner first, then the ranks
+    that own a cell sharing a facet with it (partition.py)."""
+    centroids = (points[cells[:, 0]] + points[cells[:, 1]] + points[cells[:, 2]]) / 3.0
+    owner = coordinate_bisection(centroids, nparts)
+    ghost_cell, ghost_rank = facet_ghosts(cells, owner, len(points), MAX_CELLS_PER_FACET)
+    return (owner, *owner_and_ghost_lists(owner, ghost_cell, ghost_rank))
 
-    Shared-facet ghosting so that ghost cells carry consistent quadrature data.
-    """
-    if comm.rank != 0:
-        points, cells = np.empty((0, 2)), np.empty((0, 3), np.int64)
+
+def _scatter_rows(comm, rows_by_rank, rows, dtype, row_shape=()):
+    """Rank 0's `rows` (grouped by destination rank, `rows_by_rank[r]` of them for rank
+    r) scattered: each rank gets its group (MPI Scatterv on the raw buffer)."""
+    per_row = int(np.prod(row_shape, dtype=np.int64))
+    out = np.empty((int(rows_by_rank[comm.rank]),) + tuple(row_shape), dtype)
+    counts = np.asarray(rows_by_rank, np.int64) * per_row
+    send = [np.ascontiguousarray(rows, dtype), (counts, np.cumsum(counts) - counts)] \
+        if comm.rank == 0 else None
+    comm.Scatterv(send, out, root=0)
+    return out
+
+
+def _distributed_input(comm, points, cells):
+    """Rank 0's cells sent to their owners, with their destination lists, and its
+    points in contiguous blocks, as `create_mesh` takes distributed input: (local cells,
+    local destination data, offsets, local block of points). Sending the cells to their
+    owners ourselves, by one Scatterv, saves `create_mesh` its own distribution from
+    rank 0 (at 2e5 cells on 2 ranks 0.30-0.35 s instead of 0.36-0.45 s for the whole
+    create_mesh)."""
+    if comm.rank == 0:
+        owner, data, offsets = cell_destinations(points, cells, comm.size)
+        order = np.argsort(owner, kind="stable")
+        cells_by_rank = np.bincount(owner, minlength=comm.size)
+        n_links = np.diff(offsets)[order]
+        # the destinations of the cells in owner order: cell j's run starts at offsets[j]
+        starts = np.repeat(offsets[:-1][order] - np.cumsum(n_links) + n_links, n_links)
+        links = data[starts + np.arange(n_links.sum())]
+        links_by_rank = np.bincount(owner[order], weights=n_links, minlength=comm.size)
+        counts = (cells_by_rank, links_by_rank.astype(np.int64), len(points))
+        cells, points = cells[order], np.asarray(points, np.float64)
+    else:
+        counts, n_links, links = None, None, None
+    cells_by_rank, links_by_rank, n_points = comm.bcast(counts, root=0)
+    local = _scatter_rows(comm, cells_by_rank, cells, np.int64, (3,))
+    local_links = _scatter_rows(comm, cells_by_rank, n_links, np.int32)
+    local_offsets = np.zeros(len(local) + 1, np.int32)
+    np.cumsum(local_links, out=local_offsets[1:])
+    local_data = _scatter_rows(comm, links_by_rank, links, np.int32)
+    # node i of the global input lives on the rank whose block holds it
+    bounds = np.arange(comm.size + 1) * n_points // comm.size
+    x = _scatter_rows(comm, np.diff(bounds), points, np.float64, (2,))
+    return local, local_data, local_offsets, x
+
+
+def create_particle_mesh(comm, domain, points, cells) -> ParticleMesh:
+    """The mesh of rank 0's triangles `cells` (M, 3) over its `points` (N, 2), partitioned
+    over all ranks (coordinate bisection, shared-facet ghosts, so that ghost cells carry
+    consistent quadrature data). Only rank 0's arguments are read."""
     # up to 8 cells per facet: interface elements of several slaves share a master face.
     # create_mesh needs the bound too: it takes a facet with fewer local cells than the
     # bound as a possible process boundary; with the default 2, a facet with two cells on
     # this rank and a third (interface) cell on another hid their shared vertex, which
     # then got a dof on each rank (a loose dof: singular matrix, seen on 2 ranks).
     # (Measured on 2 ranks, 22500 particles: create_mesh's bound costs nothing, 0.75 s
-    # with 2 or 8; the partitioner is rank0_cell_partitioner, see there.)
-    msh = dmesh.create_mesh(comm, np.asarray(cells, np.int64), domain,
-                            np.ascontiguousarray(points, np.float64),
-                            partitioner=rank0_cell_partitioner(points),
-                            max_facet_to_cell_links=MAX_CELLS_PER_FACET)
+    # with 2 or 8.)
+    if comm.size == 1:
+        msh = dmesh.create_mesh(comm, np.asarray(cells, np.int64), domain,
+                                np.ascontiguousarray(points, np.float64),
+                                partitioner=rank0_cell_partitioner(points),
+                                max_facet_to_cell_links=MAX_CELLS_PER_FACET)
+    else:
+        local, data, offsets, x = _distributed_input(comm, points, cells)
+        destinations = graph.adjacencylist(data, offsets)._cpp_object
+        msh = dmesh.create_mesh(comm, local, domain, x,
+                                partitioner=lambda *args: destinations,
+                                max_facet_to_cell_links=MAX_CELLS_PER_FACET)
     node_particle = np.asarray(msh.geometry.input_global_indices, dtype=np.int64)
     cell_nodes = msh.geometry.dofmaps[0]
     cell_map = msh.topology.index_map(2)

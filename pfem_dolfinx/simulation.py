@@ -18,6 +18,7 @@ from .contact.assembly import InterfaceData
 from .contact.config import Contact
 from .contact.free_flight import stop_at_rigid_surfaces
 from .contact.setup import interface_data
+from .gather import allgather_rows
 from .materials import is_rigid
 from .compiled_forms import CompiledForms
 from .particles import ParticleState
@@ -790,7 +791,7 @@ class Simulation:
         sigma_new, dsigma, deps_p, areas_new = prob.end_of_step_state()
         own = prob.owned_body_cells
         # owned (particle, du, v_{n+1}, a_{n+1}) of every rank, gathered once
-        gathered = [np.concatenate(part) for part in zip(*self.comm.allgather(dofs))]
+        gathered = [allgather_rows(self.comm, part) for part in dofs]
         increments, lumped = self._smooth(prob.pmesh.cell_particles[own],
                                           np.column_stack([dsigma, deps_p])[own],
                                           areas_new[own], gathered)
@@ -837,8 +838,7 @@ class Simulation:
         self._external_work += work
         if support_force is not None:
             self._reactions = support_force
-            ids, forces = (np.concatenate(part) for part in
-                           zip(*self.comm.allgather(prob.particle_support_forces)))
+            ids, forces = (allgather_rows(self.comm, part) for part in prob.particle_support_forces)
             self._particle_reactions = np.zeros_like(p.x)
             self._particle_reactions[ids] = forces
         self.time += dt

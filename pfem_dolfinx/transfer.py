@@ -11,6 +11,8 @@ increment keeps the smoothing error from piling up on the total field.
 import numpy as np
 from mpi4py import MPI
 
+from .gather import allgather_rows
+
 
 def gauss_values_from_particles(cell_particles: np.ndarray, particle_values: np.ndarray):
     """(ncells, ...) centroid values of the P1 interpolant of particle values."""
@@ -61,8 +63,8 @@ def carried_over_values(comm, old_keys, old_values, new_keys):
     element needs no transfer: its history is kept exactly, so only new elements see the
     smoothing of Step II.
     """
-    keys = np.concatenate(comm.allgather(old_keys))
-    values = np.concatenate(comm.allgather(old_values))
+    keys = allgather_rows(comm, old_keys)
+    values = allgather_rows(comm, old_values)
     order = np.argsort(keys)
     keys, values = keys[order], values[order]
     pos = np.clip(np.searchsorted(keys, new_keys), 0, max(len(keys) - 1, 0))
@@ -96,7 +98,7 @@ def _patch_topology(comm, cell_particles, n_particles, cache):
     (particles bounds[rank] ... bounds[rank + 1] - 1: each rank fits its own block of
     particles), kept in `cache` (a dict that lives as long as the mesh)."""
     if "patch" not in cache:
-        cells = np.concatenate(comm.allgather(cell_particles))
+        cells = allgather_rows(comm, cell_particles)
         incidence = incidence_matrix(cells, n_particles)
         bounds = np.arange(comm.size + 1) * n_particles // comm.size
         lo, hi = bounds[comm.rank], bounds[comm.rank + 1]
@@ -132,7 +134,7 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
     patch, rows, incidence = topo["patch"], topo["rows"], topo["incidence_rows"]
     # every rank's cells: areas, centroids (of the positions x), increments, gathered once
     own = np.column_stack([cell_areas, x[cell_particles].mean(axis=1), cell_increments])
-    gathered = np.concatenate(comm.allgather(own)) if comm.size > 1 else own
+    gathered = allgather_rows(comm, own)
     areas, centroids, incs = gathered[:, 0], gathered[:, 1:3], gathered[:, 3:]
     # lumped projection (M_L^-1 int N_I dsigma) of this rank's particles
     mass = incidence @ (areas / 3.0)

@@ -62,3 +62,31 @@ def test_adjacency_lists_owner_first():
     data, offsets = owner_and_ghost_lists(owner, np.array([0, 2, 2]), np.array([0, 1, 2], np.int32))
     rows = [data[offsets[i]:offsets[i + 1]].tolist() for i in range(4)]
     assert rows == [[1, 0], [0], [0, 1, 2], [1]]
+
+
+def _keys(cells):
+    cells = np.sort(cells, axis=1)
+    return set(map(tuple, cells.tolist()))
+
+
+def test_particle_mesh_owns_each_rank0_cell_once_and_ghosts_its_facet_neighbours():
+    """create_particle_mesh on the ranks of the run (1, 2 under mpiexec): the owned cells
+    of all ranks are rank 0's cells, each once, in the parts coordinate bisection gives;
+    a rank's ghosts are the cells of other ranks sharing a facet with its own; nodes sit
+    at their particles. Only rank 0's arguments count (the others pass none)."""
+    from mpi4py import MPI
+
+    from pfem_dolfinx import mesh as pmesh
+    comm = MPI.COMM_WORLD
+    points, cells = _cloud(n=600, seed=3)
+    args = (points, cells) if comm.rank == 0 else (np.zeros((0, 2)), None)
+    m = pmesh.create_particle_mesh(comm, pmesh.ufl_domain(), *args)
+    owned = m.cell_particles[:m.n_owned_cells]
+    gathered = comm.allgather(owned)
+    assert sum(map(len, gathered)) == len(cells)
+    assert set().union(*map(_keys, gathered)) == _keys(cells)
+    owner = coordinate_bisection(points[cells].mean(axis=1), comm.size)
+    assert _keys(owned) == _keys(cells[owner == comm.rank])
+    ghost_cell, ghost_rank = facet_ghosts(cells, owner, len(points), 8)
+    assert _keys(m.cell_particles[m.n_owned_cells:]) == _keys(cells[ghost_cell[ghost_rank == comm.rank]])
+    assert np.allclose(m.mesh.geometry.x[:, :2], points[m.node_particle], rtol=0, atol=1e-15)

@@ -1,0 +1,25 @@
+"""Replicating rank-local arrays on every rank, by MPI buffer collectives.
+
+mpi4py's lower-case ``allgather`` pickles each rank's array and unpickles every other
+one; for the per-step exchanges of Step II (2e5 cells x 8 values, 1e5 particles x 7)
+that is 3-5 times the time of ``Allgatherv`` on the raw buffers (2 ranks: 15-25 ms
+against 3-10 ms for 100000 x 9 doubles a rank). Only the row counts travel pickled.
+"""
+import numpy as np
+
+__all__ = ["allgather_rows"]
+
+
+def allgather_rows(comm, array):
+    """Every rank's `array` stacked along the first axis, in rank order, on every rank:
+    ``np.concatenate(comm.allgather(array))`` without the pickling. The arrays must have
+    the same dtype and trailing shape on all ranks. On one rank, `array` itself."""
+    array = np.ascontiguousarray(array)
+    if comm.size == 1:
+        return array
+    rows = np.asarray(comm.allgather(array.shape[0]), np.int64)
+    per_row = int(np.prod(array.shape[1:], dtype=np.int64))
+    out = np.empty((int(rows.sum()),) + array.shape[1:], array.dtype)
+    counts = rows * per_row
+    comm.Allgatherv(array, [out, (counts, np.cumsum(counts) - counts)])
+    return out
