@@ -20,6 +20,7 @@ from .compiled_forms import CompiledForms, Fields, Spaces
 from .forms.mandel import elastic_tangent
 from .contact.assembly import ContactAssembler, InterfaceData
 from .mesh import ParticleMesh, node_to_dof_block
+from .packing import PackedCoefficients
 from .transfer import cell_keys
 
 DEFAULT_PETSC_OPTIONS = {
@@ -112,6 +113,10 @@ class StepProblem:
         self.particle_block = np.full(n_particles, -1, np.int64)
         self.particle_block[self.block_particle] = np.arange(len(self.block_particle))
         self.contact = self._contact_assembler(interface, x_start, n_particles)
+        # within a solve only the unknown and the returned stress and tangent change
+        changing = [self.fields.unknown, self.fields.sigma_q, self.fields.tangent_q]
+        self._residual_coeffs = PackedCoefficients(self.forms.residual, changing)
+        self._tangent_coeffs = PackedCoefficients(self.forms.jacobian, changing)
         self.A = create_matrix(self.forms.jacobian)
         self.b = create_vector(self.spaces.U)
         self.x = self.b.duplicate()
@@ -296,7 +301,7 @@ class StepProblem:
         self.update_plastic_stress()
         with b.localForm() as local:
             local.set(0.0)
-        assemble_vector(b, self.forms.residual)
+        assemble_vector(b, self.forms.residual, coeffs=self._residual_coeffs.refresh())
         # lifting adds -J[:, bc] (g - x)[bc]: exactly zero while x holds the prescribed
         # values, which Newton keeps (the Dirichlet rows of J are identity rows with zero
         # residual); it is applied only if they have drifted
@@ -314,7 +319,8 @@ class StepProblem:
 
     def _jacobian(self, snes, x, A, P):
         A.zeroEntries()
-        assemble_matrix(A, self.forms.jacobian, bcs=self.bcs, diag=1.0)
+        assemble_matrix(A, self.forms.jacobian, bcs=self.bcs, diag=1.0,
+                        coeffs=self._tangent_coeffs.refresh())
         if self.contact is not None:     # the response of the residual at this iterate
             A.assemblyBegin(PETSc.Mat.AssemblyType.FLUSH)
             A.assemblyEnd(PETSc.Mat.AssemblyType.FLUSH)
@@ -356,6 +362,9 @@ class StepProblem:
             bc.set(unknown.x.array)
         self._bc_values = unknown.x.array[self._bc_dofs].copy()
         unknown.x.petsc_vec.copy(self.x)
+        # the step's fields: the first assembly of each form packs them all anew
+        self._residual_coeffs.invalidate()
+        self._tangent_coeffs.invalidate()
         snes.setTolerances(atol=absolute_tolerance)
         try:
             snes.solve(None, self.x)
