@@ -131,7 +131,7 @@ class Simulation:
     checkpoint_every, checkpoint_dir: write a restartable checkpoint every N steps
     (`Simulation.restart(path)` resumes);
     quasi_static: drop inertia; petsc_options: SNES/KSP options (override the defaults:
-    newtonls, MUMPS LU, "l2" line search; "bt" and the tangent of every third iterate
+    newtonls, MUMPS LU, "l2" line search; "bt" and the tangent of every eighth iterate
     without contact and plasticity, then also PETSc's LU on one rank up to 8000
     unknowns); max_retries, min_dt: a step that does not converge is retried with dt/2
     up to max_retries times, never below min_dt (default dt / 2**max_retries);
@@ -239,7 +239,7 @@ class Simulation:
     def _default_petsc_options(self) -> dict:
         """DEFAULT_PETSC_OPTIONS ("l2" line search, for stick-slip switches and stiff
         contact); a scene with no contact pair and no plastic body has a smooth residual
-        and takes the cheaper backtracking line search and a tangent refreshed every third
+        and takes the cheaper backtracking line search and a tangent refreshed every eighth
         iterate, and on one rank with few unknowns (displacement formulation) PETSc's own
         LU instead of MUMPS (solver.py)."""
         smooth = not len(self._contact_pairs()) and not any(map(_is_plastic, self._materials))

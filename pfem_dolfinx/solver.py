@@ -44,10 +44,17 @@ DEFAULT_PETSC_OPTIONS = {
 # backtracking line search accepts them after one residual evaluation per iterate, where
 # "l2" spends two more (7.5 instead of 3.2 residuals per step on the fine cantilever).
 # The tangent also changes little from one iterate and step to the next, so it is
-# assembled and factorised every third iterate only, counting on across steps (modified
-# Newton, to the same tolerances): on the cantilever 3.1 iterates with 1.05
-# factorisations per step instead of 2.2 with 2.2 (-18 % step time at 8241 particles).
-SMOOTH_PROBLEM_OPTIONS = {"snes_linesearch_type": "bt", "snes_lag_jacobian": 3,
+# assembled and factorised every eighth iterate only, counting on across steps (modified
+# Newton, to the same tolerances). A factorisation costs many iterates at 1e5 particles
+# and few at 1e4, hence 8: cantilever, steady step, 1 rank (2 ranks), tangent every
+# 3 / 8 / 12 iterates:
+#   100252 particles  1.676 / 1.349 / 1.202 s (1.086 / 0.939 / 0.841 s), Newton 3.0 / 4.2 /
+#                     4.3 iterates and 1.10 / 0.60 / 0.40 factorisations per step;
+#    25632 particles  0.347 / 0.343 s (8: 4.4 iterates, 0.60 factorisations);
+#     8241 particles  0.093 / 0.083 / 0.100 s (5.3 iterates at 12);
+# the tip position the same to 1e-12 m. (Every iterate: 2.2 iterates with 2.2
+# factorisations, 18 % slower than every third at 8241 particles.)
+SMOOTH_PROBLEM_OPTIONS = {"snes_linesearch_type": "bt", "snes_lag_jacobian": 8,
                           "snes_lag_jacobian_persists": "true"}
 # On one rank and up to this many unknowns PETSc's own LU (quotient minimum degree
 # ordering, no pivoting: for the smooth problems above, whose tangent is dominated by the
