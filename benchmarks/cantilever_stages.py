@@ -11,12 +11,16 @@ the one-off PETSc/first-assembly costs and is reported on its own):
     mesh creation    dolfinx create_mesh + partition              times["mesh_creation"]
     form creation    spaces, create_form, Dirichlet, SNES, fields times["form_creation"]
     assembly+solve   SNES Newton: assembly and MUMPS LU           times["solve"]
-    transfer         Step II-III: smoothing, particle update, energies  times["transfer"]
+    Step II smoothing  Gauss increments -> particles (the transfer) times["smoothing"]
+    step end         the rest of Steps II-III: end-of-step stress and areas, particle
+                     update, energies          times["transfer"] - times["smoothing"]
     other            wall time of sim.step() minus the stages above
 
 plus the total per step, the cost per particle per step (us) and the remeshing share
-(Delaunay+alpha + mesh creation + form creation + transfer, % of the step). Reference
-(issue 6): the remeshing stages should be <= 30 % of a step at 5e4 particles.
+(Delaunay+alpha + mesh creation + form creation + Step II smoothing, % of the step), and
+beside it the share with the step end counted too (until 2026-12-13 the whole of Steps
+II-III was the "transfer" column). Reference (issue 6): the remeshing stages (Delaunay,
+alpha, boundary, mesh creation, transfer) should be <= 30 % of a step at 5e4 particles.
 
 --ladder: the particle-count ladder 1e3 ... 2e5 instead (spacing 1/n m with
 n = round(sqrt(N / 5)), so N = (5 n + 1)(n + 1) particles), fewer steps where a step is
@@ -50,8 +54,12 @@ import pfem_dolfinx as pfem  # noqa: E402
 from mpi4py import MPI  # noqa: E402
 
 STAGES = {"delaunay_alpha": "Delaunay+alpha", "mesh_creation": "mesh creation",
-          "form_creation": "form creation", "solve": "assembly+solve", "transfer": "transfer"}
-REMESHING = ("delaunay_alpha", "mesh_creation", "form_creation", "transfer")
+          "form_creation": "form creation", "solve": "assembly+solve",
+          "smoothing": "Step II smoothing", "step_end": "step end"}
+REMESHING = ("delaunay_alpha", "mesh_creation", "form_creation", "smoothing")
+# until 2026-12-13 the whole of Steps II-III (smoothing, particle update, end-of-step
+# stress, energies) counted as the transfer: that share is reported beside
+REMESHING_WITH_STEP_END = REMESHING + ("step_end",)
 LADDER = (1e3, 3e3, 1e4, 3e4, 5e4, 1e5, 2e5)
 
 
@@ -89,7 +97,9 @@ def measure(spacing, steps, comm, every_step_mesh=False):
         t0 = CLOCK()
         rec = sim.step()
         rows[k, -1] = CLOCK() - t0
-        rows[k, :len(STAGES)] = [rec.times.get(s, 0.0) for s in STAGES]
+        times = dict(rec.times, step_end=rec.times.get("transfer", 0.0)
+                     - rec.times.get("smoothing", 0.0))
+        rows[k, :len(STAGES)] = [times.get(s, 0.0) for s in STAGES]
         rows[k, -2] = rows[k, -1] - rows[k, :len(STAGES)].sum()
     comm.Allreduce(MPI.IN_PLACE, rows, op=MPI.MAX)
     newton = np.mean([r.newton_iterations for r in sim.history])
@@ -129,25 +139,28 @@ def main():
     for h, steps in plan:
         n, setup, rows, newton = measure(h, steps, comm, a.every_step_mesh)
         mean = rows[1:].mean(axis=0) if len(rows) > 1 else rows[0]
-        remeshing = sum(mean[list(STAGES).index(s)] for s in REMESHING)
+        share = lambda stages: 100 * sum(mean[list(STAGES).index(s)] for s in stages) / mean[-1]
         results.append(dict(spacing=h, particles=n, steps=steps, setup_s=setup,
                             first_step_s=rows[0, -1], newton_per_step=newton,
                             ms_per_step={k: 1e3 * v for k, v in zip(names, mean[:-1])},
                             total_ms_per_step=1e3 * mean[-1],
                             us_per_particle_step=1e6 * mean[-1] / n,
-                            remeshing_pct=100 * remeshing / mean[-1]))
+                            remeshing_pct=share(REMESHING),
+                            remeshing_with_step_end_pct=share(REMESHING_WITH_STEP_END)))
         if comm.rank == 0:
             print(f"spacing {h:.4g}: {n} particles, {steps} steps, "
                   f"{1e3 * mean[-1]:.1f} ms/step", flush=True)
     if comm.rank != 0:
         return
     header = ["spacing", "particles", "steps"] + [f"{s} ms (%)" for s in names] + [
-        "total ms/step", "us/particle/step", "remeshing %", "Newton it/step", "step 1 s",
+        "total ms/step", "us/particle/step", "remeshing %", "remeshing + step end %",
+        "Newton it/step", "step 1 s",
         "set-up s"]
     table = [[f"{r['spacing']:.4g}", r["particles"], r["steps"]]
              + [f"{v:.2f} ({100 * v / r['total_ms_per_step']:.0f}%)" for v in r["ms_per_step"].values()]
              + [f"{r['total_ms_per_step']:.2f}", f"{r['us_per_particle_step']:.2f}",
-                f"{r['remeshing_pct']:.0f}", f"{r['newton_per_step']:.2f}",
+                f"{r['remeshing_pct']:.1f}", f"{r['remeshing_with_step_end_pct']:.1f}",
+                f"{r['newton_per_step']:.2f}",
                 f"{r['first_step_s']:.3f}", f"{r['setup_s']:.3f}"]
              for r in results]
     md = cl.markdown_table(header, table)

@@ -792,9 +792,11 @@ class Simulation:
         own = prob.owned_body_cells
         # owned (particle, du, v_{n+1}, a_{n+1}) of every rank, gathered once
         gathered = [allgather_rows(self.comm, part) for part in dofs]
+        t_smooth = time.perf_counter()
         increments, lumped = self._smooth(prob.pmesh.cell_particles[own],
                                           np.column_stack([dsigma, deps_p])[own],
                                           areas_new[own], gathered)
+        times["smoothing"] = time.perf_counter() - t_smooth     # Step II alone
         p.stress += increments[:, :4]
         # the equivalent plastic strain only grows: its increments take the lumped
         # projection (a positive average), as the linear patch fit can undershoot zero
