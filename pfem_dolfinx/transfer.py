@@ -140,7 +140,6 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
     mass = incidence @ (areas / 3.0)
     weighted = np.column_stack([areas, areas[:, None] * incs])     # (nc, 1 + k): w, w dsigma
     lumped = lumped_quotient(mass, incidence @ (weighted[:, 1:] / 3.0))
-    touched = mass > 0.0
 
     cell, per_node = patch.indices, topo["patch_size"]
     inv_h = np.repeat(1.0 / h[rows], per_node)
@@ -158,10 +157,9 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
     det = n_00 * c_0 + n_0x * c_x + n_0y * c_y
     scale = np.maximum(n_00, 1e-300)
     wp = np.abs(det) > 1e-8 * scale**3         # well posed
-    mine = lumped.copy()
+    mine = lumped.copy()       # a particle in no cell has an empty patch: det 0, lumped 0
     mine[wp] = (c_0[wp, None] * sum_1[wp, 1:] + c_x[wp, None] * sum_x[wp, 1:]
                 + c_y[wp, None] * sum_y[wp, 1:]) / det[wp, None]
-    mine[~touched] = 0.0
     if comm.size == 1:
         return mine, lumped
     k = lumped.shape[1]

@@ -584,14 +584,15 @@ def interface_elements(
     wedge, following = _in_convex_wedge(points, slave, edges, edge_index, kin, projection_tolerance)
     if wedge.any():     # P faces the corner: its normal opposes both faces (test 4 twice)
         leaving = _kinematics(points, edges, slave[wedge], following[wedge])
-        facing = (np.einsum("ed,ed->e", leaving["normal"], nodal_normal[slave[wedge]])
-                  < -NORMAL_OPPOSITION)
-        wedge[wedge] = facing & (np.einsum("ed,ed->e", kin["normal"][wedge],
-                                           nodal_normal[slave[wedge]]) < -NORMAL_OPPOSITION)
+        facing = ((np.einsum("ed,ed->e", leaving["normal"], nodal_normal[slave[wedge]])
+                   < -NORMAL_OPPOSITION)
+                  & (np.einsum("ed,ed->e", kin["normal"][wedge], nodal_normal[slave[wedge]])
+                     < -NORMAL_OPPOSITION))
+        wedge[wedge] = facing
+        leaving = {key: value[facing] for key, value in leaving.items()}   # the narrowed wedge
     vertex_edge = np.where(wedge, edge_index, -1)
     vertex_length = np.where(wedge, kin["length"], 0.0)
     if wedge.any():
-        leaving = _kinematics(points, edges, slave[wedge], following[wedge])
         switch = np.zeros_like(wedge)
         switch[wedge] = leaving["gap"] > kin["gap"][wedge]
         edge_index = np.where(switch, following, edge_index)
