@@ -27,7 +27,7 @@ from .remesh.hysteresis import keep_previous_diagonals
 from .remesh.insertion import (Refinement, crowded_particles, insertion_edges, key_digits,
                                refined_arrays, remap_keys, split_cells)
 from .remesh.repair import flipped_alpha_shape
-from .remesh.reuse import CellTopology, kept_alpha_shape
+from .remesh.reuse import CellTopology, SplitBalance, kept_alpha_shape
 from .remesh.quality import needs_remesh
 from .contact.interface import anticipation_distance, bounding_boxes_overlap
 from .scene_checks import overlapping_bodies
@@ -211,6 +211,7 @@ class Simulation:
         self._particle_reactions = np.zeros_like(self.particles.x)
         self._triangulation = None
         self._cell_topology = {}   # per body: adjacency of its current cells (reuse.py)
+        self._split_balance = {}   # per body: the ranks' shares of the kept-shape test
         # per body, the alpha shape the other ranks hold for the parallel kept-shape test:
         # rank 0 keeps the cells it last sent, the others the Triangulation received
         self._shared_cells, self._replica_shapes = {}, {}
@@ -350,8 +351,9 @@ class Simulation:
         the flip tolerance; remesh/reuse.py), else None. comm: test it on all its ranks
         together (collective)."""
         previous, topology = self._previous_topology(i, len(x))
+        balance = None if comm is None else self._split_balance.setdefault(i, SplitBalance())
         return kept_alpha_shape(x, h, self.alpha, previous, self.flip_tolerance, topology,
-                                comm=comm)
+                                comm=comm, balance=balance)
 
     def _flipped_triangulation(self, i, x, h):
         """Body i's previous alpha shape repaired by edge flips (remesh/repair.py), or

@@ -4,7 +4,7 @@ import numpy as np
 
 from pfem_dolfinx.remesh import alpha_shape_triangles
 from pfem_dolfinx.remesh.hysteresis import keep_previous_diagonals
-from pfem_dolfinx.remesh.reuse import CellTopology, kept_alpha_shape
+from pfem_dolfinx.remesh.reuse import CellTopology, SplitBalance, kept_alpha_shape
 from pfem_dolfinx.transfer import cell_keys
 
 H, ALPHA, TOLERANCE = 0.1, 1.3, 0.05
@@ -91,13 +91,35 @@ def test_the_test_split_over_ranks_gives_the_serial_verdict():
     previous = alpha_shape_triangles(points, H, ALPHA)
     rng = np.random.default_rng(3)
     verdicts = []
+    adapted = SplitBalance()
     for amplitude in np.repeat([0.002, 0.05, 0.2], 4):
         moved = comm.bcast(points + rng.normal(scale=amplitude * H, size=points.shape))
         serial = kept_alpha_shape(moved, H, ALPHA, previous, TOLERANCE)
-        split = kept_alpha_shape(moved, H, ALPHA, previous, TOLERANCE, comm=comm)
-        assert (serial is None) == (split is None), f"amplitude {amplitude}"
-        if split is not None:
-            assert split.cells is previous.cells
-            assert np.array_equal(split.edge_normals, serial.edge_normals)
+        # equal shares, the last rank's share adapted from the times, and the extremes
+        for balance in (None, adapted, SplitBalance(0.0), SplitBalance(1.0 / comm.size)):
+            split = kept_alpha_shape(moved, H, ALPHA, previous, TOLERANCE, comm=comm,
+                                     balance=balance)
+            assert (serial is None) == (split is None), f"amplitude {amplitude}, {balance}"
+            if split is not None:
+                assert split.cells is previous.cells
+                assert np.array_equal(split.edge_normals, serial.edge_normals)
         verdicts.append(serial is None)
     assert any(verdicts) and not all(verdicts)      # both outcomes occur
+    if comm.size > 1:     # the kept clouds adapted it, the same on every rank
+        assert adapted.last_share is not None
+        assert comm.allgather(adapted.last_share) == [adapted.last_share] * comm.size
+
+
+def test_split_balance_shares_and_update():
+    """The shares partition [0, 1]; with (iv) as costly as a third of (i)-(iii) the
+    update moves the last rank's share to where the ranks finish together."""
+    assert np.allclose(SplitBalance().bounds(1), [0.0, 1.0])
+    assert np.allclose(SplitBalance().bounds(2), [0.0, 0.5, 1.0])
+    assert np.allclose(SplitBalance(0.1).bounds(3), [0.0, 0.45, 0.9, 1.0])
+    balance = SplitBalance()
+    for _ in range(30):      # two ranks, (i)-(iii) 1 s in all, (iv) 1/3 s
+        s = np.diff(balance.bounds(2))
+        balance.update(np.array([s[0], s[1] + 1.0 / 3.0]))
+    s = np.diff(balance.bounds(2))
+    assert abs(s[0] - (s[1] + 1.0 / 3.0)) < 1e-6        # they finish together
+    assert abs(balance.last_share - 1.0 / 3.0) < 1e-6

@@ -25,6 +25,7 @@ triangles that pass the alpha test and are not cells of C are Delaunay triangles
 particles only if their circumcircle is empty, which is tested. Any failed test, or a
 doubt (a co-circular candidate), returns None: the caller then runs the full pipeline.
 """
+import time
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -36,7 +37,7 @@ from pfem_dolfinx.remesh.alpha_shape import (SLIVER_AREA_FACTOR, Triangulation,
                                              circumradii, triangle_areas)
 from pfem_dolfinx.remesh.hysteresis import _keys3
 
-__all__ = ["CellTopology", "delaunay_within", "kept_alpha_shape"]
+__all__ = ["CellTopology", "SplitBalance", "delaunay_within", "kept_alpha_shape"]
 
 # A point at distance < (1 - EMPTY_CIRCLE_MARGIN) R from a circumcentre is inside the
 # circle; the margin keeps a triangle's own vertices (at R up to round-off) out.
@@ -214,8 +215,43 @@ def _overlaps_cells(points, topo, triangles):
     return np.bincount(owner, weights=inside, minlength=len(triangles)) > 0
 
 
+@dataclass
+class SplitBalance:
+    """How the kept-shape test split over the ranks divides tests (i)-(iii): the last
+    rank, which also runs (iv), takes `last_share` of their rows (None: 1 / size), the
+    others equal parts of the rest. `update` adapts it to the times each rank spent, so
+    that they finish together; the verdict does not depend on it (every row is tested
+    on exactly one rank). At 1e5 particles (iv) costs about two thirds of (i)-(iii)."""
+    last_share: float | None = None
+
+    def bounds(self, size: int) -> np.ndarray:
+        """(size + 1,) fractions of the rows at which the ranks' shares start."""
+        last = 1.0 / size if self.last_share is None else self.last_share
+        others = np.full(size - 1, (1.0 - last) / max(size - 1, 1))
+        out = np.concatenate([[0.0], np.cumsum(others), [1.0]])
+        out[-2] = 1.0 - last if size > 1 else 0.0
+        return out
+
+    def update(self, seconds: np.ndarray):
+        """seconds (size,): each rank's time in its share (the last one's with (iv)).
+        With t_r = a s_r on the others and a s_last + t_iv on the last, the shares that
+        end together give the last rank (1 - (size - 1) t_iv / a) / size; the new share
+        is the mean of that and the old one (the times are noisy)."""
+        size = len(seconds)
+        shares = np.diff(self.bounds(size))
+        if size < 2 or shares[:-1].sum() <= 0.0:
+            return
+        rate = seconds[:-1].sum() / shares[:-1].sum()          # s per unit share
+        if rate <= 0.0:
+            return
+        t_iv = max(seconds[-1] - rate * shares[-1], 0.0)
+        target = float(np.clip((1.0 - (size - 1) * t_iv / rate) / size, 0.0, 1.0 / size))
+        self.last_share = float(0.5 * (shares[-1] + target))
+
+
 def kept_alpha_shape(points, h, alpha, previous: Triangulation, angle_tolerance,
-                     topology: CellTopology | None = None, comm=None):
+                     topology: CellTopology | None = None, comm=None,
+                     balance: SplitBalance | None = None):
     """The previous alpha shape at the new positions `points` (a Triangulation with the
     same cells, boundary and isolated particles, and the boundary normals of `points`),
     or None when the cells may have changed (tests (i)-(iv) of the module docstring).
@@ -225,14 +261,20 @@ def kept_alpha_shape(points, h, alpha, previous: Triangulation, angle_tolerance,
     comm: an MPI communicator whose ranks all hold the same points and previous shape
     (collective): each rank tests its share of the cells, shared edges and boundary
     edges, the last one also (iv), and the verdicts are combined (the same on all).
+    balance: the shares (equal without it), updated from this call's times when every
+    test ran to the end (the same on all ranks: the times are gathered).
     """
     points = np.asarray(points, dtype=np.float64)
     h = np.broadcast_to(np.asarray(h, dtype=np.float64), (len(points),))
     rank, size = (0, 1) if comm is None else (comm.rank, comm.size)
-    kept = _tests_pass(points, h, alpha, previous, angle_tolerance, topology, rank, size)
+    bounds = (balance or SplitBalance()).bounds(size)
+    start = time.perf_counter()
+    kept = _tests_pass(points, h, alpha, previous, angle_tolerance, topology, rank, bounds)
     if comm is not None and size > 1:
-        from mpi4py import MPI
-        kept = comm.allreduce(kept, op=MPI.LAND)
+        verdicts, seconds = zip(*comm.allgather((kept, time.perf_counter() - start)))
+        kept = all(verdicts)
+        if kept and balance is not None:
+            balance.update(np.array(seconds))
     if not kept:
         return None
     return Triangulation(cells=previous.cells, boundary_edges=previous.boundary_edges,
@@ -242,11 +284,16 @@ def kept_alpha_shape(points, h, alpha, previous: Triangulation, angle_tolerance,
                          isolated=previous.isolated)
 
 
-def _tests_pass(points, h, alpha, previous, angle_tolerance, topology, rank, size) -> bool:
-    """Tests (i)-(iii) on share `rank` of `size` of the cells, shared edges and
-    boundary edges; (iv), on the last share's rank (it needs no split: the
-    triangulation of the particles outside the cells is small)."""
-    share = lambda rows: rows[len(rows) * rank // size: len(rows) * (rank + 1) // size]
+def _tests_pass(points, h, alpha, previous, angle_tolerance, topology, rank, bounds) -> bool:
+    """Tests (i)-(iii) on share `rank` (rows bounds[rank] ... bounds[rank + 1] of each,
+    as fractions) of the cells, shared edges and boundary edges; (iv), on the last
+    share's rank (it needs no split: the triangulation of the particles outside the
+    cells is small)."""
+    last = rank == len(bounds) - 2
+
+    def share(rows):
+        n = len(rows)
+        return rows[int(n * bounds[rank]): n if last else int(n * bounds[rank + 1])]
     if not np.isfinite(points).all() or not _cells_pass(points, h, alpha, share(previous.cells)):
         return False
     topo = topology if topology is not None else CellTopology.of(previous, len(points))
@@ -262,4 +309,4 @@ def _tests_pass(points, h, alpha, previous, angle_tolerance, topology, rank, siz
     if not _boundary_cells_delaunay(points, tree, a, b, share(topo.boundary_third),
                                     angle_tolerance):
         return False
-    return rank != size - 1 or _no_new_cells(points, h, alpha, tree, topo)
+    return not last or _no_new_cells(points, h, alpha, tree, topo)
