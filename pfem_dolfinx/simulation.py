@@ -23,7 +23,8 @@ from .compiled_forms import CompiledForms
 from .particles import ParticleState
 from .remesh import alpha_shape_triangles
 from .remesh.hysteresis import keep_previous_diagonals
-from .remesh.insertion import (Refinement, crowded_particles, insertion_edges, key_digits,
+from .remesh.insertion import (Refinement, coincident_particles, crowded_particles,
+                               insertion_edges, key_digits,
                                refined_arrays, remap_keys, split_cells)
 from .remesh.repair import flipped_alpha_shape
 from .remesh.reuse import CellTopology, kept_alpha_shape
@@ -142,14 +143,23 @@ class Simulation:
     refine: None (default: the particles are the bodies' initial ones throughout) or a
     pfem.Refinement: at every remesh, particles are inserted at the midpoints of cell
     edges longer than refine.max_edge h and removed where two come closer than
-    refine.min_distance h (remesh/insertion.py); the particle count then changes.
+    refine.min_distance h (remesh/insertion.py); the particle count then changes;
+    coincident_distance (spacings, default 0.05; 0 switches it off): at every remesh,
+    with or without refine, of two particles of the same deformable body closer than
+    coincident_distance h the younger (higher index) is dropped, boundary particles
+    included, unless it is supported or loaded (remesh/insertion.py,
+    coincident_particles: such a pair makes needle cells that pass the alpha test and
+    stall Newton). 0.05: a removal moves the boundary by at most 0.05 h and changes the
+    area by at most 0.025 h l (l: the next boundary edge, about h), and a pair at 0.05 h
+    is 95 % compressed, never met in an ordinary cloud; the stalling pairs met were at
+    5e-4 to 4e-3 h.
     """
 
     def __init__(self, scene: Scene, dt: float, *, beta=0.25, gamma=0.5, alpha=1.3,
                  remesh="auto", remesh_interval=10, quasi_static=False, petsc_options=None,
                  transfer="persist", smoothing="patch", formulation="auto", max_retries=4,
                  min_dt=None, checkpoint_every=0, checkpoint_dir=None, progress=True,
-                 refine=None, comm=MPI.COMM_WORLD):
+                 refine=None, coincident_distance=0.05, comm=MPI.COMM_WORLD):
         self.scene, self.comm = scene, comm
         self.dt = positive_number("dt", dt, "s")
         self.beta, self.gamma = finite_number("beta", beta), finite_number("gamma", gamma)
@@ -173,6 +183,12 @@ class Simulation:
             raise ValueError(f"refine must be None or a pfem.Refinement(max_edge=..., "
                              f"min_distance=...), got {refine!r}")
         self.refine = refine
+        self.coincident_distance = finite_number("coincident_distance", coincident_distance)
+        if not 0.0 <= self.coincident_distance <= 0.25:
+            raise ValueError(f"coincident_distance must be in [0, 0.25] spacings (0: off; a "
+                             f"larger one removes particles of ordinary clouds: use "
+                             f"refine=pfem.Refinement(min_distance=...) for that), got "
+                             f"{coincident_distance!r}")
         self.quasi_static, self.progress = bool(quasi_static), bool(progress)
         self.max_retries = int(max_retries)
         self.checkpoint_every = int(checkpoint_every)
@@ -544,14 +560,38 @@ class Simulation:
         prob.eps_p_new[:] = prob.eps_p_n
 
     # -- particle insertion and removal (remesh/insertion.py) ---------------------------
-    def _refinement_plan(self, triangulation):
+    def _protected_particles(self):
+        """Per particle: supported or loaded (never removed)."""
+        p = self.particles
+        return p.support_mask.any(axis=1) | p.load_mask.any(axis=1)
+
+    def _coincident_removals(self):
+        """Rank 0: (R,) global ids of the particles the coincidence rule drops (of two of
+        one deformable body closer than coincident_distance h, the younger unless it is
+        supported or loaded; boundary ones included), sorted. Needs no triangulation."""
+        p, protected = self.particles, self._protected_particles()
+        removed = [np.zeros(0, np.int64)]
+        if self.coincident_distance > 0.0:
+            for i in range(len(self.scene.bodies)):
+                if not is_rigid(self._materials[i]):
+                    sl = p.body_slice(i)
+                    removed.append(coincident_particles(p.x[sl], p.h[sl], self.coincident_distance,
+                                                        protected[sl]) + sl.start)
+        return np.concatenate(removed)
+
+    def _refinement_plan(self, triangulation, coincident=None):
         """Rank 0: (edges to split (E, 2), particles to remove (R,)), global ids, for the
         cells of `triangulation` (the deformable bodies'), or None if there is nothing
-        to do. Supported, loaded, boundary and free (unmeshed) particles are never
-        removed: they carry the boundary conditions and the shape of the body."""
+        to do. The min_distance rule never removes supported, loaded, boundary and free
+        (unmeshed) particles: they carry the boundary conditions and the shape of the
+        body; the coincidence rule's removals (`coincident`, default: computed here) are
+        added, and the min_distance rule acts on the particles they leave."""
         p, rule = self.particles, self.refine
-        protected = p.support_mask.any(axis=1) | p.load_mask.any(axis=1)
-        edges, removed = [np.zeros((0, 2), np.int64)], [np.zeros(0, np.int64)]
+        coincident = self._coincident_removals() if coincident is None else coincident
+        protected = self._protected_particles()
+        alive = np.ones(len(p.x), bool)
+        alive[coincident] = False
+        edges, removed = [np.zeros((0, 2), np.int64)], [coincident]
         for i, (tri, offset) in enumerate(triangulation):
             if is_rigid(self._materials[i]):
                 continue
@@ -560,40 +600,55 @@ class Simulation:
             removable = ~protected[sl]
             removable[tri.boundary_particles] = False
             removable[tri.isolated] = False
-            gone = crowded_particles(x, h, rule.min_distance, removable)
+            survivors = np.flatnonzero(alive[sl])
+            gone = survivors[crowded_particles(x[survivors], h[survivors], rule.min_distance,
+                                               removable[survivors])]
+            gone = np.union1d(gone, np.flatnonzero(~alive[sl]))
             split = insertion_edges(x, tri.cells, h, rule.max_edge, rule.min_distance, gone)
             edges.append(split + sl.start)
-            removed.append(gone + sl.start)
-        edges, removed = np.concatenate(edges), np.concatenate(removed)
+            removed.append(gone[alive[sl][gone]] + sl.start)
+        edges, removed = np.concatenate(edges), np.sort(np.concatenate(removed))
         return (edges, removed) if len(edges) or len(removed) else None
 
     def _refine_particles(self):
-        """Collective, before Step I when refine is on: rank 0 plans on the alpha shape
-        of the current cloud, every rank applies the same plan to its replicated state
-        (inserted particles: the P1 interpolant of their host edge; insertion.py)."""
-        if self.refine is None:
+        """Collective, before Step I: the coincidence rule (coincident_distance > 0) and,
+        when refine is on, insertion and removal. Rank 0 plans (the refinement on the
+        alpha shape of the current cloud; the coincidence rule needs none), every rank
+        applies the same plan to its replicated state (inserted particles: the P1
+        interpolant of their host edge; insertion.py)."""
+        if self.refine is None and self.coincident_distance == 0.0:
             return
 
         def plan():
+            coincident = self._coincident_removals()
+            if self.refine is None:
+                if len(coincident) == 0:
+                    return None
+                self._pending_triangulation = None      # the cloud changes
+                return np.zeros((0, 2), np.int64), coincident, len(coincident)
             # the initial overlap check's, on the first step (the cloud has not moved)
             triangulation = self._pending_triangulation or self._triangulate()
-            found = self._refinement_plan(triangulation)
+            found = self._refinement_plan(triangulation, coincident)
             # nothing to do: Step I takes this triangulation rather than redo it
             self._pending_triangulation = triangulation if found is None else None
-            return found
+            return None if found is None else (*found, len(coincident))
 
         found = self._on_rank0(plan)
         if found is None:
             return
-        edges, removed = found
+        edges, removed, n_coincident = found
+        if n_coincident:
+            log.info("step %d: %d near-coincident particle(s) removed (closer than %g h)",
+                     self.step_index + 1, n_coincident, self.coincident_distance)
         p, n_old = self.particles, len(self.particles.x)
         arrays = {k: v for k, v in p.__dict__.items() if k not in ("body", "offsets")}
         new, body, old_to_new, midpoints = refined_arrays(arrays, p.body, removed, edges)
         counts = np.bincount(body, minlength=len(self.scene.bodies))
         self.particles = ParticleState(**new, body=body,
                                        offsets=np.concatenate([[0], np.cumsum(counts)]))
-        log.info("step %d: %d particle(s) inserted, %d removed (now %d)", self.step_index + 1,
-                 len(edges), len(removed), len(body))
+        if self.refine is not None:
+            log.info("step %d: %d particle(s) inserted, %d removed (now %d)",
+                     self.step_index + 1, len(edges), len(removed), len(body))
         self._renumber(old_to_new, n_old, np.unique(p.body[np.concatenate(
             [edges.ravel(), removed])]))
         self._split_edges = (edges, midpoints)

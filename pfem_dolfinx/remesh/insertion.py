@@ -14,7 +14,11 @@ involved, in m like the coordinates; the thresholds are dimensionless):
   its short height of the long edges and would make cells as thin again;
 * removal: of two particles of the same body closer than ``min_distance * h_ij``, one
   goes, unless it is protected (supported, loaded or on the body's boundary: these carry
-  the boundary conditions and the body's shape).
+  the boundary conditions and the body's shape);
+* coincidence (``coincident_particles``; on by default for every deformable body, also
+  without a Refinement: ``Simulation(coincident_distance=0.05)``): of two particles of
+  the same body closer than ``coincident_distance * h_ij``, one goes, boundary particles
+  included; only supported and loaded ones are protected.
 
 Both choose greedily (a maximal independent set of the "too close" graph, taken in a
 fixed priority order: the older particle, the longer edge), so that no two particles of
@@ -35,7 +39,8 @@ removal leaves the union of the cells, hence the area and, to the variation of r
 mass, as they were; only the P1 velocity over its cavity changes, by the difference
 between its own velocity and its neighbours' interpolant (second order in h for a
 smooth flow, like the edge flips of any remesh). Boundary particles, which carry the
-shape, are never removed.
+shape, are never removed by the min_distance rule; only the coincidence rule removes
+them (its docstring: the area changes by at most d l / 2 for a pair distance d).
 
 Pure numpy / scipy; no DOLFINx here.
 """
@@ -44,7 +49,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["Refinement", "close_pairs", "crowded_particles", "insertion_edges",
+__all__ = ["Refinement", "close_pairs", "coincident_particles", "crowded_particles", "insertion_edges",
            "interior_edges", "interpolate_on_edges", "key_digits", "long_edges", "refined_arrays",
            "remap_keys", "split_cells"]
 
@@ -156,6 +161,41 @@ def crowded_particles(points, h, min_distance, removable):
     removable = np.asarray(removable, bool)
     kept = _greedy_independent_set(n, pairs, np.arange(n, dtype=np.int64), ~removable)
     return np.flatnonzero(~kept & removable)
+
+
+def coincident_particles(points, h, coincident_distance, protected):
+    """Indices (sorted) of the particles to drop so that no two particles of one body are
+    closer than coincident_distance * (h_i + h_j) / 2, boundary particles included.
+
+    points (N, 2) m, h (N,) m (nominal spacings), coincident_distance dimensionless (in
+    spacings), protected (N,) bool: supported or loaded particles, which carry boundary
+    conditions; they always stay (two protected ones both stay). Of two unprotected ones
+    the lower index (the older particle) stays: crowded_particles' greedy order, so that
+    the result is deterministic and no two survivors are that close unless protected.
+
+    Why: the alpha shape bounds a cell's circumradius (R < alpha h), not its shape. Two
+    particles a distance d << h apart on a body's boundary give needle cells (one edge d,
+    two of about h: circumradius about h / 2 to h, area about d h / 2), which pass the
+    alpha test; their strains are those of the pair's relative motion over d, so their
+    trial stresses are h / d times the body's, and Newton stalls on them (die filling, 2
+    ranks: d = 5e-4 h, trial shear stress 1000 times the powder's, dt halved down to dt /
+    1024). A shape criterion in the alpha shape (drop cells of quality q < q_min, or with
+    an edge shorter than a fraction of h) would not remove the cause: the pair stays and
+    the next alpha shape meets it again; dropping the needles at the boundary opens a
+    notch whose particles turn free or boundary, and inside the body it would punch
+    holes (area and mass lost, a crack the body's own contact does not close). Any
+    triangulation that meshes both particles of the pair has cells with edges of about d
+    (or slivers), so the rule acts on the cloud: dropping one particle removes all of
+    them at once.
+
+    Conservation: an interior particle's removal leaves the union of the cells (area,
+    and the mass rho A to the variation of rho) as it was (module docstring). A boundary
+    particle j removed beside its partner i at distance d cuts the boundary path i-j-k
+    to i-k: the area changes by the triangle (i, j, k), at most d l / 2 with l =
+    |x_k - x_j| the next boundary edge (about h; < 2 alpha h): at d < 0.05 h, at most
+    0.025 h l, a few percent of one cell, and the mass by rho times that.
+    """
+    return crowded_particles(points, h, coincident_distance, ~np.asarray(protected, bool))
 
 
 def insertion_edges(points, cells, h, max_edge, min_distance, removed=()):
