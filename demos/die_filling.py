@@ -163,12 +163,38 @@ two powder particles 1.4 um apart on the die plate at x = 55.05 mm (in the surpl
 trailing wall drags out), whose cells are needles: areas 2e-5 h^2 and 5e-4 h^2, but
 circumradii of about 1.1 h (a needle with one tiny edge has a small circumcircle), so
 they pass the alpha test, which bounds the circumradius, not the shape. In the stalled
-iterates their trial shear stress is 2.5e5 Pa, 1000 times the powder's. Not fixed: the
-particle removal of pfem.Refinement (min_distance) spares boundary particles, which
-these are; a removal of near-coincident boundary particles, or a needle criterion in
-the alpha shape, is the next step. The t = 0.469 s stall is a different one (cell areas
-0.06-1.5 h^2, increments of 30-80 um: a flow event), not located. 6 halvings stay the
-default (the 1-rank run needs no more).
+iterates their trial shear stress is 2.5e5 Pa, 1000 times the powder's (the particle
+removal of pfem.Refinement, min_distance, spares boundary particles, which these are).
+
+The core now drops the younger of two particles of a deformable body closer than 0.05 h,
+boundary particles included (Simulation(coincident_distance=0.05), on by default;
+remesh/insertion.py). Fixed: restarted from the step-860 checkpoint (written by the run
+with 10 halvings; restarted with the demo's 6), it removes 2 particles at step 861 (the
+pair on the plate, then 0.0037 h apart, and one 0.021 h from another) and 1 at step 862,
+passes t = 0.691 s and runs to the end (t = 0.86 s, 182 steps, 149 dt halvings, Newton
+median 10, max 59, 107 s): over the restarted part fill ratio at most 0.685, 0.666 when
+the back wall leaves the cavity, final 0.666; up to 10 free particles, none through a
+wall, deepest 0.012 mm (die), 0.010 mm (shoe); powder mesh area +15.2 % of the initial
+bed (the surplus dragged out loosens). But the full 2-rank run from scratch (defaults:
+SuperLU_DIST, 6 halvings) does not get that far. It is the same run as before to the
+last digit up to step 326 (the rule first acts at step 327, t = 0.4529 s) and then
+StepFailed at t = 0.4668 s (step 365, an increment that inverts a cell at dt / 64; 202
+halvings in 364 steps, Newton median 11; fill ratio at most 0.966, 0.788 at the stop;
+up to 3 free particles; 226 s). Both that stop and the earlier one at t = 0.469 s (the
+"flow event" above) follow a kinetic-energy jump at t = 0.4462-0.4465 s (step 311, at
+dt / 8: 0.0058 to 0.13 J/m, 1.4 J/m by t = 0.4524 s; the earlier run peaked at 3.6 J/m),
+which comes before any removal. Located (restarted from a step-310 checkpoint, the
+step's interface elements listed): the trailing wall's inner face at x = -7.4 mm, the
+step's alpha shape takes in a new powder cell (circumradius 1.284 h, just below alpha h
+= 1.3 h) whose boundary edge (2.56 h long) is a chord across the near edge's round, from
+(-2.60, -0.43) to (0.00, -7.65) mm, so that the die's particle at the round's end (0, -6
+mm) lies 0.56 mm inside the powder's mesh. The interface then makes that die particle a
+slave of the powder's chord, born penetrated by 0.56 mm: its penalty shoots the powder
+at the mouth off at up to 4 m/s. (A mirror of rule 7's case: the penetrating particle
+is the rigid body's, and the chord is the powder's.) Not fixed: the alpha shape of a
+body may take in cells that cover another body's particles; keeping such cells out
+(or the penalty of a born-penetrated element ramped in) is the next step. 6 halvings
+stay the default (the 1-rank run needs no more).
 
 Powder through a wall: in every run so far every particle deeper than h/2 inside the die
 or the shoe was a free one (in no cell: no dofs, no interface element). The core now
@@ -180,9 +206,12 @@ What does not work: (1) the 2-rank full run is not reliable: runs D and F met ki
 energy jumps that rule 7 did not prevent (not located: 2-rank runs with MUMPS cannot be
 repeated; a run with --solver superlu_dist that fails could be restarted from a
 checkpoint and inspected, as the 1-rank one was), run E the pinch under the foot at
-the far round, and the SuperLU_DIST runs on the coordinate-bisection partition Newton
-stalls at t = 0.469 s and at 0.691 s (needle cells of two near-coincident particles on
-the plate; above). (2) The strike-off is not clean. The trailing wall's foot slides at
+the far round, and the SuperLU_DIST run on the coordinate-bisection partition a
+kinetic-energy jump at t = 0.4465 s (a new powder cell spanning the near edge's round,
+with a die particle 0.56 mm inside it: a born-penetrated interface element; above),
+after which it stops at t = 0.467 s (with the near-coincident particles removed) or
+0.469 s (without); the Newton stall at 0.691 s (needle cells of two near-coincident
+particles on the plate) is fixed by the core's removal of such pairs. (2) The strike-off is not clean. The trailing wall's foot slides at
 y = 0, but a PFEM shear band is at least one element (h = 3 mm = 0.15 D) thick: the
 particles within a spacing or two below the mouth are tied by their cells to the
 surplus the wall pushes, and they are dragged out over the far edge (1 rank: the fill
