@@ -113,6 +113,14 @@ rigid surfaces (contact/free_flight.py) in the core; "round" / "chamfer" the far
                          (shoe), no free particle, 39.5 s (its test 50 s); 2 ranks:
                          0.971, monotone, 197 steps, 69 halvings, median 10, 0.003 /
                          0.001 mm, 99.7 s (its test 153 s)
+    --quick, this code   (bisection partition, the coincidence rule; the rule never acts
+                         here, the closest pair is 0.52 h on 1 rank and 0.46 h on 2, and
+                         the runs are those with it off to the last digit) 1 rank: 0.971,
+                         monotone, 192 steps, 59 halvings, Newton median 12 (max 59),
+                         deepest 0.002 mm (die), 0.001 mm (shoe), 63.5 s; 2 ranks: 0.962
+                         (largest drop 0.0045), 199 steps, 69 halvings, median 10 (max
+                         57), 0.008 / 0.001 mm, no free particle (wall time not measured:
+                         paused by benchmarks)
 
 Earlier code (before rule 7 and the free-particle stop, round far edge): 1 rank the same
 as above; 2-rank runs A (0.816 at the end, 1592 s), B (a jump to 3.9 J/m at t = 0.353 s,
@@ -180,7 +188,7 @@ SuperLU_DIST, 6 halvings) does not get that far. It is the same run as before to
 last digit up to step 326 (the rule first acts at step 327, t = 0.4529 s) and then
 StepFailed at t = 0.4668 s (step 365, an increment that inverts a cell at dt / 64; 202
 halvings in 364 steps, Newton median 11; fill ratio at most 0.966, 0.788 at the stop;
-up to 3 free particles; 226 s). Both that stop and the earlier one at t = 0.469 s (the
+up to 3 free particles; 226 s, 35 s of which the machine's benchmarks paused it). Both that stop and the earlier one at t = 0.469 s (the
 "flow event" above) follow a kinetic-energy jump at t = 0.4462-0.4465 s (step 311, at
 dt / 8: 0.0058 to 0.13 J/m, 1.4 J/m by t = 0.4524 s; the earlier run peaked at 3.6 J/m),
 which comes before any removal. Located (restarted from a step-310 checkpoint, the
