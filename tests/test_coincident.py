@@ -140,3 +140,16 @@ def test_a_simulation_drops_a_near_coincident_boundary_particle():
                           progress=False, coincident_distance=0.0)
     off.step()
     assert len(off.particles.x) == len(twinned)
+
+
+def test_with_refinement_the_pair_is_reduced_too():
+    # the rule is folded into the refinement's plan: the grid needs no insertion (its
+    # diagonals, sqrt 2 h, are below max_edge h) and has no pair closer than min_distance
+    # h but the twin, which min_distance alone would keep (it is on the boundary)
+    x = grid()
+    twinned, _ = with_boundary_twin(x)
+    sim = run_plate(twinned, refine=pfem.Refinement())
+    assert len(sim.particles.x) == len(x)
+    reference = run_plate(x, refine=pfem.Refinement())
+    scale = np.abs(reference.displacements("plate")).max()
+    assert np.abs(sim.positions("plate") - reference.positions("plate")).max() <= 1e-12 * scale
