@@ -202,7 +202,11 @@ at the mouth off at up to 4 m/s. (A mirror of rule 7's case: the penetrating par
 is the rigid body's, and the chord is the powder's.) Not fixed: the alpha shape of a
 body may take in cells that cover another body's particles; keeping such cells out
 (or the penalty of a born-penetrated element ramped in) is the next step. 6 halvings
-stay the default (the 1-rank run needs no more).
+stay the default (the 1-rank run needs no more): restarted from the step-360 checkpoint
+with 10 halvings, the run passes t = 0.467 s and completes, but blown apart (5 more
+removals; over the restarted part 777 halvings in 806 steps, fill ratio at most 0.935,
+0.439 when the back wall leaves the cavity, final 0.491, mesh area -31.8 %, up to 54
+free particles, deepest 2.3 mm in the die, 1 particle, not free, through its wall).
 
 Powder through a wall: in every run so far every particle deeper than h/2 inside the die
 or the shoe was a free one (in no cell: no dofs, no interface element). The core now
