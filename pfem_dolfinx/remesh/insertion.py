@@ -118,7 +118,10 @@ def close_pairs(points, h, min_distance):
     points = np.asarray(points, np.float64)
     if len(points) < 2:
         return np.zeros((0, 2), np.int64)
-    pairs = cKDTree(points).query_pairs(min_distance * float(np.max(h)), output_type="ndarray")
+    # unbalanced, no node shrinking: the same pairs, built in two thirds of the time
+    # (1e5 particles: 22 instead of 33 ms with the query; reuse.py builds its tree so too)
+    tree = cKDTree(points, balanced_tree=False, compact_nodes=False)
+    pairs = tree.query_pairs(min_distance * float(np.max(h)), output_type="ndarray")
     pairs = np.sort(pairs.astype(np.int64).reshape(-1, 2), axis=1)
     d = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
     return pairs[d < min_distance * 0.5 * (h[pairs[:, 0]] + h[pairs[:, 1]])]
