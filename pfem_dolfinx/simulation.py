@@ -24,7 +24,7 @@ from .compiled_forms import CompiledForms
 from .particles import ParticleState
 from .remesh import alpha_shape_triangles
 from .remesh.hysteresis import keep_previous_diagonals
-from .remesh.insertion import (Refinement, coincident_particles, crowded_particles,
+from .remesh.insertion import (Refinement, close_pairs, coincident_particles, crowded_particles,
                                insertion_edges, key_digits,
                                refined_arrays, remap_keys, split_cells)
 from .remesh.repair import flipped_alpha_shape
@@ -228,6 +228,7 @@ class Simulation:
         self._triangulation = None
         self._cell_topology = {}   # per body: adjacency of its current cells (reuse.py)
         self._split_balance = {}   # per body: the ranks' shares of the kept-shape test
+        self._coincident_pairs = {}  # per body, during a remesh: close pairs found by all ranks
         # per body, the alpha shape the other ranks hold for the parallel kept-shape test:
         # rank 0 keeps the cells it last sent, the others the Triangulation received
         self._shared_cells, self._replica_shapes = {}, {}
@@ -578,9 +579,20 @@ class Simulation:
             for i in range(len(self.scene.bodies)):
                 if not is_rigid(self._materials[i]):
                     sl = p.body_slice(i)
-                    removed.append(coincident_particles(p.x[sl], p.h[sl], self.coincident_distance,
-                                                        protected[sl]) + sl.start)
+                    removed.append(coincident_particles(
+                        p.x[sl], p.h[sl], self.coincident_distance, protected[sl],
+                        self._coincident_pairs.get(i)) + sl.start)
         return np.concatenate(removed)
+
+    def _find_coincident_pairs(self):
+        """Collective, on more than one rank: each deformable body's close pairs for the
+        coincidence rule, searched by all ranks (each its slab of the cloud: 1e5
+        particles, 2 ranks: about 12 instead of 22 ms on rank 0 alone; close_pairs)."""
+        p = self.particles
+        self._coincident_pairs = {
+            i: close_pairs(p.x[p.body_slice(i)], p.h[p.body_slice(i)],
+                           self.coincident_distance, self.comm)
+            for i in range(len(self.scene.bodies)) if not is_rigid(self._materials[i])}
 
     def _refinement_plan(self, triangulation, coincident=None):
         """Rank 0: (edges to split (E, 2), particles to remove (R,)), global ids, for the
@@ -621,7 +633,15 @@ class Simulation:
         interpolant of their host edge; insertion.py)."""
         if self.refine is None and self.coincident_distance == 0.0:
             return
+        if self.coincident_distance > 0.0 and self.comm.size > 1:
+            self._find_coincident_pairs()
+        try:
+            self._apply_refinement_plan()
+        finally:
+            self._coincident_pairs = {}
 
+    def _apply_refinement_plan(self):
+        """Collective: rank 0 plans the insertions and removals, every rank applies them."""
         def plan():
             coincident = self._coincident_removals()
             if self.refine is None:

@@ -299,3 +299,23 @@ def test_a_restart_whose_first_step_refines_goes_on_exactly(tmp_path):
     assert np.abs(resumed.positions("block") - sim.positions("block")).max() <= 1e-12 * scale
     assert np.allclose(resumed.stresses("block"), sim.stresses("block"), rtol=0,
                        atol=1e-12 * np.abs(sim.stresses("block")).max())
+
+
+def test_close_pairs_split_over_the_ranks_are_the_serial_ones():
+    """close_pairs with comm (each rank one slab of the cloud): the same pairs as the
+    serial search, on every rank, also for pairs across the cuts and points at a cut."""
+    from mpi4py import MPI
+
+    from pfem_dolfinx.remesh.insertion import close_pairs
+    comm = MPI.COMM_WORLD
+    rng = np.random.default_rng(5)
+    points = comm.bcast(rng.random((3000, 2)) * [4.0, 1.0])
+    points[1::7] = points[::7][: len(points[1::7])] + 0.01     # many close pairs
+    points[5, 0] = np.quantile(points[:, 0], 0.5)              # a point on the middle cut
+    h = np.full(len(points), 0.1)
+    serial = close_pairs(points, h, 0.3)
+    split = close_pairs(points, h, 0.3, comm)
+    order = lambda p: p[np.lexsort((p[:, 1], p[:, 0]))]
+    assert len(serial) > 400
+    assert np.array_equal(order(serial), order(split))
+    assert np.array_equal(comm.bcast(split, root=0), split)

@@ -113,18 +113,46 @@ def long_edges(points, cells, h, max_edge):
     return edges[length > max_edge * 0.5 * (h[edges[:, 0]] + h[edges[:, 1]])]
 
 
-def close_pairs(points, h, min_distance):
-    """(P, 2) index pairs i < j with |x_i - x_j| < min_distance * (h_i + h_j) / 2."""
+def close_pairs(points, h, min_distance, comm=None):
+    """(P, 2) index pairs i < j with |x_i - x_j| < min_distance * (h_i + h_j) / 2.
+
+    comm (collective; every rank holds the same points): each rank searches one slab of
+    the cloud across its longer side (cut at the quantiles of that coordinate, widened
+    by the search radius) and keeps the pairs whose lower point lies in its own slab, so
+    that every pair is found once; the pairs of all ranks, sorted, are returned on all."""
     points = np.asarray(points, np.float64)
+    h = np.broadcast_to(np.asarray(h, np.float64), (len(points),))
     if len(points) < 2:
         return np.zeros((0, 2), np.int64)
+    radius = min_distance * float(np.max(h))
+    if comm is None or comm.size == 1:
+        pairs = _pairs_within(points, radius)
+    else:
+        pairs = _slab_pairs(points, radius, comm)
+    pairs = np.sort(pairs, axis=1)
+    d = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
+    return pairs[d < min_distance * 0.5 * (h[pairs[:, 0]] + h[pairs[:, 1]])]
+
+
+def _pairs_within(points, radius):
     # unbalanced, no node shrinking: the same pairs, built in two thirds of the time
     # (1e5 particles: 22 instead of 33 ms with the query; reuse.py builds its tree so too)
     tree = cKDTree(points, balanced_tree=False, compact_nodes=False)
-    pairs = tree.query_pairs(min_distance * float(np.max(h)), output_type="ndarray")
-    pairs = np.sort(pairs.astype(np.int64).reshape(-1, 2), axis=1)
-    d = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
-    return pairs[d < min_distance * 0.5 * (h[pairs[:, 0]] + h[pairs[:, 1]])]
+    return tree.query_pairs(radius, output_type="ndarray").astype(np.int64).reshape(-1, 2)
+
+
+def _slab_pairs(points, radius, comm):
+    from ..gather import allgather_rows
+    axis = int(np.argmax(np.ptp(points, axis=0)))
+    x = points[:, axis]
+    cuts = np.concatenate([[-np.inf], np.quantile(x, np.arange(1, comm.size) / comm.size),
+                           [np.inf]])
+    lo, hi = cuts[comm.rank], cuts[comm.rank + 1]
+    local = np.flatnonzero((x >= lo - radius) & (x < hi + radius))
+    pairs = local[_pairs_within(points[local], radius)]
+    lower = np.minimum(x[pairs[:, 0]], x[pairs[:, 1]])
+    pairs = allgather_rows(comm, pairs[(lower >= lo) & (lower < hi)])
+    return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
 
 
 def _greedy_independent_set(n, pairs, rank, forced):
@@ -150,15 +178,15 @@ def _greedy_independent_set(n, pairs, rank, forced):
             state[b[take[a] & (state[b] == 0)]] = -1
 
 
-def crowded_particles(points, h, min_distance, removable):
+def crowded_particles(points, h, min_distance, removable, pairs=None):
     """Indices (sorted) of the particles to remove so that no two particles are closer
     than min_distance * (h_i + h_j) / 2, where a removable particle can resolve it.
 
     points (N, 2) m, h (N,) m, removable (N,) bool (False: supported, loaded, boundary).
     The protected particles stay; of the removable, the lower index (the older particle)
-    stays first."""
+    stays first. pairs: close_pairs(points, h, min_distance), if already known."""
     n = len(points)
-    pairs = close_pairs(points, h, min_distance)
+    pairs = close_pairs(points, h, min_distance) if pairs is None else pairs
     if len(pairs) == 0:
         return np.zeros(0, np.int64)
     removable = np.asarray(removable, bool)
@@ -166,13 +194,14 @@ def crowded_particles(points, h, min_distance, removable):
     return np.flatnonzero(~kept & removable)
 
 
-def coincident_particles(points, h, coincident_distance, protected):
+def coincident_particles(points, h, coincident_distance, protected, pairs=None):
     """Indices (sorted) of the particles to drop so that no two particles of one body are
     closer than coincident_distance * (h_i + h_j) / 2, boundary particles included.
 
     points (N, 2) m, h (N,) m (nominal spacings), coincident_distance dimensionless (in
     spacings), protected (N,) bool: supported or loaded particles, which carry boundary
-    conditions; they always stay (two protected ones both stay). Of two unprotected ones
+    conditions; they always stay (two protected ones both stay); pairs:
+    close_pairs(points, h, coincident_distance), if already known (found over the ranks). Of two unprotected ones
     the lower index (the older particle) stays: crowded_particles' greedy order, so that
     the result is deterministic and no two survivors are that close unless protected.
 
@@ -198,7 +227,8 @@ def coincident_particles(points, h, coincident_distance, protected):
     |x_k - x_j| the next boundary edge (about h; < 2 alpha h): at d < 0.05 h, at most
     0.025 h l, a few percent of one cell, and the mass by rho times that.
     """
-    return crowded_particles(points, h, coincident_distance, ~np.asarray(protected, bool))
+    return crowded_particles(points, h, coincident_distance, ~np.asarray(protected, bool),
+                             pairs)
 
 
 def insertion_edges(points, cells, h, max_edge, min_distance, removed=()):
