@@ -12,6 +12,7 @@ import ufl
 from dolfinx import graph
 from dolfinx import mesh as dmesh
 
+from .gather import scatter_rows
 from .partition import coordinate_bisection, facet_ghosts, owner_and_ghost_lists
 
 # Bound on the cells sharing a facet (a body cell and the interface elements on it).
@@ -42,27 +43,20 @@ class ParticleMesh:
         return self.mesh.geometry.index_map().size_local
 
 
-def rank0_cell_partitioner(points):
-    """Cell partitioner (dolfinx's CellPartitionFunction) for meshes whose cells all sit
-    on rank 0: owner and shared-facet ghost ranks of every cell by recursive coordinate
-    bisection of the cell centroids over the particle coordinates `points` (N, 2) on
-    rank 0 (`cell_destinations`). `create_particle_mesh` uses it on one rank, where
-    every cell goes to rank 0 with no ghost (dolfinx calls the partitioner on one rank
-    too); on several it hands dolfinx cells already sent to their owners.
+def _one_part(comm, nparts, cell_types, cells):
+    """Cell partitioner (dolfinx's CellPartitionFunction) of a one-rank run: every cell
+    to rank 0, no ghost (dolfinx calls the partitioner on one rank too). On several
+    ranks `create_particle_mesh` hands dolfinx cells already sent to their owners.
 
-    (Until 2026-12 it was PT-SCOTCH on the dual graph, built on MPI.COMM_SELF because
-    dolfinx's own partitioner builds it on `comm`, and with a bound on the cells per
-    facet above 2, which the interface elements need, it takes every facet with fewer
-    cells as a possible process boundary and matches them all across ranks: 59 s
-    instead of 0.1 s for 2e5 cells on 2 ranks, dolfinx 0.11.)
-    """
-    def partition(comm, nparts, cell_types, cells):
-        flat = np.asarray(cells[0]).reshape(-1, 3)
-        if nparts == 1 or len(flat) == 0:
-            return graph.adjacencylist(np.zeros(len(flat), np.int32),
-                                       np.arange(len(flat) + 1, dtype=np.int32))._cpp_object
-        return graph.adjacencylist(*cell_destinations(points, flat, nparts)[1:])._cpp_object
-    return partition
+    (Until 2026-12 the partitioner ran on rank 0's cells on every rank count: PT-SCOTCH
+    on the dual graph, built on MPI.COMM_SELF because dolfinx's own partitioner builds
+    it on `comm`, and with a bound on the cells per facet above 2, which the interface
+    elements need, it takes every facet with fewer cells as a possible process boundary
+    and matches them all across ranks: 59 s instead of 0.1 s for 2e5 cells on 2 ranks,
+    dolfinx 0.11; then coordinate bisection, now done before create_mesh.)"""
+    n = len(cells[0]) // 3
+    return graph.adjacencylist(np.zeros(n, np.int32),
+                               np.arange(n + 1, dtype=np.int32))._cpp_object
 
 
 def cell_destinations(points, cells, nparts):
@@ -73,18 +67,6 @@ def cell_destinations(points, cells, nparts):
     owner = coordinate_bisection(centroids, nparts)
     ghost_cell, ghost_rank = facet_ghosts(cells, owner, len(points), MAX_CELLS_PER_FACET)
     return (owner, *owner_and_ghost_lists(owner, ghost_cell, ghost_rank))
-
-
-def _scatter_rows(comm, rows_by_rank, rows, dtype, row_shape=()):
-    """Rank 0's `rows` (grouped by destination rank, `rows_by_rank[r]` of them for rank
-    r) scattered: each rank gets its group (MPI Scatterv on the raw buffer)."""
-    per_row = int(np.prod(row_shape, dtype=np.int64))
-    out = np.empty((int(rows_by_rank[comm.rank]),) + tuple(row_shape), dtype)
-    counts = np.asarray(rows_by_rank, np.int64) * per_row
-    send = [np.ascontiguousarray(rows, dtype), (counts, np.cumsum(counts) - counts)] \
-        if comm.rank == 0 else None
-    comm.Scatterv(send, out, root=0)
-    return out
 
 
 def _distributed_input(comm, points, cells):
@@ -108,14 +90,14 @@ def _distributed_input(comm, points, cells):
     else:
         counts, n_links, links = None, None, None
     cells_by_rank, links_by_rank, n_points = comm.bcast(counts, root=0)
-    local = _scatter_rows(comm, cells_by_rank, cells, np.int64, (3,))
-    local_links = _scatter_rows(comm, cells_by_rank, n_links, np.int32)
+    local = scatter_rows(comm, cells_by_rank, cells, np.int64, (3,))
+    local_links = scatter_rows(comm, cells_by_rank, n_links, np.int32)
     local_offsets = np.zeros(len(local) + 1, np.int32)
     np.cumsum(local_links, out=local_offsets[1:])
-    local_data = _scatter_rows(comm, links_by_rank, links, np.int32)
+    local_data = scatter_rows(comm, links_by_rank, links, np.int32)
     # node i of the global input lives on the rank whose block holds it
     bounds = np.arange(comm.size + 1) * n_points // comm.size
-    x = _scatter_rows(comm, np.diff(bounds), points, np.float64, (2,))
+    x = scatter_rows(comm, np.diff(bounds), points, np.float64, (2,))
     return local, local_data, local_offsets, x
 
 
@@ -133,7 +115,7 @@ def create_particle_mesh(comm, domain, points, cells) -> ParticleMesh:
     if comm.size == 1:
         msh = dmesh.create_mesh(comm, np.asarray(cells, np.int64), domain,
                                 np.ascontiguousarray(points, np.float64),
-                                partitioner=rank0_cell_partitioner(points),
+                                partitioner=_one_part,
                                 max_facet_to_cell_links=MAX_CELLS_PER_FACET)
     else:
         local, data, offsets, x = _distributed_input(comm, points, cells)
