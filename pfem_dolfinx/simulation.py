@@ -587,7 +587,7 @@ class Simulation:
     def _find_coincident_pairs(self):
         """Collective, on more than one rank: each deformable body's close pairs for the
         coincidence rule, searched by all ranks (each its slab of the cloud: 1e5
-        particles, 2 ranks: about 12 instead of 22 ms on rank 0 alone; close_pairs)."""
+        particles, 2 ranks: 17 instead of 25 ms on rank 0 alone, measured; close_pairs)."""
         p = self.particles
         self._coincident_pairs = {
             i: close_pairs(p.x[p.body_slice(i)], p.h[p.body_slice(i)],
