@@ -23,12 +23,13 @@ from .materials import is_rigid
 from .compiled_forms import CompiledForms
 from .particles import ParticleState
 from .remesh import alpha_shape_triangles
+from .remesh.alpha_shape import boundary_edge_owners
 from .remesh.hysteresis import keep_previous_diagonals
 from .remesh.insertion import (Refinement, close_pairs, coincident_particles, crowded_particles,
                                insertion_edges, key_digits,
                                refined_arrays, remap_keys, split_cells)
-from .remesh.repair import flipped_alpha_shape
-from .remesh.reuse import CellTopology, SplitBalance, kept_alpha_shape
+from .remesh.repair import flip_repair
+from .remesh.reuse import CellTopology, SplitBalance, kept_shape_test
 from .remesh.quality import needs_remesh
 from .contact.interface import anticipation_distance, bounding_boxes_overlap
 from .scene_checks import overlapping_bodies
@@ -227,6 +228,7 @@ class Simulation:
         self._particle_reactions = np.zeros_like(self.particles.x)
         self._triangulation = None
         self._cell_topology = {}   # per body: adjacency of its current cells (reuse.py)
+        self._flip_hints = {}      # per body: the shared edges its last kept-shape test failed
         self._split_balance = {}   # per body: the ranks' shares of the kept-shape test
         self._coincident_pairs = {}  # per body, during a remesh: close pairs found by all ranks
         # per body, the alpha shape the other ranks hold for the parallel kept-shape test:
@@ -337,8 +339,10 @@ class Simulation:
             remapped = self._remapped_cells.pop(i, None)
             tri, flipped = None, False
             if persist and remapped is None:
-                tri = kept[i] if i in kept else self._kept_triangulation(i, p.x[sl], p.h[sl])
-                if tri is None:
+                # flipped None: the flips failed already, on all ranks (_kept_shapes)
+                tri, flipped = kept[i] if i in kept else (
+                    self._kept_triangulation(i, p.x[sl], p.h[sl]), False)
+                if tri is None and flipped is False:
                     tri = self._flipped_triangulation(i, p.x[sl], p.h[sl])
                     flipped = tri is not None
             if tri is None:
@@ -349,8 +353,12 @@ class Simulation:
             # flips (repair.py) keep every diagonal within the tolerance already
             if persist and not flipped and tri.cells is not self._triangulation[i][0].cells:
                 previous = self._triangulation[i][0].cells if remapped is None else remapped
-                tri = dataclasses.replace(tri, cells=keep_previous_diagonals(
-                    p.x[sl], tri.cells, previous, self.flip_tolerance))
+                cells = keep_previous_diagonals(p.x[sl], tri.cells, previous,
+                                                self.flip_tolerance)
+                # an undone flip moves boundary edges between its two cells' rows
+                if cells is not tri.cells:
+                    tri = dataclasses.replace(tri, cells=cells, boundary_edge_cells=(
+                        boundary_edge_owners(cells, tri.boundary_edges, sl.stop - sl.start)))
             tris.append((tri, sl.start))
         return tris
 
@@ -365,25 +373,38 @@ class Simulation:
 
     def _kept_triangulation(self, i, x, h, comm=None):
         """Body i's previous alpha shape if the moved particles still have it (within
-        the flip tolerance; remesh/reuse.py), else None. comm: test it on all its ranks
-        together (collective)."""
+        the flip tolerance; remesh/reuse.py), else None; when only shared edges failed,
+        they are kept for the flips that follow (_flip_hints). comm: test it on all its
+        ranks together (collective)."""
         previous, topology = self._previous_topology(i, len(x))
         balance = None if comm is None else self._split_balance.setdefault(i, SplitBalance())
-        return kept_alpha_shape(x, h, self.alpha, previous, self.flip_tolerance, topology,
-                                comm=comm, balance=balance)
+        test = kept_shape_test(x, h, self.alpha, previous, self.flip_tolerance, topology,
+                               comm=comm, balance=balance, collect=True)
+        self._flip_hints[i] = test.bad_edges
+        return test.shape
 
     def _flipped_triangulation(self, i, x, h):
         """Body i's previous alpha shape repaired by edge flips (remesh/repair.py), or
-        None when flips cannot give the alpha shape (then: a fresh Delaunay)."""
+        None when flips cannot give the alpha shape (then: a fresh Delaunay). The
+        adjacency of the new cells comes with them (the next step's test needs it)."""
         previous, topology = self._previous_topology(i, len(x))
-        return flipped_alpha_shape(x, h, self.alpha, previous, self.flip_tolerance, topology)
+        repair = flip_repair(x, h, self.alpha, previous, self.flip_tolerance, topology,
+                             self._flip_hints.pop(i, None))
+        if repair is None:
+            return None
+        self._cell_topology[i] = repair.topology
+        return repair.shape
 
     def _kept_shapes(self) -> dict:
         """Collective, Step I on more than one rank: per body whose previous alpha shape
-        every rank holds (and no refinement renumbered), its kept shape at the moved
-        particles or None (reuse.py), each rank testing its share of the cells and edges:
-        the test is the larger part of Step I's serial work while the mesh is kept (60 ms
-        of a 1 s step on 2 ranks at 1e5 particles). {} on one rank."""
+        every rank holds (and no refinement renumbered), (shape, flipped): its kept shape
+        at the moved particles (reuse.py), each rank testing its share of the cells and
+        edges (the test is the larger part of Step I's serial work while the mesh is
+        kept: 60 ms of a 1 s step on 2 ranks at 1e5 particles), with flipped False; or,
+        when only shared edges failed the test, the shape repaired by flips, which every
+        rank then makes itself from the same failed edges (flipped True; 40 ms at 1e5
+        particles: cheaper than sending it), or None if that fails too (flipped None).
+        Otherwise (None, False). {} on one rank."""
         if self.comm.size == 1 or self.transfer != "persist":
             return {}
 
@@ -397,7 +418,16 @@ class Simulation:
             sl = p.body_slice(i)
             # through _kept_triangulation, so that what replaces it (benchmarks' switches
             # of the remeshing skips) acts on every rank count
-            out[i] = self._kept_triangulation(i, p.x[sl], p.h[sl], self.comm)
+            tri = self._kept_triangulation(i, p.x[sl], p.h[sl], self.comm)
+            flipped = False
+            if tri is None and self._flip_hints.get(i) is not None:
+                tri = self._flipped_triangulation(i, p.x[sl], p.h[sl])
+                flipped = tri is not None or None
+                if tri is not None and self.comm.rank == 0:
+                    self._shared_cells[i] = tri.cells      # every rank holds it
+                elif tri is not None:
+                    self._replica_shapes[i] = tri
+            out[i] = (tri, flipped)
         return out
 
     def _shapes_to_share(self) -> dict:
@@ -434,6 +464,7 @@ class Simulation:
         elements, history kept per cell), the current mesh, forms and matrix already are
         that mesh: they are kept (the usual case between element flips)."""
         t0 = time.perf_counter()
+        self._flip_hints = {}
         self._refine_particles()
         tested = self._kept_shapes()
         cells, interface, unchanged, shapes = None, None, False, None

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from pfem_dolfinx.remesh import alpha_shape_triangles, signed_areas
-from pfem_dolfinx.remesh.repair import flipped_alpha_shape
-from pfem_dolfinx.remesh.reuse import kept_alpha_shape
+from pfem_dolfinx.remesh.repair import flip_repair, flipped_alpha_shape
+from pfem_dolfinx.remesh.reuse import CellTopology, kept_alpha_shape, kept_shape_test
 
 from test_remesh_reuse import ALPHA, TOLERANCE, H, full_pipeline_cells, grid, same_cells
 
@@ -49,6 +49,58 @@ def test_random_motions_agree_with_the_full_pipeline():
         if flipped is not None:
             assert same_cells(flipped.cells, full_pipeline_cells(moved, previous), len(points))
     assert found[0.01] == 6 and found[0.05] >= 4 and found[0.3] == 0
+
+
+def adjacency_consistent(topo: CellTopology, tri) -> bool:
+    """topo is the adjacency of tri's cells: the same edges, opposite vertices, cells and
+    boundary thirds as CellTopology.of(tri) (each edge's two sides in either order), and
+    tri's boundary edges are owned by cells holding them."""
+    ref = CellTopology.of(tri, topo.n_points)
+    n = topo.n_points
+
+    def per_edge(t):
+        order = np.argsort(t.interior_edges[:, 0] * n + t.interior_edges[:, 1])
+        swap = (t.opposite[order, 0] > t.opposite[order, 1])[:, None]
+        opposite = np.where(swap, t.opposite[order][:, ::-1], t.opposite[order])
+        cells = np.where(swap, t.edge_cells[order][:, ::-1], t.edge_cells[order])
+        return t.interior_edges[order], opposite, np.sort(tri.cells[cells], axis=2)
+    same = all(np.array_equal(a, b) for a, b in zip(per_edge(topo), per_edge(ref)))
+    same &= np.array_equal(topo.boundary_third, ref.boundary_third)
+    owner = tri.cells[tri.boundary_edge_cells]
+    held = np.zeros(len(owner), bool)
+    for k in range(3):
+        held |= (owner[:, k] == tri.boundary_edges[:, 0]) & (owner[:, (k + 1) % 3] == tri.boundary_edges[:, 1])
+    return bool(same and held.all())
+
+
+def test_flips_from_the_failed_edges_are_the_flips_of_all_edges():
+    """Started from the edges the kept-shape test failed (collect=True), the local flips
+    and the test of what they changed give the same cells, or the same None, as flips
+    tested on every edge and the whole test after them, with the updated adjacency
+    equal to a rebuilt one: on motions up to 25 % of the spacing, where flips go on for
+    several rounds and touch the boundary."""
+    points = grid(30, 8)
+    previous = alpha_shape_triangles(points, H, ALPHA)
+    topology = CellTopology.of(previous, len(points))
+    rng = np.random.default_rng(7)
+    repaired = 0
+    for amplitude in np.repeat([0.05, 0.1, 0.15, 0.25], 10):
+        moved = points + rng.normal(scale=amplitude * H, size=points.shape)
+        test = kept_shape_test(moved, H, ALPHA, previous, TOLERANCE, topology, collect=True)
+        if test.bad_edges is None:
+            continue
+        local = flip_repair(moved, H, ALPHA, previous, TOLERANCE, topology, test.bad_edges)
+        everywhere = flip_repair(moved, H, ALPHA, previous, TOLERANCE, topology)
+        assert (local is None) == (everywhere is None)
+        if local is not None:
+            repaired += 1
+            assert np.array_equal(local.shape.cells, everywhere.shape.cells)
+            assert np.array_equal(local.shape.boundary_edge_cells,
+                                  everywhere.shape.boundary_edge_cells)
+            assert same_cells(local.shape.cells, full_pipeline_cells(moved, previous), len(points))
+            assert adjacency_consistent(local.topology, local.shape)
+            assert local.topology.cells is local.shape.cells
+    assert repaired >= 10, f"only {repaired} motions were repaired: the test tests little"
 
 
 def test_unchanged_cells_come_back_unflipped():
@@ -96,14 +148,15 @@ def test_the_bending_cantilever_remeshes_to_the_same_cells_with_and_without_flip
 
             def counted_keeps():
                 out = kept_shapes()
-                shared_keeps[0] += sum(tri is not None for tri in out.values())
+                shared_keeps[0] += sum(tri is not None for tri, _ in out.values())
                 return out
             sim._kept_shapes = counted_keeps
             original = sim._flipped_triangulation
 
             def counted(*args):
+                previous = sim._previous_topology(args[0], len(args[1]))[0]
                 tri = original(*args)
-                flips[0] += tri is not None and tri.cells is not sim._triangulation[0][0].cells
+                flips[0] += tri is not None and tri.cells is not previous.cells
                 return tri
             sim._flipped_triangulation = counted
         else:
@@ -114,6 +167,9 @@ def test_the_bending_cantilever_remeshes_to_the_same_cells_with_and_without_flip
             sim.step()
             if comm.rank == 0:
                 keys.append(np.sort(cell_keys(sim.current_cells(), len(sim.particles.x))))
+            # the adjacency each rank keeps for the next step's test is the cells'
+            previous, topology = sim._previous_topology(0, len(sim.particles.x))
+            assert adjacency_consistent(topology, previous)
         runs.append((keys, sim.particles.x.copy(), comm.bcast(flips[0], root=0), shared_keeps[0]))
     (with_keys, with_x, flips, shared_keeps), (without_keys, without_x, _, _) = runs
     assert flips >= 1, "the run never repaired by flips: the test tests nothing"

@@ -25,6 +25,7 @@ import numpy.typing as npt
 from scipy.spatial import Delaunay, QhullError
 
 __all__ = [
+    "boundary_edge_owners",
     "QHULL_OPTIONS",
     "SLIVER_AREA_FACTOR",
     "Triangulation",
@@ -243,6 +244,17 @@ def _boundary_edges(cells: npt.NDArray[np.int64], n_points: int):
     _, inverse, count = np.unique(key, return_inverse=True, return_counts=True)
     on_boundary = np.flatnonzero(count[inverse] == 1)
     return directed[on_boundary], on_boundary // 3
+
+
+def boundary_edge_owners(cells, boundary_edges, n_points: int) -> npt.NDArray[np.int64]:
+    """(B,) row of `cells` holding each directed boundary edge a -> b (as its edge
+    k -> k + 1: cells counter-clockwise), e.g. after rows changed content (flips)."""
+    local = np.arange(3)
+    a, b = cells[:, local].ravel(), cells[:, (local + 1) % 3].ravel()
+    directed = a * np.int64(n_points) + b
+    order = np.argsort(directed)
+    wanted = boundary_edges[:, 0] * np.int64(n_points) + boundary_edges[:, 1]
+    return order[np.searchsorted(directed[order], wanted)] // 3
 
 
 def _outward_normals(points: npt.NDArray[np.float64], edges: npt.NDArray[np.int64]):

@@ -19,26 +19,53 @@ choice of diagonal of quads co-circular within the tolerance). Otherwise - an in
 cell, more than MAX_FLIP_ROUNDS rounds of flips, a boundary that changes - it returns
 None and the caller runs the full pipeline.
 
+The tests are local: a round of flips tests only the edges it may have changed, the
+edges of the cells flipped and the bad edges left for later (the others kept their two
+cells and passed before); the first round starts from the edges the kept-shape test
+found failing (reuse.kept_shape_test with collect), and after the flips only the
+changed cells, the boundary edges whose cell changed and, when a flip touches the
+boundary, test (iv) are tested again (the rest passed that test). The adjacency of the
+new cells (reuse.CellTopology, rebuilt after each round, as the next step's test needs
+it) is returned with them.
+
 Cost (1e5-particle grid, one core): 0.19-0.24 s when anything from 85 % to all of the
 cells change (noise 0.2-2 % of the spacing, a shear of 5 %: 2 rounds each), against
-0.63-0.82 s for Qhull and the alpha test, plus the hysteresis, of the same clouds.
+0.63-0.82 s for Qhull and the alpha test, plus the hysteresis, of the same clouds. On
+the bending cantilever at 1e5 particles (1-2 diagonals per step; three states of a
+run, best of 5, side by side): 93-100 ms from the failed edges instead of 168-175 ms
+with every edge tested in every round and the whole test after them, and the next
+step's test finds the adjacency made (34-40 ms less); the failed kept-shape test costs
+17-20 ms more for going on to (iii) and (iv) (45 instead of 27 ms).
 
 Written here rather than taken from a library: scipy's Delaunay (Qhull) has no
 incremental repair of a given triangulation, and the flips are a few vectorised numpy
 operations on the cell arrays.
 """
 import dataclasses
+from dataclasses import dataclass
 
 import numpy as np
 
-from pfem_dolfinx.remesh.alpha_shape import Triangulation, triangle_areas
-from pfem_dolfinx.remesh.reuse import CellTopology, delaunay_within, kept_alpha_shape
+from pfem_dolfinx.remesh.alpha_shape import (Triangulation, _outward_normals,
+                                             boundary_edge_owners, triangle_areas)
+from pfem_dolfinx.remesh.reuse import (CellTopology, _boundary_cells_delaunay, _cells_pass,
+                                       _no_new_cells, cKDTree, delaunay_within,
+                                       kept_alpha_shape)
 
-__all__ = ["MAX_FLIP_ROUNDS", "flipped_alpha_shape"]
+__all__ = ["MAX_FLIP_ROUNDS", "FlipRepair", "flip_repair", "flipped_alpha_shape"]
 
 # A round costs about a twentieth of a Qhull of the same particles (a new CellTopology);
 # uniform shear up to 1.5 and noise up to 10 % of the spacing took 2-3 rounds.
 MAX_FLIP_ROUNDS = 8
+
+
+@dataclass(frozen=True, eq=False)
+class FlipRepair:
+    """The repaired alpha shape and the adjacency of its cells (topology.cells is
+    shape.cells)."""
+
+    shape: Triangulation
+    topology: CellTopology
 
 
 def _independent(edges, edge_cells, n_cells):
@@ -65,40 +92,85 @@ def _flip(points, cells, p, q, c, d, edge_cells):
     return cells
 
 
-def _boundary_owners(cells, boundary_edges, n_points):
-    """Row of `cells` holding each directed boundary edge a -> b."""
-    local = np.arange(3)
-    a, b = cells[:, local].ravel(), cells[:, (local + 1) % 3].ravel()
-    directed = a * np.int64(n_points) + b
-    order = np.argsort(directed)
-    wanted = boundary_edges[:, 0] * np.int64(n_points) + boundary_edges[:, 1]
-    return order[np.searchsorted(directed[order], wanted)] // 3
+def _edge_keys(edges, n):
+    return edges[:, 0] * np.int64(n) + edges[:, 1]
 
 
 def flipped_alpha_shape(points, h, alpha, previous: Triangulation, angle_tolerance,
-                        topology: CellTopology | None = None):
+                        topology: CellTopology | None = None, bad_edges=None):
     """The previous alpha shape with its non-Delaunay shared edges flipped (module
     docstring), at the new positions `points`, or None when flips cannot give the alpha
-    shape. Arguments as in reuse.kept_alpha_shape. The returned cells are a new array
+    shape. Arguments as in flip_repair. The returned cells are a new array
     (previous.cells when no edge needed a flip); boundary edges, isolated and boundary
     particles are previous's."""
+    repair = flip_repair(points, h, alpha, previous, angle_tolerance, topology, bad_edges)
+    return None if repair is None else repair.shape
+
+
+def flip_repair(points, h, alpha, previous: Triangulation, angle_tolerance,
+                topology: CellTopology | None = None, bad_edges=None) -> FlipRepair | None:
+    """flipped_alpha_shape with the adjacency of the repaired cells (FlipRepair), or
+    None. Arguments as in reuse.kept_alpha_shape; bad_edges: the KeptShapeTest.bad_edges
+    of the test of `previous` at `points` with `topology` (collect=True), if known: the
+    flips then start from them, and only what they change is tested again."""
     points = np.asarray(points, dtype=np.float64)
-    cells, n = previous.cells, len(points)
-    if not np.isfinite(points).all() or (triangle_areas(points, cells, signed=True) <= 0.0).any():
+    h = np.broadcast_to(np.asarray(h, dtype=np.float64), (len(points),))
+    n = len(points)
+    if not np.isfinite(points).all():
         return None
-    topo = topology if topology is not None else CellTopology.of(previous, n)
-    tri = previous
+    # (with bad_edges, test (i) passed: no cell is inverted)
+    if bad_edges is None and (triangle_areas(points, previous.cells, signed=True) <= 0.0).any():
+        return None
+    first = topo = topology if topology is not None else CellTopology.of(previous, n)
+    tri, cells = previous, previous.cells
+    # sorted rows of topo.interior_edges, which CellTopology.of sorts by key: the lowest
+    # row is the lowest key, whatever subset is tested (_independent)
+    candidates = np.arange(len(topo.interior_edges)) if bad_edges is None else np.asarray(bad_edges)
+    changed = []
     for _ in range(MAX_FLIP_ROUNDS):
-        (p, q), (c, d) = topo.interior_edges.T, topo.opposite.T
-        bad = np.flatnonzero(~delaunay_within(points, p, q, c, d, angle_tolerance))
+        (p, q), (c, d) = topo.interior_edges[candidates].T, topo.opposite[candidates].T
+        bad = candidates[~delaunay_within(points, p, q, c, d, angle_tolerance)]
         if not len(bad):
             break
-        bad = bad[_independent(topo.interior_edges[bad], topo.edge_cells[bad], len(cells))]
-        cells = _flip(points, cells, p[bad], q[bad], c[bad], d[bad], topo.edge_cells[bad])
-        tri = dataclasses.replace(
-            previous, cells=cells,
-            boundary_edge_cells=_boundary_owners(cells, previous.boundary_edges, n))
+        flip = _independent(topo.interior_edges[bad], topo.edge_cells[bad], len(cells))
+        rows = topo.edge_cells[bad[flip]]
+        changed.append(rows.ravel())
+        (p, q), (c, d) = topo.interior_edges[bad[flip]].T, topo.opposite[bad[flip]].T
+        cells = _flip(points, cells, p, q, c, d, rows)
+        left = _edge_keys(topo.interior_edges[bad[~flip]], n)      # still to test
+        tri = dataclasses.replace(previous, cells=cells, boundary_edge_cells=boundary_edge_owners(
+            cells, previous.boundary_edges, n))
         topo = CellTopology.of(tri, n)
+        near = np.flatnonzero(np.isin(topo.edge_cells, rows).any(axis=1))
+        candidates = np.union1d(near, np.searchsorted(_edge_keys(topo.interior_edges, n), left))
     else:
         return None
-    return kept_alpha_shape(points, h, alpha, tri, angle_tolerance, topo)
+    if not changed:      # nothing to flip (with bad_edges: a stale list; test it all)
+        kept = kept_alpha_shape(points, h, alpha, previous, angle_tolerance, topo)
+        return None if kept is None else FlipRepair(kept, topo)
+    if bad_edges is None:
+        kept = kept_alpha_shape(points, h, alpha, tri, angle_tolerance, topo)
+        return None if kept is None else FlipRepair(kept, topo)
+    if not _changes_pass(points, h, alpha, tri, angle_tolerance, topo, first,
+                         np.unique(np.concatenate(changed))):
+        return None
+    return FlipRepair(dataclasses.replace(
+        tri, edge_normals=_outward_normals(points, tri.boundary_edges)), topo)
+
+
+def _changes_pass(points, h, alpha, tri, angle_tolerance, topo, before, changed):
+    """Tests (i), (iii) and (iv) of reuse.py where flips changed what the kept-shape test
+    had passed: (i) on the changed cells, (iii) on the boundary edges whose cell's third
+    vertex changed, (iv) if a flipped cell has a vertex on the boundary (only then can a
+    candidate triangle of (iv), all of whose vertices are outside the cells' interior,
+    meet a changed cell). (ii) holds: the last round found no bad edge."""
+    if not _cells_pass(points, h, alpha, tri.cells[changed]):
+        return False
+    tree = cKDTree(points, balanced_tree=False, compact_nodes=False)
+    moved = np.flatnonzero(topo.boundary_third != before.boundary_third)
+    a, b = tri.boundary_edges[moved].T
+    if not _boundary_cells_delaunay(points, tree, a, b, topo.boundary_third[moved],
+                                    angle_tolerance):
+        return False
+    on_boundary = np.isin(tri.cells[changed].ravel(), topo.outside).any()
+    return not on_boundary or _no_new_cells(points, h, alpha, tree, topo)

@@ -37,7 +37,8 @@ from pfem_dolfinx.remesh.alpha_shape import (SLIVER_AREA_FACTOR, Triangulation,
                                              circumradii, triangle_areas)
 from pfem_dolfinx.remesh.hysteresis import _keys3
 
-__all__ = ["CellTopology", "SplitBalance", "delaunay_within", "kept_alpha_shape"]
+__all__ = ["CellTopology", "KeptShapeTest", "SplitBalance", "delaunay_within",
+           "kept_alpha_shape", "kept_shape_test"]
 
 # A point at distance < (1 - EMPTY_CIRCLE_MARGIN) R from a circumcentre is inside the
 # circle; the margin keeps a triangle's own vertices (at R up to round-off) out.
@@ -68,12 +69,12 @@ class CellTopology:
         order = np.argsort(edge)
         twin = np.flatnonzero(edge[order][1:] == edge[order][:-1])
         first, second = order[twin], order[twin + 1]
-        owner_third = third[tri.boundary_edge_cells * 3 + _edge_slot(cells, tri)]
+        boundary_slots = tri.boundary_edge_cells * 3 + _edge_slot(cells, tri)
         return cls(cells=cells, n_points=n_points,
                    interior_edges=np.column_stack([lo[first], hi[first]]),
                    opposite=np.column_stack([third[first], third[second]]),
                    edge_cells=np.column_stack([first // 3, second // 3]),
-                   boundary_third=owner_third,
+                   boundary_third=third[boundary_slots],
                    outside=np.union1d(tri.boundary_particles, tri.isolated))
 
     @cached_property
@@ -249,6 +250,17 @@ class SplitBalance:
         self.last_share = float(0.5 * (shares[-1] + target))
 
 
+@dataclass(frozen=True, eq=False)
+class KeptShapeTest:
+    """Outcome of kept_shape_test. shape: the kept alpha shape, or None. bad_edges: when
+    shape is None because of test (ii) alone (with collect: (i) passed on every cell,
+    (iii) and (iv) too), the rows of the topology's interior_edges that failed (ii),
+    sorted; else None. Edge flips (repair.py) then need to test only around those."""
+
+    shape: Triangulation | None
+    bad_edges: np.ndarray | None = None
+
+
 def kept_alpha_shape(points, h, alpha, previous: Triangulation, angle_tolerance,
                      topology: CellTopology | None = None, comm=None,
                      balance: SplitBalance | None = None):
@@ -264,43 +276,62 @@ def kept_alpha_shape(points, h, alpha, previous: Triangulation, angle_tolerance,
     balance: the shares (equal without it), updated from this call's times when every
     test ran to the end (the same on all ranks: the times are gathered).
     """
+    return kept_shape_test(points, h, alpha, previous, angle_tolerance, topology, comm,
+                           balance).shape
+
+
+def kept_shape_test(points, h, alpha, previous: Triangulation, angle_tolerance,
+                    topology: CellTopology | None = None, comm=None,
+                    balance: SplitBalance | None = None, collect: bool = False
+                    ) -> KeptShapeTest:
+    """kept_alpha_shape's test with its outcome (KeptShapeTest; arguments as there).
+    collect: when (ii) fails, run (iii) and (iv) still and list the edges that failed
+    (ii) (gathered from all ranks of comm), instead of stopping at the first failure."""
     points = np.asarray(points, dtype=np.float64)
     h = np.broadcast_to(np.asarray(h, dtype=np.float64), (len(points),))
     rank, size = (0, 1) if comm is None else (comm.rank, comm.size)
     bounds = (balance or SplitBalance()).bounds(size)
     start = time.perf_counter()
-    kept = _tests_pass(points, h, alpha, previous, angle_tolerance, topology, rank, bounds)
+    bad = _tests_pass(points, h, alpha, previous, angle_tolerance, topology, rank, bounds,
+                      collect)
     if comm is not None and size > 1:
-        verdicts, seconds = zip(*comm.allgather((kept, time.perf_counter() - start)))
-        kept = all(verdicts)
-        if kept and balance is not None:
+        outcomes, seconds = zip(*comm.allgather((bad, time.perf_counter() - start)))
+        bad = None if any(b is None for b in outcomes) else np.concatenate(outcomes)
+        if bad is not None and not len(bad) and balance is not None:
             balance.update(np.array(seconds))
-    if not kept:
-        return None
-    return Triangulation(cells=previous.cells, boundary_edges=previous.boundary_edges,
-                         edge_normals=_outward_normals(points, previous.boundary_edges),
-                         boundary_edge_cells=previous.boundary_edge_cells,
-                         boundary_particles=previous.boundary_particles,
-                         isolated=previous.isolated)
+    if bad is None or len(bad):
+        return KeptShapeTest(None, bad)
+    return KeptShapeTest(Triangulation(
+        cells=previous.cells, boundary_edges=previous.boundary_edges,
+        edge_normals=_outward_normals(points, previous.boundary_edges),
+        boundary_edge_cells=previous.boundary_edge_cells,
+        boundary_particles=previous.boundary_particles, isolated=previous.isolated))
 
 
-def _tests_pass(points, h, alpha, previous, angle_tolerance, topology, rank, bounds) -> bool:
+def _tests_pass(points, h, alpha, previous, angle_tolerance, topology, rank, bounds,
+                collect=False):
     """Tests (i)-(iii) on share `rank` (rows bounds[rank] ... bounds[rank + 1] of each,
     as fractions) of the cells, shared edges and boundary edges; (iv), on the last
     share's rank (it needs no split: the triangulation of the particles outside the
-    cells is small)."""
+    cells is small). Returns the rows of the share's shared edges that fail (ii) (empty:
+    all tests passed), or None when another test fails (or (ii) does, without collect)."""
     last = rank == len(bounds) - 2
 
+    def rows_of(n):
+        return int(n * bounds[rank]), (n if last else int(n * bounds[rank + 1]))
+
     def share(rows):
-        n = len(rows)
-        return rows[int(n * bounds[rank]): n if last else int(n * bounds[rank + 1])]
+        lo, hi = rows_of(len(rows))
+        return rows[lo:hi]
     if not np.isfinite(points).all() or not _cells_pass(points, h, alpha, share(previous.cells)):
-        return False
+        return None
     topo = topology if topology is not None else CellTopology.of(previous, len(points))
     p, q = share(topo.interior_edges).T
     c, d = share(topo.opposite).T
-    if not _delaunay_within(points, p, q, c, d, angle_tolerance):
-        return False
+    within = delaunay_within(points, p, q, c, d, angle_tolerance)
+    bad = rows_of(len(topo.interior_edges))[0] + np.flatnonzero(~within)
+    if len(bad) and not collect:
+        return None
     # an unbalanced tree without node shrinking: the same answers to the ball queries
     # (the tests use only counts, all and any of them) at a third of the build time
     # (6.5 vs 20 ms at 1e5 particles)
@@ -308,5 +339,7 @@ def _tests_pass(points, h, alpha, previous, angle_tolerance, topology, rank, bou
     a, b = share(previous.boundary_edges).T
     if not _boundary_cells_delaunay(points, tree, a, b, share(topo.boundary_third),
                                     angle_tolerance):
-        return False
-    return not last or _no_new_cells(points, h, alpha, tree, topo)
+        return None
+    if last and not _no_new_cells(points, h, alpha, tree, topo):
+        return None
+    return bad
