@@ -23,6 +23,8 @@ from .materials import is_rigid
 from .compiled_forms import CompiledForms
 from .particles import ParticleState
 from .remesh import alpha_shape_triangles
+from .remesh.alpha_shape import triangulation_of
+from .remesh.enclosure import enclosing_cells, new_cells
 from .remesh.hysteresis import keep_previous_diagonals
 from .remesh.insertion import (Refinement, close_pairs, coincident_particles, crowded_particles,
                                insertion_edges, key_digits,
@@ -329,7 +331,7 @@ class Simulation:
         kept: per body, the outcome of the kept-shape test already run by all ranks
         (_kept_shapes); the other bodies are tested here."""
         p, kept = self.particles, kept or {}
-        tris = []
+        tris, previous_cells = [], []
         for i, body in enumerate(self.scene.bodies):
             sl = p.body_slice(i)
             persist = self._triangulation is not None and self.transfer == "persist"
@@ -352,7 +354,38 @@ class Simulation:
                 tri = dataclasses.replace(tri, cells=keep_previous_diagonals(
                     p.x[sl], tri.cells, previous, self.flip_tolerance))
             tris.append((tri, sl.start))
-        return tris
+            previous_cells.append(None if self._triangulation is None else
+                                  self._triangulation[i][0].cells if remapped is None
+                                  else remapped)
+        return self._without_enclosing_cells(tris, previous_cells)
+
+    def _without_enclosing_cells(self, tris, previous_cells):
+        """Rank 0: each deformable body's alpha shape without its new cells (not in
+        previous_cells) that hold a boundary or free particle of a body it can touch
+        deeper than ENCLOSED_DEPTH h below its surface (remesh/enclosure.py: two bodies'
+        material cannot share a place; kept, such a cell makes the enclosed particle a
+        contact slave born penetrated). A kept shape has no new cell: nothing to do."""
+        p = self.particles
+        pairs = self._contact_pairs()
+        out = list(tris)
+        for i, (tri, offset) in enumerate(tris):
+            if is_rigid(self._materials[i]) or tri.cells is previous_cells[i]:
+                continue
+            sl = p.body_slice(i)
+            new = new_cells(tri.cells, previous_cells[i], sl.stop - sl.start)
+            others = np.concatenate([pairs[pairs[:, 0] == i, 1], pairs[pairs[:, 1] == i, 0]])
+            if not new.any() or len(others) == 0:
+                continue
+            foreign = np.concatenate(
+                [np.union1d(tris[j][0].boundary_particles, tris[j][0].isolated) + tris[j][1]
+                 for j in others])
+            drop = enclosing_cells(p.x[sl], p.h[sl], tri, new, p.x[foreign])
+            if drop.any():
+                log.info("step %d: body %r: %d new cell(s) dropped that hold another body's "
+                         "particle", self.step_index + 1, self.scene.bodies[i].name,
+                         int(drop.sum()))
+                out[i] = (triangulation_of(p.x[sl], tri.cells[~drop]), offset)
+        return out
 
     def _previous_topology(self, i, n_points):
         """(body i's previous alpha shape, the CellTopology of its cells), the latter

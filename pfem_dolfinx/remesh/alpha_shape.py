@@ -32,6 +32,7 @@ __all__ = [
     "circumradii",
     "edge_lengths_squared",
     "triangle_areas",
+    "triangulation_of",
 ]
 
 # Qhull options for the Delaunay step (scipy always adds Qt; it is listed to be explicit).
@@ -296,7 +297,14 @@ def alpha_shape_triangles(points: npt.ArrayLike, h: npt.ArrayLike, alpha: float)
     # scipy (1.18) happens to return counter-clockwise simplices, but does not document
     # it; the contract of Triangulation.cells is kept here: swap two vertices if not.
     cells[clockwise] = cells[clockwise][:, [0, 2, 1]]
+    return triangulation_of(points, cells)
 
+
+def triangulation_of(points: npt.NDArray[np.float64], cells: npt.NDArray[np.int64]) -> Triangulation:
+    """The Triangulation of kept counter-clockwise `cells` (M, 3) over `points` (N, 2):
+    boundary edges and their normals, boundary and isolated particles, after dropping
+    the triangles all three of whose edges are boundary edges (below)."""
+    n_points = len(points)
     edges, owner = _boundary_edges(cells, n_points)
     # A triangle whose three edges are all boundary edges shares at most vertices with
     # the rest: a hinge with no stiffness against rotating about them (a near-singular

@@ -1,0 +1,111 @@
+"""Keep another body's material points out of a deformable body's new cells.
+
+The alpha shape (alpha_shape.py) guesses a body's domain from its particles alone: a
+Delaunay triangle is taken in when its circumradius is below alpha h. Nothing in that
+test knows of the other bodies, so a new triangle may span a concave stretch of this
+body's surface that another body fills: e.g. a powder cell whose boundary edge is a
+chord (2.6 h long) across the rounded edge of a die, with the die's particle at the
+round's end 0.19 h inside it (demos/die_filling.py, 2 ranks, t = 0.446 s). Two
+bodies' material cannot share a place, so such a triangle is not part of this body's
+domain: the particle inside it is evidence against the guess. Kept, it makes the
+enclosed particle a contact slave born penetrated by 0.19 h, and the penalty
+p g / h = p / 5 (about 2 E with p = 10 E) throws the body off in one step.
+
+Rule: a cell of a deformable body that was not in its previous mesh is dropped when a
+particle of a body it can touch (a boundary or free particle of that body) lies inside
+it deeper than ``ENCLOSED_DEPTH`` h_e below this body's surface,
+
+    depth = min over the boundary edges e of the body of dist(x_P, e)  >  0.1 h_e,
+
+h_e the mean nodal spacing of the cell. Penalty contact leaves a penetration
+g = t_N h / p (t_N the contact pressure, p = penalty_factor E; 1e-3 - 1e-2 h in the
+demos); 0.1 h is reached only at t_N = p / 10, a contact pressure of E at the smallest
+penalty factor used (10): ordinary contact is left alone, and so are the old cells that
+a particle penetrates by moving (the contact's penalty is acting on it). One pass is
+enough: dropping a cell brings the body's surface nearer to the other enclosed points.
+Pure numpy / scipy.
+"""
+import numpy as np
+from scipy.spatial import cKDTree
+
+from pfem_dolfinx.remesh.hysteresis import _keys3
+
+__all__ = ["ENCLOSED_DEPTH", "cells_containing", "distance_to_edges", "enclosing_cells",
+           "new_cells"]
+
+# depth (in cell spacings h_e) below the body's surface beyond which a foreign particle
+# inside a new cell drops it (module docstring)
+ENCLOSED_DEPTH = 0.1
+
+
+def new_cells(cells, previous_cells, n_points):
+    """(M,) mask of the rows of `cells` (M, 3) that are not in `previous_cells` (any
+    vertex order; None: all are new)."""
+    if previous_cells is None:
+        return np.ones(len(cells), bool)
+    old = np.sort(_keys3(previous_cells, n_points))
+    keys = _keys3(cells, n_points)
+    if len(old) == 0:
+        return np.ones(len(cells), bool)
+    pos = np.clip(np.searchsorted(old, keys), 0, len(old) - 1)
+    return old[pos] != keys
+
+
+def cells_containing(points, cells, queries, k=8):
+    """(Q,) row of the cell (of `cells`, counter-clockwise, over `points`) holding each
+    query point in its closed interior, -1 where none of the k cells with the nearest
+    centroids does (a point inside a well-shaped cell of side h has that cell's centroid
+    among its few nearest). Barycentric coordinates, vectorised."""
+    if len(cells) == 0 or len(queries) == 0:
+        return np.full(len(queries), -1, np.int64)
+    k = min(k, len(cells))
+    _, nearest = cKDTree(points[cells].mean(axis=1)).query(queries, k=k)
+    nearest = nearest.reshape(len(queries), k)
+    tri = points[cells[nearest]]                                   # (Q, k, 3, 2)
+    d1, d2 = tri[..., 1, :] - tri[..., 0, :], tri[..., 2, :] - tri[..., 0, :]
+    q = queries[:, None, :] - tri[..., 0, :]
+    det = d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0]
+    l1 = (q[..., 0] * d2[..., 1] - q[..., 1] * d2[..., 0]) / det
+    l2 = (d1[..., 0] * q[..., 1] - d1[..., 1] * q[..., 0]) / det
+    inside = (l1 >= 0.0) & (l2 >= 0.0) & (l1 + l2 <= 1.0)
+    hit = inside.any(axis=1)
+    first = np.argmax(inside, axis=1)
+    return np.where(hit, nearest[np.arange(len(queries)), first], -1)
+
+
+def distance_to_edges(points, edges, queries, k=8):
+    """(Q,) distance (length) of each query point to the nearest of the segments `edges`
+    (B, 2) over `points`, searched among the k with the nearest midpoints (the segments
+    of a body's surface are about h long: the nearest lies among its few neighbours)."""
+    if len(edges) == 0 or len(queries) == 0:
+        return np.full(len(queries), np.inf)
+    k = min(k, len(edges))
+    a, b = points[edges[:, 0]], points[edges[:, 1]]
+    _, nearest = cKDTree(0.5 * (a + b)).query(queries, k=k)
+    nearest = nearest.reshape(len(queries), k)
+    a, d = a[nearest], (b - a)[nearest]                            # (Q, k, 2)
+    t = np.clip(np.einsum("qkd,qkd->qk", queries[:, None, :] - a, d)
+                / np.einsum("qkd,qkd->qk", d, d), 0.0, 1.0)
+    foot = a + t[..., None] * d
+    return np.linalg.norm(queries[:, None, :] - foot, axis=2).min(axis=1)
+
+
+def enclosing_cells(points, h, tri, new, foreign, depth=ENCLOSED_DEPTH):
+    """(M,) mask of the cells of `tri` (a Triangulation over `points`, nodal spacings h)
+    to drop: the `new` ones (mask) holding a point of `foreign` (F, 2) deeper than
+    depth h_e below the body's surface (module docstring)."""
+    drop = np.zeros(len(tri.cells), bool)
+    candidates = np.flatnonzero(new)
+    if len(candidates) == 0 or len(foreign) == 0:
+        return drop
+    corners = points[tri.cells[candidates]].reshape(-1, 2)
+    lower, upper = corners.min(axis=0), corners.max(axis=0)
+    near = foreign[np.all((foreign >= lower) & (foreign <= upper), axis=1)]
+    cell = cells_containing(points, tri.cells[candidates], near)
+    held, cell = near[cell >= 0], candidates[cell[cell >= 0]]
+    if len(held) == 0:
+        return drop
+    h_cell = h[tri.cells[cell]].mean(axis=1)
+    deep = distance_to_edges(points, tri.boundary_edges, held) > depth * h_cell
+    drop[cell[deep]] = True
+    return drop
