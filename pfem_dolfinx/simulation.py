@@ -331,7 +331,7 @@ class Simulation:
         kept: per body, the outcome of the kept-shape test already run by all ranks
         (_kept_shapes); the other bodies are tested here."""
         p, kept = self.particles, kept or {}
-        tris, previous_cells = [], []
+        tris, previous_shapes = [], []
         for i, body in enumerate(self.scene.bodies):
             sl = p.body_slice(i)
             persist = self._triangulation is not None and self.transfer == "persist"
@@ -354,32 +354,34 @@ class Simulation:
                 tri = dataclasses.replace(tri, cells=keep_previous_diagonals(
                     p.x[sl], tri.cells, previous, self.flip_tolerance))
             tris.append((tri, sl.start))
-            previous_cells.append(None if self._triangulation is None else
-                                  self._triangulation[i][0].cells if remapped is None
-                                  else remapped)
-        return self._without_enclosing_cells(tris, previous_cells)
+            previous_shapes.append(None if self._triangulation is None else
+                                   self._triangulation[i][0] if remapped is None
+                                   else triangulation_of(p.x[sl], remapped))
+        return self._without_enclosing_cells(tris, previous_shapes)
 
-    def _without_enclosing_cells(self, tris, previous_cells):
-        """Rank 0: each deformable body's alpha shape without its new cells (not in
-        previous_cells) that hold a boundary or free particle of a body it can touch
-        deeper than ENCLOSED_DEPTH h below its surface (remesh/enclosure.py: two bodies'
-        material cannot share a place; kept, such a cell makes the enclosed particle a
-        contact slave born penetrated). A kept shape has no new cell: nothing to do."""
+    def _without_enclosing_cells(self, tris, previous):
+        """Rank 0: each deformable body's alpha shape without its new cells (not in its
+        `previous` shape) that hold a boundary or free particle of a body it can touch
+        more than ENCLOSED_DEPTH h deeper below its surface than the previous shape did
+        (remesh/enclosure.py: two bodies' material cannot share a place; kept, such a
+        cell makes the enclosed particle a contact slave born penetrated). A kept shape
+        has no new cell: nothing to do."""
         p = self.particles
         pairs = self._contact_pairs()
         out = list(tris)
         for i, (tri, offset) in enumerate(tris):
-            if is_rigid(self._materials[i]) or tri.cells is previous_cells[i]:
+            old = previous[i]
+            if is_rigid(self._materials[i]) or (old is not None and tri.cells is old.cells):
                 continue
             sl = p.body_slice(i)
-            new = new_cells(tri.cells, previous_cells[i], sl.stop - sl.start)
+            new = new_cells(tri.cells, None if old is None else old.cells, sl.stop - sl.start)
             others = np.concatenate([pairs[pairs[:, 0] == i, 1], pairs[pairs[:, 1] == i, 0]])
             if not new.any() or len(others) == 0:
                 continue
             foreign = np.concatenate(
                 [np.union1d(tris[j][0].boundary_particles, tris[j][0].isolated) + tris[j][1]
                  for j in others])
-            drop = enclosing_cells(p.x[sl], p.h[sl], tri, new, p.x[foreign])
+            drop = enclosing_cells(p.x[sl], p.h[sl], tri, new, p.x[foreign], old)
             if drop.any():
                 log.info("step %d: body %r: %d new cell(s) dropped that hold another body's "
                          "particle", self.step_index + 1, self.scene.bodies[i].name,

@@ -31,11 +31,11 @@ from scipy.spatial import cKDTree
 from pfem_dolfinx.remesh.hysteresis import _keys3
 
 __all__ = ["ENCLOSED_DEPTH", "cells_containing", "distance_to_edges", "enclosing_cells",
-           "new_cells"]
+           "new_cells", "penetration_depths"]
 
 # depth (in cell spacings h_e) below the body's surface beyond which a foreign particle
 # inside a new cell drops it (module docstring)
-ENCLOSED_DEPTH = 0.1
+ENCLOSED_DEPTH = 0.02
 
 
 def new_cells(cells, previous_cells, n_points):
@@ -90,10 +90,22 @@ def distance_to_edges(points, edges, queries, k=8):
     return np.linalg.norm(queries[:, None, :] - foot, axis=2).min(axis=1)
 
 
-def enclosing_cells(points, h, tri, new, foreign, depth=ENCLOSED_DEPTH):
+def penetration_depths(points, tri, queries, cells=None):
+    """(Q,) depth (length) of each query point below the surface of the body meshed by
+    `tri` (a Triangulation over `points`): the distance to its nearest boundary edge
+    for a point inside one of `cells` (default: all of tri's), 0 outside."""
+    cells = tri.cells if cells is None else cells
+    depth = np.zeros(len(queries))
+    inside = cells_containing(points, cells, queries) >= 0
+    depth[inside] = distance_to_edges(points, tri.boundary_edges, queries[inside])
+    return depth
+
+
+def enclosing_cells(points, h, tri, new, foreign, previous=None, depth=ENCLOSED_DEPTH):
     """(M,) mask of the cells of `tri` (a Triangulation over `points`, nodal spacings h)
-    to drop: the `new` ones (mask) holding a point of `foreign` (F, 2) deeper than
-    depth h_e below the body's surface (module docstring)."""
+    to drop: the `new` ones (mask) holding a point of `foreign` (F, 2) more than
+    depth h_e deeper below the body's surface than it was below the surface of the
+    `previous` Triangulation (at the same positions; None: 0 deep), module docstring."""
     drop = np.zeros(len(tri.cells), bool)
     candidates = np.flatnonzero(new)
     if len(candidates) == 0 or len(foreign) == 0:
@@ -105,7 +117,9 @@ def enclosing_cells(points, h, tri, new, foreign, depth=ENCLOSED_DEPTH):
     held, cell = near[cell >= 0], candidates[cell[cell >= 0]]
     if len(held) == 0:
         return drop
+    born = distance_to_edges(points, tri.boundary_edges, held)
+    if previous is not None:
+        born -= penetration_depths(points, previous, held)
     h_cell = h[tri.cells[cell]].mean(axis=1)
-    deep = distance_to_edges(points, tri.boundary_edges, held) > depth * h_cell
-    drop[cell[deep]] = True
+    drop[cell[born > depth * h_cell]] = True
     return drop
