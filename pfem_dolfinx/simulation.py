@@ -365,16 +365,17 @@ class Simulation:
         more than ENCLOSED_DEPTH h deeper below its surface than the previous shape did
         (remesh/enclosure.py: two bodies' material cannot share a place; kept, such a
         cell makes the enclosed particle a contact slave born penetrated). A kept shape
-        has no new cell: nothing to do."""
+        has no new cell: nothing to do; with no previous shape (the first step) neither:
+        the scene check (_check_initial_overlap) has the bodies apart at t = 0."""
         p = self.particles
         pairs = self._contact_pairs()
         out = list(tris)
         for i, (tri, offset) in enumerate(tris):
             old = previous[i]
-            if is_rigid(self._materials[i]) or (old is not None and tri.cells is old.cells):
+            if is_rigid(self._materials[i]) or old is None or tri.cells is old.cells:
                 continue
             sl = p.body_slice(i)
-            new = new_cells(tri.cells, None if old is None else old.cells, sl.stop - sl.start)
+            new = new_cells(tri.cells, old.cells, sl.stop - sl.start)
             others = np.concatenate([pairs[pairs[:, 0] == i, 1], pairs[pairs[:, 1] == i, 0]])
             if not new.any() or len(others) == 0:
                 continue

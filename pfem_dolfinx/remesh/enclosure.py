@@ -12,17 +12,28 @@ enclosed particle a contact slave born penetrated by 0.19 h, and the penalty
 p g / h = p / 5 (about 2 E with p = 10 E) throws the body off in one step.
 
 Rule: a cell of a deformable body that was not in its previous mesh is dropped when a
-particle of a body it can touch (a boundary or free particle of that body) lies inside
-it deeper than ``ENCLOSED_DEPTH`` h_e below this body's surface,
+particle P of a body it can touch (a boundary or free particle of that body) lies inside
+it and the new mesh puts P deeper below the body's surface than the previous one did
+(the previous cells at the current positions), by more than ``ENCLOSED_DEPTH`` h_e:
 
-    depth = min over the boundary edges e of the body of dist(x_P, e)  >  0.1 h_e,
+    d_new(P) - d_old(P)  >  0.02 h_e,     d = min over the body's boundary edges e of
+                                               dist(x_P, e) if P is inside, else 0,
 
-h_e the mean nodal spacing of the cell. Penalty contact leaves a penetration
-g = t_N h / p (t_N the contact pressure, p = penalty_factor E; 1e-3 - 1e-2 h in the
-demos); 0.1 h is reached only at t_N = p / 10, a contact pressure of E at the smallest
-penalty factor used (10): ordinary contact is left alone, and so are the old cells that
-a particle penetrates by moving (the contact's penalty is acting on it). One pass is
-enough: dropping a cell brings the body's surface nearer to the other enclosed points.
+h_e the mean nodal spacing of the cell. It is the increase that counts, not the depth:
+a particle that has moved into the body is a contact slave already (its penalty acts),
+and a re-triangulation of the cells around it leaves its depth as it was. So it was
+in every case measured: the demos' quick runs (forging, cutting: up to 0.031 h deep in
+new cells) had d_new = d_old to the last digit, while in the die filling the die's
+particle at the round was outside the previous powder mesh (d_old = 0, d_new = 0.19 h,
+and 0.02 - 0.26 h for the die particles enclosed over the next 17 steps as the powder slid over the round; kept at a
+0.1 h margin, those of 0.04 - 0.09 h gave a kinetic-energy kick 15 x the powder's at
+t = 0.476 s). The margin only absorbs a new boundary edge passing just beyond a
+touching particle: a born penetration d costs a penalty energy of about p d^2 / 2 per
+unit depth (1.6 J/m at d = 0.19 h in the die filling, p = 1e7 Pa, measured 1.4 J/m
+of kinetic energy), 0.02 h keeps it below 2e-4 p h^2 (0.02 J/m there). With no previous
+mesh (the first step) the rule is off: the bodies must be apart at t = 0 (checked).
+One pass is enough: a dropped cell brings the body's surface nearer to the other
+enclosed points.
 Pure numpy / scipy.
 """
 import numpy as np
@@ -33,8 +44,8 @@ from pfem_dolfinx.remesh.hysteresis import _keys3
 __all__ = ["ENCLOSED_DEPTH", "cells_containing", "distance_to_edges", "enclosing_cells",
            "new_cells", "penetration_depths"]
 
-# depth (in cell spacings h_e) below the body's surface beyond which a foreign particle
-# inside a new cell drops it (module docstring)
+# increase of a foreign particle's depth below the body's surface (in cell spacings h_e)
+# beyond which the new cell that holds it is dropped (module docstring)
 ENCLOSED_DEPTH = 0.02
 
 
