@@ -199,14 +199,33 @@ step's alpha shape takes in a new powder cell (circumradius 1.284 h, just below 
 mm) lies 0.56 mm inside the powder's mesh. The interface then makes that die particle a
 slave of the powder's chord, born penetrated by 0.56 mm: its penalty shoots the powder
 at the mouth off at up to 4 m/s. (A mirror of rule 7's case: the penetrating particle
-is the rigid body's, and the chord is the powder's.) Not fixed: the alpha shape of a
-body may take in cells that cover another body's particles; keeping such cells out
-(or the penalty of a born-penetrated element ramped in) is the next step. 6 halvings
-stay the default (the 1-rank run needs no more): restarted from the step-360 checkpoint
-with 10 halvings, the run passes t = 0.467 s and completes, but blown apart (5 more
-removals; over the restarted part 777 halvings in 806 steps, fill ratio at most 0.935,
-0.439 when the back wall leaves the cavity, final 0.491, mesh area -31.8 %, up to 54
-free particles, deepest 2.3 mm in the die, 1 particle, not free, through its wall).
+is the rigid body's, and the chord is the powder's.)
+
+Fixed in the core (remesh/enclosure.py): a deformable body's new cell is dropped when it
+puts another body's particle more than 0.02 h deeper below the body's surface than the
+previous mesh did (a body's domain cannot hold another body's material point; a
+particle that moved in keeps its depth and is the contact's). Restarted from the
+step-310 checkpoint it drops the chord's cell at step 311 and one or two cells at each
+of the next 16 steps (the same die particle, 0.02-0.26 h inside them, as the powder
+slides over the round): kinetic energy 0.0059 J/m at steps 311-313, 0.0060-0.0061 at
+314-320 (before: 0.13, 0.16, 0.19 ... 0.40 J/m), at most 0.0064 J/m to t = 0.5 s, 9
+halvings in 32 steps. (At a 0.1 h margin the cells enclosing it 0.04-0.09 h deep were
+kept, and the kinetic energy rose to 0.097 J/m at t = 0.476 s.) The full 2-rank run
+(defaults, SuperLU_DIST, 6 halvings) is the same as before to the last digit up to step
+199 (t = 0.3203 s, past the --quick end); the rule first acts at step 200 (t = 0.322 s,
+where the earlier run's kinetic energy went from 0.0056 to 0.039 J/m: a smaller kick of
+the same kind), in 22 steps in all, the last at step 286, and the run completes: fill ratio 0.962 at 0.32 s
+(largest drop below the running maximum 0.0045: not strictly monotone), peak 0.967
+(t = 0.49 s), 0.965 at 0.42 s, 0.964 at 0.52 s, 0.922 at 0.60 s, 0.842 when the back
+wall leaves the cavity, final 0.825; no kinetic-energy jump (at most 0.056 J/m, at
+t = 0.28 s, the filling's fall); no free particle, none through a wall, deepest
+penetration 0.008 mm (die), 0.002 mm (shoe); mesh area -3.7 %; no near-coincident
+removal; 528 steps, 181 dt halvings, Newton median 12 (max 60); 217 s (a quiet
+machine). The 1-rank and 2-rank --quick runs are those above to the last digit (the
+rule never acts before t = 0.32 s). 6 halvings stay the default. (Before the fix,
+restarted from the step-360 checkpoint with 10 halvings, the run had passed t = 0.467 s
+but blown apart: 777 halvings in 806 steps, final fill ratio 0.491, up to 54 free
+particles.)
 
 Powder through a wall: in every run so far every particle deeper than h/2 inside the die
 or the shoe was a free one (in no cell: no dofs, no interface element). The core now
@@ -214,15 +233,13 @@ stops a free particle's ballistic flight where it crosses a rigid body's surface
 removes its normal velocity (contact/free_flight.py, tested): run F, with up to 4 free
 particles, put none through a wall. Free particles are cut loose by the jumps.
 
-What does not work: (1) the 2-rank full run is not reliable: runs D and F met kinetic-
-energy jumps that rule 7 did not prevent (not located: 2-rank runs with MUMPS cannot be
-repeated; a run with --solver superlu_dist that fails could be restarted from a
-checkpoint and inspected, as the 1-rank one was), run E the pinch under the foot at
-the far round, and the SuperLU_DIST run on the coordinate-bisection partition a
-kinetic-energy jump at t = 0.4465 s (a new powder cell spanning the near edge's round,
-with a die particle 0.56 mm inside it: a born-penetrated interface element; above),
-after which it stops at t = 0.467 s (with the near-coincident particles removed) or
-0.469 s (without); the Newton stall at 0.691 s (needle cells of two near-coincident
+What does not work: (1) the 2-rank full run with MUMPS is not reliable: runs D and F
+met kinetic-energy jumps that rule 7 did not prevent (not located: 2-rank runs with
+MUMPS cannot be repeated; they predate the enclosure rule, which may be their cause
+too, not verified), run E the pinch under the foot at the far round. The SuperLU_DIST
+2-rank run completes with the enclosure rule (its jump at t = 0.4465 s was a
+born-penetrated interface element under a powder cell spanning the near edge's round;
+above), and the Newton stall at 0.691 s (needle cells of two near-coincident
 particles on the plate) is fixed by the core's removal of such pairs. (2) The strike-off is not clean. The trailing wall's foot slides at
 y = 0, but a PFEM shear band is at least one element (h = 3 mm = 0.15 D) thick: the
 particles within a spacing or two below the mouth are tied by their cells to the
