@@ -354,9 +354,10 @@ class Simulation:
                 tri = dataclasses.replace(tri, cells=keep_previous_diagonals(
                     p.x[sl], tri.cells, previous, self.flip_tolerance))
             tris.append((tri, sl.start))
+            # the previous shape, or (refined) its cells over the new ids
             previous_shapes.append(None if self._triangulation is None else
                                    self._triangulation[i][0] if remapped is None
-                                   else triangulation_of(p.x[sl], remapped))
+                                   else remapped)
         return self._without_enclosing_cells(tris, previous_shapes)
 
     def _without_enclosing_cells(self, tris, previous):
@@ -372,13 +373,16 @@ class Simulation:
         out = list(tris)
         for i, (tri, offset) in enumerate(tris):
             old = previous[i]
-            if is_rigid(self._materials[i]) or old is None or tri.cells is old.cells:
+            others = np.concatenate([pairs[pairs[:, 0] == i, 1], pairs[pairs[:, 1] == i, 0]])
+            if (is_rigid(self._materials[i]) or old is None or len(others) == 0
+                    or tri.cells is getattr(old, "cells", old)):
                 continue
             sl = p.body_slice(i)
-            new = new_cells(tri.cells, old.cells, sl.stop - sl.start)
-            others = np.concatenate([pairs[pairs[:, 0] == i, 1], pairs[pairs[:, 1] == i, 0]])
-            if not new.any() or len(others) == 0:
+            new = new_cells(tri.cells, getattr(old, "cells", old), sl.stop - sl.start)
+            if not new.any():
                 continue
+            if isinstance(old, np.ndarray):          # a refined body's previous cells
+                old = triangulation_of(p.x[sl], old)
             foreign = np.concatenate(
                 [np.union1d(tris[j][0].boundary_particles, tris[j][0].isolated) + tris[j][1]
                  for j in others])
