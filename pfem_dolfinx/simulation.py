@@ -23,7 +23,8 @@ from .materials import is_rigid
 from .compiled_forms import CompiledForms
 from .particles import ParticleState
 from .remesh import alpha_shape_triangles
-from .remesh.alpha_shape import boundary_edge_owners
+from .remesh.alpha_shape import boundary_edge_owners, triangulation_of
+from .remesh.enclosure import enclosing_cells, new_cells
 from .remesh.hysteresis import keep_previous_diagonals
 from .remesh.insertion import (Refinement, close_pairs, coincident_particles, crowded_particles,
                                insertion_edges, key_digits,
@@ -331,7 +332,7 @@ class Simulation:
         kept: per body, the outcome of the kept-shape test already run by all ranks
         (_kept_shapes); the other bodies are tested here."""
         p, kept = self.particles, kept or {}
-        tris = []
+        tris, previous_shapes = [], []
         for i, body in enumerate(self.scene.bodies):
             sl = p.body_slice(i)
             persist = self._triangulation is not None and self.transfer == "persist"
@@ -360,7 +361,45 @@ class Simulation:
                     tri = dataclasses.replace(tri, cells=cells, boundary_edge_cells=(
                         boundary_edge_owners(cells, tri.boundary_edges, sl.stop - sl.start)))
             tris.append((tri, sl.start))
-        return tris
+            # the previous shape, or (refined) its cells over the new ids
+            previous_shapes.append(None if self._triangulation is None else
+                                   self._triangulation[i][0] if remapped is None
+                                   else remapped)
+        return self._without_enclosing_cells(tris, previous_shapes)
+
+    def _without_enclosing_cells(self, tris, previous):
+        """Rank 0: each deformable body's alpha shape without its new cells (not in its
+        `previous` shape) that hold a boundary or free particle of a body it can touch
+        more than ENCLOSED_DEPTH h deeper below its surface than the previous shape did
+        (remesh/enclosure.py: two bodies' material cannot share a place; kept, such a
+        cell makes the enclosed particle a contact slave born penetrated). A kept shape
+        has no new cell: nothing to do; with no previous shape (the first step) neither:
+        the scene check (_check_initial_overlap) has the bodies apart at t = 0."""
+        p = self.particles
+        pairs = self._contact_pairs()
+        out = list(tris)
+        for i, (tri, offset) in enumerate(tris):
+            old = previous[i]
+            others = np.concatenate([pairs[pairs[:, 0] == i, 1], pairs[pairs[:, 1] == i, 0]])
+            if (is_rigid(self._materials[i]) or old is None or len(others) == 0
+                    or tri.cells is getattr(old, "cells", old)):
+                continue
+            sl = p.body_slice(i)
+            new = new_cells(tri.cells, getattr(old, "cells", old), sl.stop - sl.start)
+            if not new.any():
+                continue
+            if isinstance(old, np.ndarray):          # a refined body's previous cells
+                old = triangulation_of(p.x[sl], old)
+            foreign = np.concatenate(
+                [np.union1d(tris[j][0].boundary_particles, tris[j][0].isolated) + tris[j][1]
+                 for j in others])
+            drop = enclosing_cells(p.x[sl], p.h[sl], tri, new, p.x[foreign], old)
+            if drop.any():
+                log.info("step %d: body %r: %d new cell(s) dropped that hold another body's "
+                         "particle", self.step_index + 1, self.scene.bodies[i].name,
+                         int(drop.sum()))
+                out[i] = (triangulation_of(p.x[sl], tri.cells[~drop]), offset)
+        return out
 
     def _previous_topology(self, i, n_points):
         """(body i's previous alpha shape, the CellTopology of its cells), the latter
