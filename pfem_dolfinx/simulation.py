@@ -410,15 +410,16 @@ class Simulation:
             topology = self._cell_topology[i] = CellTopology.of(previous, n_points)
         return previous, topology
 
-    def _kept_triangulation(self, i, x, h, comm=None):
+    def _kept_triangulation(self, i, x, h, comm=None, collect=True):
         """Body i's previous alpha shape if the moved particles still have it (within
         the flip tolerance; remesh/reuse.py), else None; when only shared edges failed,
-        they are kept for the flips that follow (_flip_hints). comm: test it on all its
-        ranks together (collective)."""
+        they are kept for the flips that follow (_flip_hints; collect False: no flips
+        follow, stop at the first failed test). comm: test it on all its ranks together
+        (collective)."""
         previous, topology = self._previous_topology(i, len(x))
         balance = None if comm is None else self._split_balance.setdefault(i, SplitBalance())
         test = kept_shape_test(x, h, self.alpha, previous, self.flip_tolerance, topology,
-                               comm=comm, balance=balance, collect=True)
+                               comm=comm, balance=balance, collect=collect)
         self._flip_hints[i] = test.bad_edges
         return test.shape
 
@@ -441,8 +442,9 @@ class Simulation:
         edges (the test is the larger part of Step I's serial work while the mesh is
         kept: 60 ms of a 1 s step on 2 ranks at 1e5 particles), with flipped False; or,
         when only shared edges failed the test, the shape repaired by flips, which every
-        rank then makes itself from the same failed edges (flipped True; 40 ms at 1e5
-        particles: cheaper than sending it), or None if that fails too (flipped None).
+        rank then makes itself from the same failed edges (flipped True; 93-100 ms at 1e5
+        particles, on all ranks at once: none waits for it to be sent), or None if that
+        fails too (flipped None).
         Otherwise (None, False). {} on one rank."""
         if self.comm.size == 1 or self.transfer != "persist":
             return {}
@@ -798,7 +800,7 @@ class Simulation:
             return True
         for i in range(len(self.scene.bodies)):
             sl = p.body_slice(i)
-            if self._kept_triangulation(i, p.x[sl], p.h[sl]) is None:
+            if self._kept_triangulation(i, p.x[sl], p.h[sl], collect=False) is None:
                 return True
         pairs = self._contact_pairs()
         if len(pairs) == 0:

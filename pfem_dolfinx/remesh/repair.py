@@ -45,12 +45,12 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from pfem_dolfinx.remesh.alpha_shape import (Triangulation, _outward_normals,
                                              boundary_edge_owners, triangle_areas)
 from pfem_dolfinx.remesh.reuse import (CellTopology, _boundary_cells_delaunay, _cells_pass,
-                                       _no_new_cells, cKDTree, delaunay_within,
-                                       kept_alpha_shape)
+                                       _no_new_cells, delaunay_within, kept_alpha_shape)
 
 __all__ = ["MAX_FLIP_ROUNDS", "FlipRepair", "flip_repair", "flipped_alpha_shape"]
 
