@@ -227,6 +227,14 @@ restarted from the step-360 checkpoint with 10 halvings, the run had passed t = 
 but blown apart: 777 halvings in 806 steps, final fill ratio 0.491, up to 54 free
 particles.)
 
+On the code of 2026-12-13, evening (the enclosure rule, the local flip repair; the
+machine otherwise idle): 1 rank: fill ratio 0.971 at 0.32 s (strictly monotone), peak
+0.975 (t = 0.48 s), 0.833 when the back wall leaves the cavity, final 0.832; kinetic
+energy at most 0.055 J/m; no free particle, none through a wall, deepest penetration
+0.002 mm (die), 0.002 mm (shoe); mesh area -3.9 %; 537 steps, 190 dt halvings, Newton
+median 11 (max 59); 116 s. 2 ranks: the run above to the last figure (0.962, 0.967,
+0.842, 0.825; 528 steps, 181 halvings), 160 s.
+
 Powder through a wall: in every run so far every particle deeper than h/2 inside the die
 or the shoe was a free one (in no cell: no dofs, no interface element). The core now
 stops a free particle's ballistic flight where it crosses a rigid body's surface and
@@ -243,8 +251,9 @@ above), and the Newton stall at 0.691 s (needle cells of two near-coincident
 particles on the plate) is fixed by the core's removal of such pairs. (2) The strike-off is not clean. The trailing wall's foot slides at
 y = 0, but a PFEM shear band is at least one element (h = 3 mm = 0.15 D) thick: the
 particles within a spacing or two below the mouth are tied by their cells to the
-surplus the wall pushes, and they are dragged out over the far edge (1 rank: the fill
-ratio loses 0.19 = 1.3 h / D between t = 0.52 s and 0.70 s and stays at 0.773). A
+surplus the wall pushes, and they are dragged out over the far edge (1 rank, before the
+enclosure rule: the fill ratio lost 0.19 = 1.3 h / D between t = 0.52 s and 0.70 s and
+stayed at 0.773; with it 0.14, final 0.832). A
 resolved strike-off needs h well below D; not tried at h = 2 mm, nor with particle
 insertion (pfem.Refinement), for time.
 
