@@ -35,7 +35,7 @@ from .remesh.quality import needs_remesh
 from .contact.interface import anticipation_distance, bounding_boxes_overlap
 from .scene_checks import overlapping_bodies
 from .solver import (DEFAULT_PETSC_OPTIONS, SMALL_PROBLEM_LU, SMALL_PROBLEM_UNKNOWNS,
-                     SMOOTH_PROBLEM_OPTIONS, StepProblem)
+                     SMOOTH_DISPLACEMENT_MUMPS, SMOOTH_PROBLEM_OPTIONS, StepProblem)
 from .transfer import (carried_over_values, cell_keys, gauss_values_from_particles,
                        patch_recovered_increments, smoothed_increments)
 from .validation import finite_number, finite_vector, positive_number
@@ -261,15 +261,19 @@ class Simulation:
         """DEFAULT_PETSC_OPTIONS ("l2" line search, for stick-slip switches and stiff
         contact); a scene with no contact pair and no plastic body has a smooth residual
         and takes the cheaper backtracking line search and a tangent refreshed every eighth
-        iterate, and on one rank with few unknowns (displacement formulation) PETSc's own
-        LU instead of MUMPS (solver.py)."""
+        iterate; in the displacement formulation also MUMPS factors in single precision,
+        without scaling, and on one rank with few unknowns PETSc's own LU instead of
+        MUMPS (solver.py)."""
         smooth = not len(self._contact_pairs()) and not any(map(_is_plastic, self._materials))
         options = dict(DEFAULT_PETSC_OPTIONS)
         if smooth:
             options.update(SMOOTH_PROBLEM_OPTIONS)
+        if smooth and not self._mixed_bodies.any():
+            options.update(SMOOTH_DISPLACEMENT_MUMPS)
         small = 2 * len(self.particles.x) <= SMALL_PROBLEM_UNKNOWNS
         if smooth and small and self.comm.size == 1 and not self._mixed_bodies.any():
             options.update(SMALL_PROBLEM_LU)
+            options.pop("pc_precision")
         return options
 
     def _contact_pairs(self) -> np.ndarray:

@@ -6,6 +6,7 @@ surfaces (numpy, vectorised per material), so the consistent tangent P_q = D_alg
 the Jacobian reads always belongs to the current iterate.
 """
 import logging
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,6 +57,23 @@ DEFAULT_PETSC_OPTIONS = {
 # factorisations, 18 % slower than every third at 8241 particles.)
 SMOOTH_PROBLEM_OPTIONS = {"snes_linesearch_type": "bt", "snes_lag_jacobian": 8,
                           "snes_lag_jacobian_persists": "true"}
+# The tangent of these smooth problems, in the displacement formulation, is the
+# Newmark effective stiffness K + M / (beta dt^2): positive, dominated by its diagonal
+# blocks, Dirichlet rows and columns decoupled. MUMPS then needs no row and column
+# scaling (ICNTL(8) = 0: 0.541 -> 0.511 s per factorisation on 1 rank, 0.347 -> 0.305 s
+# on 2, at 2e5 unknowns; the scaling is redone at every factorisation and is no faster
+# on 2 ranks), and its factors can be single precision (float32, MUMPS's mixed
+# precision: the matrix and right-hand sides stay double). Newton's residual stays
+# double, so the step converges to the same tolerances: a single-precision factor is
+# one more approximate tangent, its relative error (2e-7 on a random right-hand side of
+# the 1e5-particle cantilever, condition number of the effective stiffness about 1e5)
+# far below that of the tangent lagged over eight iterates. Factorisation 0.354 instead
+# of 0.541 s and substitution 0.033 instead of 0.045 s on 1 rank (0.214 / 0.029 instead
+# of 0.347 / 0.038 s on 2); Newton iterations per step unchanged. The exact-tangent
+# retry of a failed lagged solve factorises in double (StepProblem.solve). Not for the
+# u-theta (mixed) formulation, whose tangent is indefinite and as ill-conditioned as
+# lambda / mu is large.
+SMOOTH_DISPLACEMENT_MUMPS = {"mat_mumps_icntl_8": 0, "pc_precision": "single"}
 # On one rank and up to this many unknowns PETSc's own LU (quotient minimum degree
 # ordering, no pivoting: for the smooth problems above, whose tangent is dominated by the
 # positive stiffness and mass) factorises faster than MUMPS: 0.3 vs 1.1 ms at 1122
@@ -129,6 +147,7 @@ class StepProblem:
         self.x = self.b.duplicate()
         self._owned_u_dofs = self.spaces.u_dofs[: 2 * self.n_owned_blocks]
         self._last_residual = None
+        self._factor_options = []   # (snes, key, value) MUMPS reads at its first factorisation
         self.snes = self._create_snes(petsc_options, prefix)
         self._tangent_lag = int(petsc_options.get("snes_lag_jacobian", 1))
         self._exact_snes = None      # the same SNES without the lag, made when needed
@@ -238,7 +257,8 @@ class StepProblem:
         snes.setConvergenceHistory(reset=True)   # one history per solve
         for key in petsc_options:     # keep the global options table clean for other runs
             options.delValue(prefix + key)
-        _set_mumps_controls(snes, self.A, petsc_options)
+        self._factor_options += [(snes, key, value) for key, value in
+                                 _set_mumps_controls(snes, self.A, petsc_options).items()]
         return snes
 
     def _contact_assembler(self, interface, x_start, n_particles):
@@ -360,7 +380,8 @@ class StepProblem:
         if exact_tangent and self.lags_tangent:
             if self._exact_snes is None:
                 self._exact_snes = self._create_snes(
-                    {**self._petsc_options, "snes_lag_jacobian": 1}, self._prefix + "exact_")
+                    {**self._petsc_options, "snes_lag_jacobian": 1, "pc_precision": "double"},
+                    self._prefix + "exact_")
             snes = self._exact_snes
         unknown = self.fields.unknown
         unknown.x.array[:] = 0.0
@@ -374,7 +395,8 @@ class StepProblem:
         self._tangent_coeffs.invalidate()
         snes.setTolerances(atol=absolute_tolerance)
         try:
-            snes.solve(None, self.x)
+            with self._first_factor_options(snes):
+                snes.solve(None, self.x)
             reason = snes.getConvergedReason()
         except (PETSc.Error, RuntimeError, FloatingPointError) as exc:
             log.info("SNES solve raised %s: %s", type(exc).__name__, exc)
@@ -386,6 +408,21 @@ class StepProblem:
         self._copy_to_unknown(self.x)
         self.residual_norms = np.array(snes.getConvergenceHistory()[0])
         return reason, snes.getIterationNumber()
+
+    @contextmanager
+    def _first_factor_options(self, snes):
+        """The options MUMPS reads from the table when it first factorises (for this
+        SNES: its first solve) are in the table during that solve only."""
+        pending = [(key, value) for s, key, value in self._factor_options if s is snes]
+        options = PETSc.Options()
+        for key, value in pending:
+            options[key] = value
+        try:
+            yield
+        finally:
+            for key, _ in pending:
+                options.delValue(key)
+            self._factor_options = [t for t in self._factor_options if t[0] is not snes]
 
     def support_forces(self) -> np.ndarray:
         """Residual at the current unknown without Dirichlet rows, per owned V block
@@ -519,20 +556,27 @@ class StepProblem:
             obj.destroy()
 
 
-def _set_mumps_controls(snes, A, petsc_options):
+def _set_mumps_controls(snes, A, petsc_options) -> dict:
     """Apply the mat_mumps_icntl_<i> options on the factor matrix itself: MUMPS reads
     them from the options table only when the factor is first set up, after
-    _create_snes has removed them again."""
+    _create_snes has removed them again. pc_precision ("single" or "double"), which
+    MUMPS also reads then, and only from the table, is returned as {key: value} under
+    the factor's prefix, for StepProblem.solve to put there for the first solve."""
     controls = {int(key.rsplit("_", 1)[1]): int(value) for key, value in petsc_options.items()
                 if key.startswith("mat_mumps_icntl_")}
+    precision = petsc_options.get("pc_precision")
     pc = snes.getKSP().getPC()
-    if not controls or pc.getType() not in ("lu", "cholesky") or pc.getFactorSolverType() != "mumps":
-        return
+    if ((not controls and precision is None) or pc.getType() not in ("lu", "cholesky")
+            or pc.getFactorSolverType() != "mumps"):
+        return {}
     snes.getKSP().setOperators(A)
     pc.setFactorSetUpSolverType()
     factor = pc.getFactorMatrix()
     for index, value in controls.items():
         factor.setMumpsIcntl(index, value)
+    if precision is None:
+        return {}
+    return {(factor.getOptionsPrefix() or "") + "pc_precision": precision}
 
 
 def _signed_areas(x, cells):
