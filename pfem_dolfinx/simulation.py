@@ -134,7 +134,7 @@ class Simulation:
     checkpoint_every, checkpoint_dir: write a restartable checkpoint every N steps
     (`Simulation.restart(path)` resumes);
     quasi_static: drop inertia; petsc_options: SNES/KSP options (override the defaults:
-    newtonls, MUMPS LU, "l2" line search; "bt" and the tangent of every eighth iterate
+    newtonls, MUMPS LU, "l2" line search; "bt" and the tangent of every 16th iterate
     without contact and plasticity, then also PETSc's LU on one rank up to 8000
     unknowns); max_retries, min_dt: a step that does not converge is retried with dt/2
     up to max_retries times, never below min_dt (default dt / 2**max_retries);
@@ -260,7 +260,7 @@ class Simulation:
     def _default_petsc_options(self) -> dict:
         """DEFAULT_PETSC_OPTIONS ("l2" line search, for stick-slip switches and stiff
         contact); a scene with no contact pair and no plastic body has a smooth residual
-        and takes the cheaper backtracking line search and a tangent refreshed every eighth
+        and takes the cheaper backtracking line search and a tangent refreshed every 16th
         iterate; in the displacement formulation also MUMPS factors in single precision,
         without scaling, and on one rank with few unknowns PETSc's own LU instead of
         MUMPS (solver.py)."""
@@ -872,10 +872,27 @@ class Simulation:
             self.checkpoint(self.checkpoint_dir)
         return record
 
+    def close(self):
+        """Collective: free the PETSc objects of the current mesh's problem (matrix,
+        vectors, SNES and the MUMPS factors) on every rank now. Left to Python's cycle
+        collector, which runs when each rank's own allocations say, a MUMPS factor would
+        be freed on one rank while the other is in another collective; call it when a
+        simulation is done but its process goes on (the next step would rebuild them)."""
+        if self._problem is not None:
+            self._problem.destroy()
+        self._problem, self._mesh_keys = None, None
+
     def checkpoint(self, folder):
-        """Write the restartable state to folder/checkpoint.pkl, atomically (collective)."""
+        """Write the restartable state to folder/checkpoint.pkl, atomically (collective).
+        The next step then starts with a fresh SNES, as a run resumed from the checkpoint
+        does: a tangent lagged over steps (smooth scenes) would otherwise be older in
+        this run than in the resumed one, and the two would differ at Newton's tolerance
+        instead of not at all (one more factorisation per checkpoint)."""
         from . import checkpoint
-        return checkpoint.write(self, folder)
+        path = checkpoint.write(self, folder)
+        if self._problem is not None:
+            self._problem.renew_solver()
+        return path
 
     def restart(self, path):
         """Continue from a checkpoint (file or folder) of a simulation of the same scene:

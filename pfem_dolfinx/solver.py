@@ -45,17 +45,20 @@ DEFAULT_PETSC_OPTIONS = {
 # backtracking line search accepts them after one residual evaluation per iterate, where
 # "l2" spends two more (7.5 instead of 3.2 residuals per step on the fine cantilever).
 # The tangent also changes little from one iterate and step to the next, so it is
-# assembled and factorised every eighth iterate only, counting on across steps (modified
-# Newton, to the same tolerances). A factorisation costs many iterates at 1e5 particles
-# and few at 1e4, hence 8: cantilever, steady step, 1 rank (2 ranks), tangent every
-# 3 / 8 / 12 iterates:
-#   100252 particles  1.676 / 1.349 / 1.202 s (1.086 / 0.939 / 0.841 s), Newton 3.0 / 4.2 /
-#                     4.3 iterates and 1.10 / 0.60 / 0.40 factorisations per step;
-#    25632 particles  0.347 / 0.343 s (8: 4.4 iterates, 0.60 factorisations);
-#     8241 particles  0.093 / 0.083 / 0.100 s (5.3 iterates at 12);
-# the tip position the same to 1e-12 m. (Every iterate: 2.2 iterates with 2.2
-# factorisations, 18 % slower than every third at 8241 particles.)
-SMOOTH_PROBLEM_OPTIONS = {"snes_linesearch_type": "bt", "snes_lag_jacobian": 8,
+# assembled and factorised every 16th iterate only, counting on across steps (modified
+# Newton, to the same tolerances; a new mesh is a new tangent anyway). A factorisation
+# costs many iterates at 1e5 particles and fewer at 1e4. Cantilever, 30 steps, steady
+# step, 1 rank (2 ranks), with the single-precision factors below, tangent every
+# 8 / 12 / 16 iterates:
+#   100252 particles  1.426 / - / 1.307 s (0.888 / - / 0.825 s), Newton 4.77 / - / 5.23
+#                     iterates per step (each run in a process of its own);
+#    25632 particles  0.248 / 0.248 / 0.235 s (0.171 / 0.161 / 0.155 s), Newton
+#                     4.60 / 5.20 / 5.13 (alternated in one process, best of 2);
+#     8241 particles  0.072 / 0.069 / 0.067 s;
+# the tip position the same to 1e-10 m. With double factors, earlier: every third
+# iterate 24 % slower than every eighth at 1e5 particles, 11 % at 8241; every iterate
+# 2.2 iterates with 2.2 factorisations, 18 % slower than every third at 8241.
+SMOOTH_PROBLEM_OPTIONS = {"snes_linesearch_type": "bt", "snes_lag_jacobian": 16,
                           "snes_lag_jacobian_persists": "true"}
 # The tangent of these smooth problems, in the displacement formulation, is the
 # Newmark effective stiffness K + M / (beta dt^2): positive, dominated by its diagonal
@@ -548,6 +551,15 @@ class StepProblem:
         """int rho v dx over the bodies (N s/m)."""
         return np.array([self.comm.allreduce(fem.assemble_scalar(f))
                          for f in (self.forms.momentum_x, self.forms.momentum_y)])
+
+    def renew_solver(self):
+        """Replace the SNES (and the exact-tangent one) by a fresh one, whose first
+        iterate factorises the tangent anew."""
+        for snes in (self.snes, self._exact_snes):
+            if snes is not None:
+                snes.destroy()
+        self._exact_snes, self._factor_options = None, []
+        self.snes = self._create_snes(self._petsc_options, self._prefix)
 
     def destroy(self):
         for obj in (self.snes, self._exact_snes, self.A, self.b, self.x):

@@ -58,6 +58,8 @@ def test_single_precision_factor_same_steps_as_double():
     assert np.abs(single.particles.x - double.particles.x).max() < 1e-10
     left = [key for key in PETSc.Options().getAll() if "pc_precision" in key]
     assert left == [], left
+    single.close()
+    double.close()
 
 
 def test_mixed_formulation_keeps_double_factors():
@@ -67,4 +69,5 @@ def test_mixed_formulation_keeps_double_factors():
     assert "pc_precision" not in sim.petsc_options
     residual = relative_residual_of_one_factor_solve(sim)
     print(f"relative residual of a solve (u-theta): {residual:.1e}")
+    sim.close()
     assert residual < 1e-12, residual
