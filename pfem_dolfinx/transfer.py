@@ -87,8 +87,12 @@ def patch_matrix(incidence, rows=slice(None)):
     """(n_rows, n_cells) CSR pattern of the two-ring patches of the particles `rows`: the
     cells touching a particle or any of its neighbours (sparse incidence products),
     column indices sorted. Only the rows asked for are multiplied out."""
-    neighbours = (incidence[rows] @ incidence.T).astype(bool).astype(np.float64)
-    patch = (neighbours @ incidence).astype(bool).astype(np.float64).tocsr()
+    # the products count shared vertices (> 0, no explicit zeros): a pattern is ones in
+    # place (astype(bool) and back costs a sparse copy each: 28 of 68 ms at 1e5 cells)
+    neighbours = incidence[rows] @ incidence.T
+    neighbours.data[:] = 1.0
+    patch = (neighbours @ incidence).tocsr()
+    patch.data[:] = 1.0
     patch.sort_indices()
     return patch
 
@@ -126,30 +130,42 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
 
     With d = (y_c - x_I) / h_I the scaled centroid offsets and w_c the cell areas, the
     normal equations N c = r have N = sum_c w_c b b^T, r = sum_c w_c b dsigma_c,
-    b = (1, d_x, d_y): six sparse products of the patch pattern with per-pair weights.
+    b = (1, d_x, d_y). Expanded in the centroid moments about one origin o (the mean
+    particle position; y = y_c - o, X = x_I - o), e.g. sum w d_x d_x = (sum w y_x^2
+    - 2 X_x sum w y_x + X_x^2 sum w) / h^2, they all come from one sparse product of the
+    patch pattern with the cells' moments [w, w y, w y y^T, w dsigma, w y dsigma]: no
+    per-(particle, cell) arrays (1e5 cells: 52 instead of 75 ms). The expansion cancels
+    terms of size (R / h)^2 times the result (R: the particles' extent about o), so the
+    round-off is eps (R / h)^2 relative: 4e-11 at 5e4 particles (cantilever, R / h = 250).
     """
-    import scipy.sparse as sp
-
     topo = _patch_topology(comm, cell_particles, n_particles, {} if cache is None else cache)
     patch, rows, incidence = topo["patch"], topo["rows"], topo["incidence_rows"]
-    # every rank's cells: areas, centroids (of the positions x), increments, gathered once
-    own = np.column_stack([cell_areas, x[cell_particles].mean(axis=1), cell_increments])
+    origin = x.mean(axis=0)             # x is the same on every rank: so is the origin
+    # every rank's cells: areas, centroids about the origin, increments, gathered once
+    own = np.column_stack([cell_areas, x[cell_particles].mean(axis=1) - origin,
+                           cell_increments])
     gathered = allgather_rows(comm, own)
-    areas, centroids, incs = gathered[:, 0], gathered[:, 1:3], gathered[:, 3:]
+    w, y_x, y_y, incs = gathered[:, 0], gathered[:, 1], gathered[:, 2], gathered[:, 3:]
+    k = incs.shape[1]
+    w_inc = w[:, None] * incs
     # lumped projection (M_L^-1 int N_I dsigma) of this rank's particles
-    mass = incidence @ (areas / 3.0)
-    weighted = np.column_stack([areas, areas[:, None] * incs])     # (nc, 1 + k): w, w dsigma
-    lumped = lumped_quotient(mass, incidence @ (weighted[:, 1:] / 3.0))
+    lumped = lumped_quotient(incidence @ (w / 3.0), incidence @ (w_inc / 3.0))
 
-    cell, per_node = patch.indices, topo["patch_size"]
-    inv_h = np.repeat(1.0 / h[rows], per_node)
-    # scaled offsets, O(1), per (particle, patch cell) pair
-    d_x = (np.take(centroids[:, 0], cell) - np.repeat(x[rows, 0], per_node)) * inv_h
-    d_y = (np.take(centroids[:, 1], cell) - np.repeat(x[rows, 1], per_node)) * inv_h
-    pairs = lambda data: sp.csr_matrix((data, cell, patch.indptr), shape=patch.shape)
-    sum_1, sum_x, sum_y = patch @ weighted, pairs(d_x) @ weighted, pairs(d_y) @ weighted
-    n_xx, n_xy, n_yy = (pairs(data) @ areas for data in (d_x * d_x, d_x * d_y, d_y * d_y))
-    n_00, n_0x, n_0y = sum_1[:, 0], sum_x[:, 0], sum_y[:, 0]
+    moments = patch @ np.column_stack([w, w * y_x, w * y_y, w * y_x * y_x, w * y_x * y_y,
+                                       w * y_y * y_y, w_inc, y_x[:, None] * w_inc,
+                                       y_y[:, None] * w_inc])
+    s_0, s_x, s_y, s_xx, s_xy, s_yy = moments[:, :6].T
+    r_0, r_x, r_y = moments[:, 6:6 + k], moments[:, 6 + k:6 + 2 * k], moments[:, 6 + 2 * k:]
+    X_x, X_y = x[rows, 0] - origin[0], x[rows, 1] - origin[1]
+    inv_h = 1.0 / h[rows]
+    n_00 = s_0
+    n_0x = (s_x - X_x * s_0) * inv_h
+    n_0y = (s_y - X_y * s_0) * inv_h
+    n_xx = (s_xx - 2.0 * X_x * s_x + X_x * X_x * s_0) * inv_h**2
+    n_xy = (s_xy - X_x * s_y - X_y * s_x + X_x * X_y * s_0) * inv_h**2
+    n_yy = (s_yy - 2.0 * X_y * s_y + X_y * X_y * s_0) * inv_h**2
+    b_x = (r_x - X_x[:, None] * r_0) * inv_h[:, None]        # sum w d_x dsigma
+    b_y = (r_y - X_y[:, None] * r_0) * inv_h[:, None]
     # first row of N^-1 (N symmetric): cofactors / det
     c_0 = n_xx * n_yy - n_xy**2
     c_x = n_0y * n_xy - n_0x * n_yy
@@ -158,8 +174,8 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
     scale = np.maximum(n_00, 1e-300)
     wp = np.abs(det) > 1e-8 * scale**3         # well posed
     mine = lumped.copy()       # a particle in no cell has an empty patch: det 0, lumped 0
-    mine[wp] = (c_0[wp, None] * sum_1[wp, 1:] + c_x[wp, None] * sum_x[wp, 1:]
-                + c_y[wp, None] * sum_y[wp, 1:]) / det[wp, None]
+    mine[wp] = (c_0[wp, None] * r_0[wp] + c_x[wp, None] * b_x[wp]
+                + c_y[wp, None] * b_y[wp]) / det[wp, None]
     if comm.size == 1:
         return mine, lumped
     k = lumped.shape[1]
