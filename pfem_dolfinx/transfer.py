@@ -100,15 +100,26 @@ def patch_matrix(incidence, rows=slice(None)):
 def _patch_topology(comm, cell_particles, n_particles, cache):
     """This rank's rows of the gathered cells' incidence and of the patch pattern
     (particles bounds[rank] ... bounds[rank + 1] - 1: each rank fits its own block of
-    particles), kept in `cache` (a dict that lives as long as the mesh)."""
+    particles), with their columns restricted to the cells these patches hold
+    (`patch_cells`, indices into the gathered cells: the rest of the work runs on those
+    cells only, not on every rank's), kept in `cache` (a dict that lives as long as the
+    mesh)."""
     if "patch" not in cache:
+        import scipy.sparse as sp
+
         cells = allgather_rows(comm, cell_particles)
         incidence = incidence_matrix(cells, n_particles)
         bounds = np.arange(comm.size + 1) * n_particles // comm.size
         lo, hi = bounds[comm.rank], bounds[comm.rank + 1]
         patch = patch_matrix(incidence, slice(lo, hi))
-        cache.update(incidence_rows=incidence[lo:hi], patch=patch, rows=slice(lo, hi),
-                     bounds=bounds, patch_size=np.diff(patch.indptr))
+        needed = np.unique(patch.indices)   # a cell touching a particle is in its patch
+        restrict = lambda m: sp.csr_matrix(
+            (m.data, np.searchsorted(needed, m.indices), m.indptr),
+            shape=(m.shape[0], len(needed)))
+        incidence_rows = incidence[lo:hi]
+        incidence_rows.sort_indices()
+        cache.update(incidence_rows=restrict(incidence_rows), patch=restrict(patch),
+                     patch_cells=needed, rows=slice(lo, hi), bounds=bounds)
     return cache
 
 
@@ -141,10 +152,13 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
     topo = _patch_topology(comm, cell_particles, n_particles, {} if cache is None else cache)
     patch, rows, incidence = topo["patch"], topo["rows"], topo["incidence_rows"]
     origin = x.mean(axis=0)             # x is the same on every rank: so is the origin
-    # every rank's cells: areas, centroids about the origin, increments, gathered once
+    # every rank's cells: areas, centroids about the origin, increments, gathered once;
+    # then those of this rank's patches
     own = np.column_stack([cell_areas, x[cell_particles].mean(axis=1) - origin,
                            cell_increments])
     gathered = allgather_rows(comm, own)
+    if len(topo["patch_cells"]) < len(gathered):     # (on one rank: all cells)
+        gathered = gathered[topo["patch_cells"]]
     w, y_x, y_y, incs = gathered[:, 0], gathered[:, 1], gathered[:, 2], gathered[:, 3:]
     k = incs.shape[1]
     w_inc = w[:, None] * incs
