@@ -112,14 +112,20 @@ def _patch_topology(comm, cell_particles, n_particles, cache):
         bounds = np.arange(comm.size + 1) * n_particles // comm.size
         lo, hi = bounds[comm.rank], bounds[comm.rank + 1]
         patch = patch_matrix(incidence, slice(lo, hi))
-        needed = np.unique(patch.indices)   # a cell touching a particle is in its patch
-        restrict = lambda m: sp.csr_matrix(
-            (m.data, np.searchsorted(needed, m.indices), m.indptr),
-            shape=(m.shape[0], len(needed)))
         incidence_rows = incidence[lo:hi]
-        incidence_rows.sort_indices()
-        cache.update(incidence_rows=restrict(incidence_rows), patch=restrict(patch),
-                     patch_cells=needed, rows=slice(lo, hi), bounds=bounds)
+        if comm.size > 1:
+            # a cell touching a particle is in its patch; masks, not sorts (O(nnz))
+            held = np.zeros(len(cells), bool)
+            held[patch.indices] = True
+            needed = np.flatnonzero(held)
+            column = np.cumsum(held) - 1
+            restrict = lambda m: sp.csr_matrix((m.data, column[m.indices], m.indptr),
+                                               shape=(m.shape[0], len(needed)))
+            patch, incidence_rows = restrict(patch), restrict(incidence_rows)
+        else:
+            needed = np.arange(len(cells))
+        cache.update(incidence_rows=incidence_rows, patch=patch, patch_cells=needed,
+                     rows=slice(lo, hi), bounds=bounds)
     return cache
 
 
@@ -157,7 +163,7 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
     own = np.column_stack([cell_areas, x[cell_particles].mean(axis=1) - origin,
                            cell_increments])
     gathered = allgather_rows(comm, own)
-    if len(topo["patch_cells"]) < len(gathered):     # (on one rank: all cells)
+    if comm.size > 1:
         gathered = gathered[topo["patch_cells"]]
     w, y_x, y_y, incs = gathered[:, 0], gathered[:, 1], gathered[:, 2], gathered[:, 3:]
     k = incs.shape[1]
