@@ -612,18 +612,21 @@ class Simulation:
         prob.fields.v_n.x.array.reshape(-1, 2)[:] = p.v[prob.block_particle]
         prob.fields.a_n.x.array.reshape(-1, 2)[:] = p.a[prob.block_particle]
         if with_stress:
+            cells = prob.pmesh.cell_particles
             sigma = prob.fields.sigma_n.x.array.reshape(-1, 4)
-            sigma[:] = gauss_values_from_particles(prob.pmesh.cell_particles, p.stress)
-            prob.eps_p_n[:] = gauss_values_from_particles(prob.pmesh.cell_particles, p.eps_p)
-            rho = gauss_values_from_particles(prob.pmesh.cell_particles, p.rho)
-            found = np.zeros(len(sigma), bool)
+            rho = np.empty(len(cells))
+            found = np.zeros(len(cells), bool)
             if old_gauss is not None:
-                keys = cell_keys(prob.pmesh.cell_particles, len(p.x))
-                kept, found = carried_over_values(self.comm, *old_gauss, keys)
+                kept, found = carried_over_values(self.comm, *old_gauss,
+                                                  cell_keys(cells, len(p.x)))
                 found &= prob.body_cell
                 sigma[found] = kept[found, :4]
                 prob.eps_p_n[found] = kept[found, 4]
                 rho[found] = kept[found, 5]
+            new = np.flatnonzero(~found)     # only these take the particles' values
+            sigma[new] = gauss_values_from_particles(cells[new], p.stress)
+            prob.eps_p_n[new] = gauss_values_from_particles(cells[new], p.eps_p)
+            rho[new] = gauss_values_from_particles(cells[new], p.rho)
             prob.fields.rho.x.array[prob.dg0_dofs] = np.where(prob.body_cell, rho, 0.0)
             self._return_transferred_state(prob, ~found)
 
@@ -1033,9 +1036,10 @@ class Simulation:
         pid, du = gathered[:2]
         x_end = self.particles.x.copy()
         x_end[pid] += du
+        # the stress components are fitted; eps_p takes the lumped projection (_commit)
         return patch_recovered_increments(self.comm, cell_particles, increments, areas,
                                           x_end, self.particles.h, n,
-                                          cache=self._problem.transfer_cache)
+                                          cache=self._problem.transfer_cache, fitted=4)
 
     def _update_particles(self, gathered, dt):
         """The gathered (particle, du, v, a) of all ranks into the replicated state.

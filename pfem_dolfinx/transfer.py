@@ -16,7 +16,8 @@ from .gather import allgather_rows
 
 def gauss_values_from_particles(cell_particles: np.ndarray, particle_values: np.ndarray):
     """(ncells, ...) centroid values of the P1 interpolant of particle values."""
-    return particle_values[cell_particles].mean(axis=1)
+    v = particle_values
+    return (v[cell_particles[:, 0]] + v[cell_particles[:, 1]] + v[cell_particles[:, 2]]) / 3.0
 
 
 def smoothed_increments(comm, cell_particles, cell_increments, cell_areas, n_particles):
@@ -130,7 +131,7 @@ def _patch_topology(comm, cell_particles, n_particles, cache):
 
 
 def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas, x, h,
-                               n_particles, cache=None):
+                               n_particles, cache=None, fitted=None):
     """Step II with a linearly exact smoother: superconvergent-patch-style recovery.
 
     For each particle I, fit dsigma(y) ~ c0 + c1 (y - x_I) by area-weighted least squares
@@ -144,6 +145,8 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
     (every rank gets the same result, that of one rank). `cache`, a dict living as long as
     the mesh, keeps this rank's rows of the incidence and patch pattern. Returns the
     recovered (n_particles, k) increments and, computed on the way, the lumped projection.
+    fitted: fit only the first `fitted` components (default all); the others are
+    returned as their lumped projection in both (the caller uses only that).
 
     With d = (y_c - x_I) / h_I the scaled centroid offsets and w_c the cell areas, the
     normal equations N c = r have N = sum_c w_c b b^T, r = sum_c w_c b dsigma_c,
@@ -160,16 +163,17 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
     origin = x.mean(axis=0)             # x is the same on every rank: so is the origin
     # every rank's cells: areas, centroids about the origin, increments, gathered once;
     # then those of this rank's patches
-    own = np.column_stack([cell_areas, x[cell_particles].mean(axis=1) - origin,
+    own = np.column_stack([cell_areas, gauss_values_from_particles(cell_particles, x) - origin,
                            cell_increments])
     gathered = allgather_rows(comm, own)
     if comm.size > 1:
         gathered = gathered[topo["patch_cells"]]
     w, y_x, y_y, incs = gathered[:, 0], gathered[:, 1], gathered[:, 2], gathered[:, 3:]
-    k = incs.shape[1]
     w_inc = w[:, None] * incs
     # lumped projection (M_L^-1 int N_I dsigma) of this rank's particles
     lumped = lumped_quotient(incidence @ (w / 3.0), incidence @ (w_inc / 3.0))
+    k = incs.shape[1] if fitted is None else fitted
+    w_inc = w_inc[:, :k]
 
     moments = patch @ np.column_stack([w, w * y_x, w * y_y, w * y_x * y_x, w * y_x * y_y,
                                        w * y_y * y_y, w_inc, y_x[:, None] * w_inc,
@@ -194,8 +198,8 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
     scale = np.maximum(n_00, 1e-300)
     wp = np.abs(det) > 1e-8 * scale**3         # well posed
     mine = lumped.copy()       # a particle in no cell has an empty patch: det 0, lumped 0
-    mine[wp] = (c_0[wp, None] * r_0[wp] + c_x[wp, None] * b_x[wp]
-                + c_y[wp, None] * b_y[wp]) / det[wp, None]
+    mine[wp, :k] = (c_0[wp, None] * r_0[wp] + c_x[wp, None] * b_x[wp]
+                    + c_y[wp, None] * b_y[wp]) / det[wp, None]
     if comm.size == 1:
         return mine, lumped
     k = lumped.shape[1]
