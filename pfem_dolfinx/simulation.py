@@ -134,7 +134,7 @@ class Simulation:
     checkpoint_every, checkpoint_dir: write a restartable checkpoint every N steps
     (`Simulation.restart(path)` resumes);
     quasi_static: drop inertia; petsc_options: SNES/KSP options (override the defaults:
-    newtonls, MUMPS LU, "l2" line search; "bt" and the tangent of every 16th iterate
+    newtonls, MUMPS LU, "l2" line search; "bt" and the tangent of every eighth iterate (16th with MUMPS)
     without contact and plasticity, then also PETSc's LU on one rank up to 8000
     unknowns); max_retries, min_dt: a step that does not converge is retried with dt/2
     up to max_retries times, never below min_dt (default dt / 2**max_retries);
@@ -260,20 +260,18 @@ class Simulation:
     def _default_petsc_options(self) -> dict:
         """DEFAULT_PETSC_OPTIONS ("l2" line search, for stick-slip switches and stiff
         contact); a scene with no contact pair and no plastic body has a smooth residual
-        and takes the cheaper backtracking line search and a tangent refreshed every 16th
-        iterate; in the displacement formulation also MUMPS factors in single precision,
-        without scaling, and on one rank with few unknowns PETSc's own LU instead of
-        MUMPS (solver.py)."""
+        and takes the cheaper backtracking line search and a tangent refreshed every eighth
+        iterate; in the displacement formulation, on one rank with few unknowns PETSc's
+        own LU instead of MUMPS, else MUMPS factors in single precision, without scaling,
+        refreshed every 16th iterate (solver.py)."""
         smooth = not len(self._contact_pairs()) and not any(map(_is_plastic, self._materials))
         options = dict(DEFAULT_PETSC_OPTIONS)
+        small = 2 * len(self.particles.x) <= SMALL_PROBLEM_UNKNOWNS
         if smooth:
             options.update(SMOOTH_PROBLEM_OPTIONS)
-        if smooth and not self._mixed_bodies.any():
-            options.update(SMOOTH_DISPLACEMENT_MUMPS)
-        small = 2 * len(self.particles.x) <= SMALL_PROBLEM_UNKNOWNS
-        if smooth and small and self.comm.size == 1 and not self._mixed_bodies.any():
-            options.update(SMALL_PROBLEM_LU)
-            options.pop("pc_precision")
+            if not self._mixed_bodies.any():
+                options.update(SMALL_PROBLEM_LU if small and self.comm.size == 1
+                               else SMOOTH_DISPLACEMENT_MUMPS)
         return options
 
     def _contact_pairs(self) -> np.ndarray:

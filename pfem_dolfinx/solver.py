@@ -45,11 +45,14 @@ DEFAULT_PETSC_OPTIONS = {
 # backtracking line search accepts them after one residual evaluation per iterate, where
 # "l2" spends two more (7.5 instead of 3.2 residuals per step on the fine cantilever).
 # The tangent also changes little from one iterate and step to the next, so it is
-# assembled and factorised every 16th iterate only, counting on across steps (modified
-# Newton, to the same tolerances; a new mesh is a new tangent anyway). A factorisation
-# costs many iterates at 1e5 particles and fewer at 1e4. Cantilever, 30 steps, steady
-# step, 1 rank (2 ranks), with the single-precision factors below, tangent every
-# 8 / 12 / 16 iterates:
+# assembled and factorised every eighth iterate only, counting on across steps (modified
+# Newton, to the same tolerances; a new mesh is a new tangent anyway); with MUMPS
+# (SMOOTH_DISPLACEMENT_MUMPS) every 16th. A factorisation costs many iterates at 1e5
+# particles and fewer at 1e4; where PETSc's LU factorises a few thousand unknowns it
+# costs little, and 16 only adds iterates (stability.py, 156 particles: 4.97 instead
+# of 3.00 per step; nu = 0.4999 in the displacement formulation, ill-conditioned: 13.0
+# instead of 6.0). Cantilever, 30 steps, steady step, 1 rank (2 ranks), with the
+# single-precision MUMPS factors below, tangent every 8 / 12 / 16 iterates:
 #   100252 particles  1.426 / - / 1.307 s (0.888 / - / 0.825 s), Newton 4.77 / - / 5.23
 #                     iterates per step (each run in a process of its own);
 #    25632 particles  0.248 / 0.248 / 0.235 s (0.171 / 0.161 / 0.155 s), Newton
@@ -58,7 +61,7 @@ DEFAULT_PETSC_OPTIONS = {
 # the tip position the same to 1e-10 m. With double factors, earlier: every third
 # iterate 24 % slower than every eighth at 1e5 particles, 11 % at 8241; every iterate
 # 2.2 iterates with 2.2 factorisations, 18 % slower than every third at 8241.
-SMOOTH_PROBLEM_OPTIONS = {"snes_linesearch_type": "bt", "snes_lag_jacobian": 16,
+SMOOTH_PROBLEM_OPTIONS = {"snes_linesearch_type": "bt", "snes_lag_jacobian": 8,
                           "snes_lag_jacobian_persists": "true"}
 # The tangent of these smooth problems, in the displacement formulation, is the
 # Newmark effective stiffness K + M / (beta dt^2): positive, dominated by its diagonal
@@ -76,7 +79,8 @@ SMOOTH_PROBLEM_OPTIONS = {"snes_linesearch_type": "bt", "snes_lag_jacobian": 16,
 # retry of a failed lagged solve factorises in double (StepProblem.solve). Not for the
 # u-theta (mixed) formulation, whose tangent is indefinite and as ill-conditioned as
 # lambda / mu is large.
-SMOOTH_DISPLACEMENT_MUMPS = {"mat_mumps_icntl_8": 0, "pc_precision": "single"}
+SMOOTH_DISPLACEMENT_MUMPS = {"mat_mumps_icntl_8": 0, "pc_precision": "single",
+                             "snes_lag_jacobian": 16}
 # On one rank and up to this many unknowns PETSc's own LU (quotient minimum degree
 # ordering, no pivoting: for the smooth problems above, whose tangent is dominated by the
 # positive stiffness and mass) factorises faster than MUMPS: 0.3 vs 1.1 ms at 1122
