@@ -50,8 +50,8 @@ DEFAULT_PETSC_OPTIONS = {
 # (SMOOTH_DISPLACEMENT_MUMPS) every 16th. A factorisation costs many iterates at 1e5
 # particles and fewer at 1e4; where PETSc's LU factorises a few thousand unknowns it
 # costs little, and 16 only adds iterates (stability.py, 156 particles: 4.97 instead
-# of 3.00 per step; nu = 0.4999 in the displacement formulation, ill-conditioned: 13.0
-# instead of 6.0). Cantilever, 30 steps, steady step, 1 rank (2 ranks), with the
+# of 4.15 per step; nu = 0.4999 in the displacement formulation, ill-conditioned: 13.0
+# instead of 9.2). Cantilever, 30 steps, steady step, 1 rank (2 ranks), with the
 # single-precision MUMPS factors below, tangent every 8 / 12 / 16 iterates:
 #   100252 particles  1.426 / - / 1.307 s (0.888 / - / 0.825 s), Newton 4.77 / - / 5.23
 #                     iterates per step (each run in a process of its own);
@@ -73,7 +73,7 @@ SMOOTH_PROBLEM_OPTIONS = {"snes_linesearch_type": "bt", "snes_lag_jacobian": 8,
 # double, so the step converges to the same tolerances: a single-precision factor is
 # one more approximate tangent, its relative error (2e-7 on a random right-hand side of
 # the 1e5-particle cantilever, condition number of the effective stiffness about 1e5)
-# far below that of the tangent lagged over eight iterates. Factorisation 0.354 instead
+# far below that of the tangent lagged over 16 iterates. Factorisation 0.354 instead
 # of 0.541 s and substitution 0.033 instead of 0.045 s on 1 rank (0.214 / 0.029 instead
 # of 0.347 / 0.038 s on 2); Newton iterations per step unchanged. The exact-tangent
 # retry of a failed lagged solve factorises in double (StepProblem.solve). Not for the
