@@ -102,8 +102,8 @@ def _patch_topology(comm, cell_particles, n_particles, cache):
     """This rank's rows of the gathered cells' incidence and of the patch pattern
     (particles bounds[rank] ... bounds[rank + 1] - 1: each rank fits its own block of
     particles), with their columns restricted to the cells these patches hold
-    (`patch_cells`, indices into the gathered cells: the rest of the work runs on those
-    cells only, not on every rank's), kept in `cache` (a dict that lives as long as the
+    (`patch_cells`, indices into the gathered cells, None on one rank: the rest of the
+    work runs on those cells only, not on every rank's), kept in `cache` (a dict that lives as long as the
     mesh)."""
     if "patch" not in cache:
         import scipy.sparse as sp
@@ -124,7 +124,7 @@ def _patch_topology(comm, cell_particles, n_particles, cache):
                                                shape=(m.shape[0], len(needed)))
             patch, incidence_rows = restrict(patch), restrict(incidence_rows)
         else:
-            needed = np.arange(len(cells))
+            needed = None                   # one rank: every cell, no restriction
         cache.update(incidence_rows=incidence_rows, patch=patch, patch_cells=needed,
                      rows=slice(lo, hi), bounds=bounds)
     return cache
@@ -166,7 +166,7 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
     own = np.column_stack([cell_areas, gauss_values_from_particles(cell_particles, x) - origin,
                            cell_increments])
     gathered = allgather_rows(comm, own)
-    if comm.size > 1:
+    if topo["patch_cells"] is not None:
         gathered = gathered[topo["patch_cells"]]
     w, y_x, y_y, incs = gathered[:, 0], gathered[:, 1], gathered[:, 2], gathered[:, 3:]
     w_inc = w[:, None] * incs
@@ -202,9 +202,9 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
                     + c_y[wp, None] * b_y[wp]) / det[wp, None]
     if comm.size == 1:
         return mine, lumped
-    k = lumped.shape[1]
-    out = np.empty((n_particles, 2 * k))
-    counts = np.diff(topo["bounds"]) * 2 * k
+    m = lumped.shape[1]                 # all components (k of them fitted)
+    out = np.empty((n_particles, 2 * m))
+    counts = np.diff(topo["bounds"]) * 2 * m
     comm.Allgatherv(np.ascontiguousarray(np.hstack([mine, lumped])),
                     [out, counts, counts.cumsum() - counts, MPI.DOUBLE])
-    return out[:, :k], out[:, k:]
+    return out[:, :m], out[:, m:]
