@@ -264,7 +264,8 @@ class Simulation:
         and takes the cheaper backtracking line search and a tangent refreshed every eighth
         iterate; in the displacement formulation, on one rank with few unknowns PETSc's
         own LU instead of MUMPS, else MUMPS factors in single precision, without scaling,
-        refreshed every 16th iterate (solver.py)."""
+        refreshed every 16th iterate, of the tangent's symmetric part (LDL^T) where no
+        surface load makes it unsymmetric (solver.py)."""
         smooth = not len(self._contact_pairs()) and not any(map(_is_plastic, self._materials))
         options = dict(DEFAULT_PETSC_OPTIONS)
         small = 2 * len(self.particles.x) <= SMALL_PROBLEM_UNKNOWNS
@@ -273,6 +274,8 @@ class Simulation:
             if not self._mixed_bodies.any():
                 options.update(SMALL_PROBLEM_LU if small and self.comm.size == 1
                                else SMOOTH_DISPLACEMENT_MUMPS)
+                if any(body.loads for body in self.scene.bodies):
+                    options["pc_type"] = "lu"
         return options
 
     def _contact_pairs(self) -> np.ndarray:

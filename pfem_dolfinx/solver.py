@@ -79,8 +79,20 @@ SMOOTH_PROBLEM_OPTIONS = {"snes_linesearch_type": "bt", "snes_lag_jacobian": 8,
 # retry of a failed lagged solve factorises in double (StepProblem.solve). Not for the
 # u-theta (mixed) formulation, whose tangent is indefinite and as ill-conditioned as
 # lambda / mu is large.
+# Without surface loads (whose follower stiffness is unsymmetric) the tangent of these
+# problems is the symmetric effective stiffness up to the small unsymmetric part of the
+# updated-Lagrangian stress update (StepProblem._symmetric_part): MUMPS factorises its
+# symmetric part by LDL^T (pc_type "cholesky", MUMPS SYM = 2, pivoting kept: the
+# effective stiffness is not assumed positive definite). Half the factor of LU, and, on
+# 2 ranks, a substitution that gains from the second rank: with QAMD's elimination tree
+# MUMPS puts every front on one process (no type-2 fronts), and the LU solve's top
+# fronts then ran on one rank. At 2e5 unknowns (the 1e5-particle cantilever), single
+# precision: factorisation 0.353 -> 0.272-0.283 s and substitution 0.033 -> 0.027 s on
+# 1 rank, 0.242 -> 0.165-0.169 s and 0.035 -> 0.019-0.020 s on 2. Newton 5.53 instead
+# of 5.23 iterates per step (30 steps), steady step 1.302 -> 1.250 s on 1 rank,
+# 0.833 -> 0.755 s on 2. The exact-tangent retry factorises the full tangent by LU.
 SMOOTH_DISPLACEMENT_MUMPS = {"mat_mumps_icntl_8": 0, "pc_precision": "single",
-                             "snes_lag_jacobian": 16}
+                             "snes_lag_jacobian": 16, "pc_type": "cholesky"}
 # On one rank and up to this many unknowns PETSc's own LU (quotient minimum degree
 # ordering, no pivoting: for the smooth problems above, whose tangent is dominated by the
 # positive stiffness and mass) factorises faster than MUMPS: 0.3 vs 1.1 ms at 1122
@@ -150,6 +162,7 @@ class StepProblem:
         self._residual_coeffs = PackedCoefficients(self.forms.residual, changing)
         self._tangent_coeffs = PackedCoefficients(self.forms.jacobian, changing)
         self.A = create_matrix(self.forms.jacobian)
+        self._A_transpose = None     # A^T, for the symmetric part a Cholesky factor takes
         self.b = create_vector(self.spaces.U)
         self.x = self.b.duplicate()
         self._owned_u_dofs = self.spaces.u_dofs[: 2 * self.n_owned_blocks]
@@ -360,6 +373,35 @@ class StepProblem:
             A.assemblyEnd(PETSc.Mat.AssemblyType.FLUSH)
             self.contact.add_jacobian(A)
         A.assemble()
+        if snes.getKSP().getPC().getType() == "cholesky":
+            self._symmetric_part(A)
+
+    def _symmetric_part(self, A):
+        """A <- (A + A^T) / 2 in place. A Cholesky (LDL^T) factorisation reads one
+        triangle of its matrix only; given the updated-Lagrangian tangent, which the
+        Hughes-Winget rotation of the stress and the pull-back make slightly unsymmetric
+        (|A - A^T|_F / |A|_F = 7e-4 .. 5e-3 over the cantilever's first 30 steps), it
+        takes the symmetric part, the nearest symmetric matrix in the Frobenius norm:
+        one more approximate tangent of modified Newton (as the lag is), the residual
+        exact (cantilever, 25632 particles, 30 steps: 5.43 Newton iterates per step
+        against 5.13 with the full tangent factorised by LU). One triangle alone is a
+        far worse one: a solve with a refreshed factor of the upper triangle erred by
+        5e-2 of a random solution of the full tangent, and Newton slowed to 10-24
+        iterates per step. The sparsity is structurally symmetric (one space for test
+        and trial functions): A^T has A's nonzero pattern, checked once per matrix."""
+        if self._A_transpose is None:
+            self._A_transpose = A.transpose(PETSc.Mat())
+            rows, cols, _ = A.getValuesCSR()
+            rows_t, cols_t, _ = self._A_transpose.getValuesCSR()
+            same = np.array_equal(rows, rows_t) and np.array_equal(cols, cols_t)
+            if not self.comm.allreduce(same, op=MPI.LAND):
+                raise RuntimeError("the tangent's sparsity is not symmetric: a Cholesky "
+                                   "factorisation cannot take its symmetric part; use "
+                                   'petsc_options={"pc_type": "lu"}')
+        else:
+            A.transpose(self._A_transpose)
+        A.axpy(1.0, self._A_transpose, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+        A.scale(0.5)
 
     # -- one solve ------------------------------------------------------------------
     def set_prescribed_increments(self, particle_increments: np.ndarray):
@@ -387,7 +429,8 @@ class StepProblem:
         if exact_tangent and self.lags_tangent:
             if self._exact_snes is None:
                 self._exact_snes = self._create_snes(
-                    {**self._petsc_options, "snes_lag_jacobian": 1, "pc_precision": "double"},
+                    {**self._petsc_options, "snes_lag_jacobian": 1, "pc_precision": "double",
+                     "pc_type": "lu"},
                     self._prefix + "exact_")
             snes = self._exact_snes
         unknown = self.fields.unknown
@@ -566,7 +609,7 @@ class StepProblem:
         self.snes = self._create_snes(self._petsc_options, self._prefix)
 
     def destroy(self):
-        for obj in (self.snes, self._exact_snes, self.A, self.b, self.x):
+        for obj in (self.snes, self._exact_snes, self.A, self._A_transpose, self.b, self.x):
             if obj is None:
                 continue
             obj.destroy()
