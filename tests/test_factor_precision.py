@@ -12,13 +12,14 @@ from conftest import cantilever_body
 # 161 x 33 particles, 10626 unknowns: MUMPS on one rank too (SMALL_PROBLEM_UNKNOWNS 8000)
 SPACING = 1.0 / 32
 STEPS = 3
+LAGGED_STEPS = 8
 
 
-def run(petsc_options=None, material=None):
+def run(petsc_options=None, material=None, steps=STEPS):
     beam = cantilever_body(SPACING, material)
     sim = pfem.Simulation(pfem.Scene([beam], gravity=(0.0, -9.81)), dt=0.01, progress=False,
                           comm=MPI.COMM_WORLD, petsc_options=petsc_options)
-    for _ in range(STEPS):
+    for _ in range(steps):
         sim.step()
     return sim
 
@@ -71,3 +72,53 @@ def test_mixed_formulation_keeps_double_factors():
     print(f"relative residual of a solve (u-theta): {residual:.1e}")
     sim.close()
     assert residual < 1e-12, residual
+
+
+def asymmetry(A):
+    """|A - A^T|_F / |A|_F."""
+    transpose = A.transpose(PETSc.Mat())
+    difference = A.copy()
+    difference.axpy(-1.0, transpose, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+    norms = difference.norm(PETSc.NormType.FROBENIUS), A.norm(PETSc.NormType.FROBENIUS)
+    transpose.destroy()
+    difference.destroy()
+    return norms[0] / norms[1]
+
+
+def test_symmetric_part_factor_converges_to_the_lu_steps():
+    # without surface loads MUMPS factorises the tangent's symmetric part by LDL^T;
+    # 8 steps: the tangent lagged over 16 iterates is refreshed in the bending beam
+    ldlt = run(steps=LAGGED_STEPS)
+    assert ldlt.petsc_options["pc_type"] == "cholesky"
+    # the factorised matrix is the symmetric part: symmetric to round-off
+    assert asymmetry(ldlt.problem.A) < 1e-15
+    lu = run({"pc_type": "lu"}, steps=LAGGED_STEPS)
+    # modified Newton with another approximate tangent, the same residual and
+    # tolerances: the same particles to far below the displacement the Newton
+    # tolerance allows (as between single and double factors above)
+    assert np.abs(ldlt.particles.x - lu.particles.x).max() < 1e-10
+    ldlt_its = [r.newton_iterations for r in ldlt.history]
+    lu_its = [r.newton_iterations for r in lu.history]
+    print(f"Newton iterations: LDL^T {ldlt_its}, LU {lu_its}")
+    assert sum(ldlt_its) <= sum(lu_its) + LAGGED_STEPS, (ldlt_its, lu_its)
+    # the exact-tangent retry of a failed step factorises the full tangent by LU; the
+    # full tangent of the stressed beam is unsymmetric, slightly (the updated-
+    # Lagrangian stress update), and its symmetric part was factorised instead
+    for sim in (ldlt, lu):
+        prob = sim.problem
+        reason, _ = prob.solve(prob.du(), prob.dt, sim._absolute_tolerance(),
+                               exact_tangent=True)
+        assert reason > 0
+        assert prob._exact_snes.getKSP().getPC().getType() == "lu"
+        full = asymmetry(prob.A)
+        print(f"|A - A^T| / |A| of the full tangent: {full:.1e}")
+        assert 1e-6 < full < 1e-2, full
+        sim.close()
+
+
+def test_surface_loads_keep_lu():
+    # a traction per current length has an unsymmetric load stiffness: LU of the full one
+    beam = cantilever_body(SPACING).traction(lambda x: x[:, 0] > 5.0 - 1e-9, (0.0, -1e3))
+    sim = pfem.Simulation(pfem.Scene([beam]), dt=0.01, progress=False, comm=MPI.COMM_WORLD)
+    assert sim.petsc_options["pc_type"] == "lu"
+    sim.close()
