@@ -83,12 +83,13 @@ SMOOTH_PROBLEM_OPTIONS = {"snes_linesearch_type": "bt", "snes_lag_jacobian": 8,
 # problems is the symmetric effective stiffness up to the small unsymmetric part of the
 # updated-Lagrangian stress update (StepProblem._symmetric_part): MUMPS factorises its
 # symmetric part by LDL^T (pc_type "cholesky", MUMPS SYM = 2, pivoting kept: the
-# effective stiffness is not assumed positive definite). Half the factor of LU, and, on
-# 2 ranks, a substitution that gains from the second rank: with QAMD's elimination tree
-# MUMPS puts every front on one process (no type-2 fronts), and the LU solve's top
-# fronts then ran on one rank. At 2e5 unknowns (the 1e5-particle cantilever), single
-# precision: factorisation 0.353 -> 0.272-0.283 s and substitution 0.033 -> 0.027 s on
-# 1 rank, 0.242 -> 0.165-0.169 s and 0.035 -> 0.019-0.020 s on 2. Newton 5.53 instead
+# effective stiffness is not assumed positive definite). Half the factor of LU, and a
+# substitution that gains from a second rank, where LU's did not (MUMPS's analysis has
+# no type-2 fronts here: the parallelism is the elimination tree's alone; why the LU
+# substitution still does not gain is not established). At 2e5 unknowns (the
+# 1e5-particle cantilever), single precision: factorisation 0.353 -> 0.272-0.283 s and
+# substitution 0.033 -> 0.027 s on 1 rank, 0.242 -> 0.165-0.169 s and 0.035 ->
+# 0.019-0.020 s on 2. Newton 5.53 instead
 # of 5.23 iterates per step (30 steps), steady step 1.302 -> 1.250 s on 1 rank,
 # 0.833 -> 0.755 s on 2. The exact-tangent retry factorises the full tangent by LU.
 SMOOTH_DISPLACEMENT_MUMPS = {"mat_mumps_icntl_8": 0, "pc_precision": "single",
