@@ -175,11 +175,15 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
     k = incs.shape[1] if fitted is None else fitted
     w_inc = w_inc[:, :k]
 
-    moments = patch @ np.column_stack([w, w * y_x, w * y_y, w * y_x * y_x, w * y_x * y_y,
-                                       w * y_y * y_y, w_inc, y_x[:, None] * w_inc,
-                                       y_y[:, None] * w_inc])
-    s_0, s_x, s_y, s_xx, s_xy, s_yy = moments[:, :6].T
-    r_0, r_x, r_y = moments[:, 6:6 + k], moments[:, 6 + k:6 + 2 * k], moments[:, 6 + 2 * k:]
+    # the moments row by row (w b_i b_j for i <= j, and b_i w dsigma, b = (1, y_x, y_y)),
+    # each array built C-contiguous at once: column stacking their 6 + 3k columns one
+    # by one cost more than the sparse product (13 ms at 1e5 particles)
+    b = gathered[:, :3].copy()
+    b[:, 0] = 1.0
+    upper_i, upper_j = np.triu_indices(3)
+    s_0, s_x, s_y, s_xx, s_xy, s_yy = (patch @ (w[:, None] * b[:, upper_i] * b[:, upper_j])).T
+    r = patch @ (b[:, :, None] * w_inc[:, None, :]).reshape(len(b), 3 * k)
+    r_0, r_x, r_y = r[:, :k], r[:, k:2 * k], r[:, 2 * k:]
     X_x, X_y = x[rows, 0] - origin[0], x[rows, 1] - origin[1]
     inv_h = 1.0 / h[rows]
     n_00 = s_0
