@@ -25,3 +25,22 @@ def tip_index(body, point=(5.0, 0.5)):
 def shared_tmp(tmp_path):
     """One temporary folder for all ranks (tmp_path differs per rank)."""
     return MPI.COMM_WORLD.bcast(tmp_path, root=0)
+
+
+@pytest.fixture(autouse=True)
+def close_simulations(monkeypatch):
+    """Close every Simulation a test makes when the test ends, on every rank at the same
+    point (Simulation.close). Left to Python's cycle collector, which runs when each
+    rank's own allocations say, its MUMPS factors would be freed on one rank while the
+    other is in a collective: the 2-rank suite died that way (exit 15, no traceback)."""
+    made = []
+    init = pfem.Simulation.__init__
+
+    def recording_init(self, *args, **kwargs):
+        init(self, *args, **kwargs)
+        made.append(self)
+
+    monkeypatch.setattr(pfem.Simulation, "__init__", recording_init)
+    yield
+    for sim in made:
+        sim.close()
