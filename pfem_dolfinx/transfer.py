@@ -170,8 +170,9 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
         gathered = gathered[topo["patch_cells"]]
     w, y_x, y_y, incs = gathered[:, 0], gathered[:, 1], gathered[:, 2], gathered[:, 3:]
     w_inc = w[:, None] * incs
-    # lumped projection (M_L^-1 int N_I dsigma) of this rank's particles
-    lumped = lumped_quotient(incidence @ (w / 3.0), incidence @ (w_inc / 3.0))
+    # lumped projection (M_L^-1 int N_I dsigma) of this rank's particles: the sums of
+    # A_e dsigma_e / 3 over those of A_e / 3, the thirds cancelled
+    lumped = lumped_quotient(incidence @ w, incidence @ w_inc)
     k = incs.shape[1] if fitted is None else fitted
     w_inc = w_inc[:, :k]
 
@@ -181,7 +182,7 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
     b = gathered[:, :3].copy()
     b[:, 0] = 1.0
     upper_i, upper_j = np.triu_indices(3)
-    s_0, s_x, s_y, s_xx, s_xy, s_yy = (patch @ (w[:, None] * b[:, upper_i] * b[:, upper_j])).T
+    s_0, s_x, s_y, s_xx, s_xy, s_yy = (patch @ ((w[:, None] * b)[:, upper_i] * b[:, upper_j])).T
     r = patch @ (b[:, :, None] * w_inc[:, None, :]).reshape(len(b), 3 * k)
     r_0, r_x, r_y = r[:, :k], r[:, k:2 * k], r[:, 2 * k:]
     X_x, X_y = x[rows, 0] - origin[0], x[rows, 1] - origin[1]
@@ -202,8 +203,8 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
     scale = np.maximum(n_00, 1e-300)
     wp = np.abs(det) > 1e-8 * scale**3         # well posed
     mine = lumped.copy()       # a particle in no cell has an empty patch: det 0, lumped 0
-    mine[wp, :k] = (c_0[wp, None] * r_0[wp] + c_x[wp, None] * b_x[wp]
-                    + c_y[wp, None] * b_y[wp]) / det[wp, None]
+    fit = c_0[:, None] * r_0 + c_x[:, None] * b_x + c_y[:, None] * b_y
+    np.divide(fit, det[:, None], out=mine[:, :k], where=wp[:, None])
     if comm.size == 1:
         return mine, lumped
     m = lumped.shape[1]                 # all components (k of them fitted)
