@@ -89,9 +89,9 @@ SMOOTH_PROBLEM_OPTIONS = {"snes_linesearch_type": "bt", "snes_lag_jacobian": 8,
 # substitution still does not gain is not established). At 2e5 unknowns (the
 # 1e5-particle cantilever), single precision: factorisation 0.353 -> 0.272-0.283 s and
 # substitution 0.033 -> 0.027 s on 1 rank, 0.242 -> 0.165-0.169 s and 0.035 ->
-# 0.019-0.020 s on 2. Newton 5.53 instead
-# of 5.23 iterates per step (30 steps), steady step 1.302 -> 1.250 s on 1 rank,
-# 0.833 -> 0.755 s on 2. The exact-tangent retry factorises the full tangent by LU.
+# 0.019-0.020 s on 2. Newton 5.53 instead of 5.23 iterates per step (30 steps), steady
+# step 1.302 -> 1.250 s on 1 rank, 0.833 -> 0.755 s on 2. The exact-tangent retry
+# factorises the full tangent by LU.
 SMOOTH_DISPLACEMENT_MUMPS = {"mat_mumps_icntl_8": 0, "pc_precision": "single",
                              "snes_lag_jacobian": 16, "pc_type": "cholesky"}
 # On one rank and up to this many unknowns PETSc's own LU (quotient minimum degree
