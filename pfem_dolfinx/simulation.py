@@ -136,7 +136,8 @@ class Simulation:
     quasi_static: drop inertia; petsc_options: SNES/KSP options (override the defaults:
     newtonls, MUMPS LU, "l2" line search; "bt" and the tangent of every eighth iterate
     without contact and plasticity, then also PETSc's LU on one rank up to 8000
-    unknowns, else single-precision MUMPS factors of every 16th); max_retries, min_dt:
+    unknowns, else single-precision MUMPS factors of every 16th, LDL^T of the tangent's
+    symmetric part where no surface load is applied); max_retries, min_dt:
     a step that does not converge is retried with dt/2 up to max_retries times, never
     below min_dt (default dt / 2**max_retries);
     transfer: "particles" re-initialises every Gauss point from the

@@ -103,8 +103,8 @@ def _patch_topology(comm, cell_particles, n_particles, cache):
     (particles bounds[rank] ... bounds[rank + 1] - 1: each rank fits its own block of
     particles), with their columns restricted to the cells these patches hold
     (`patch_cells`, indices into the gathered cells, None on one rank: the rest of the
-    work runs on those cells only, not on every rank's), kept in `cache` (a dict that lives as long as the
-    mesh)."""
+    work runs on those cells only, not on every rank's), kept in `cache` (a dict that
+    lives as long as the mesh)."""
     if "patch" not in cache:
         import scipy.sparse as sp
 
@@ -178,7 +178,7 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
 
     # the moments row by row (w b_i b_j for i <= j, and b_i w dsigma, b = (1, y_x, y_y)),
     # each array built C-contiguous at once: column stacking their 6 + 3k columns one
-    # by one cost more than the sparse product (13 ms at 1e5 particles)
+    # by one cost 13 ms per call at 1e5 particles (cProfile), near the sparse product's
     b = gathered[:, :3].copy()
     b[:, 0] = 1.0
     upper_i, upper_j = np.triu_indices(3)
