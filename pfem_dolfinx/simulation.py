@@ -158,13 +158,19 @@ class Simulation:
     area by at most 0.025 h l (l: the next boundary edge, about h), and a pair at 0.05 h
     is 95 % compressed, never met in an ordinary cloud; the stalling pairs met were at
     5e-4 to 4e-3 h.
+    reproducible (default True): on more than one rank the sparse factorisation and
+    triangular solves (MUMPS) run on rank 0 alone, so that a run gives bit-identical
+    particles every time it is repeated on the same rank count; MUMPS spread over the
+    ranks (False) is faster on large meshes, but its result varies at round-off from run
+    to run, which a flow that branches (granular, contact) amplifies.
     """
 
     def __init__(self, scene: Scene, dt: float, *, beta=0.25, gamma=0.5, alpha=1.3,
                  remesh="auto", remesh_interval=10, quasi_static=False, petsc_options=None,
                  transfer="persist", smoothing="patch", formulation="auto", max_retries=4,
                  min_dt=None, checkpoint_every=0, checkpoint_dir=None, progress=True,
-                 refine=None, coincident_distance=0.05, comm=MPI.COMM_WORLD):
+                 refine=None, coincident_distance=0.05, reproducible=True,
+                 comm=MPI.COMM_WORLD):
         self.scene, self.comm = scene, comm
         self.dt = positive_number("dt", dt, "s")
         self.beta, self.gamma = finite_number("beta", beta), finite_number("gamma", gamma)
@@ -195,6 +201,7 @@ class Simulation:
                              f"refine=pfem.Refinement(min_distance=...) for that), got "
                              f"{coincident_distance!r}")
         self.quasi_static, self.progress = bool(quasi_static), bool(progress)
+        self.reproducible = bool(reproducible)
         self.max_retries = int(max_retries)
         self.checkpoint_every = int(checkpoint_every)
         if self.checkpoint_every < 0 or (self.checkpoint_every and checkpoint_dir is None):
@@ -556,7 +563,8 @@ class Simulation:
                                     supports, selections, len(self.particles.x),
                                     self.petsc_options, prefix=f"pfem{id(self)}_",
                                     mixed_bodies=self._mixed_bodies, interface=interface,
-                                    x_start=self.particles.x)
+                                    x_start=self.particles.x,
+                                    factor_on_rank0=self.reproducible)
         self._load_particles_into_fields(with_stress=True, old_gauss=old_gauss)
         self._steps_since_remesh = 0
         times["form_creation"] = time.perf_counter() - t0

@@ -8,6 +8,7 @@ the Jacobian reads always belongs to the current iterate.
 import logging
 from contextlib import contextmanager
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 from dolfinx import fem, la
@@ -100,6 +101,9 @@ SMOOTH_DISPLACEMENT_MUMPS = {"mat_mumps_icntl_8": 0, "pc_precision": "single",
 # unknowns, 3.2 vs 4.6 ms at 4242; MUMPS wins from about 1e4 (27 vs 32 ms at 16482).
 SMALL_PROBLEM_UNKNOWNS = 8000
 SMALL_PROBLEM_LU = {"pc_factor_mat_solver_type": "petsc", "pc_factor_mat_ordering_type": "qmd"}
+# Factorisation options: they go to the factor (and, on rank 0 alone, to the inner PC
+# of PCTELESCOPE), not to the outer PC.
+FACTOR_OPTION_PREFIXES = ("pc_factor_", "pc_precision", "mat_mumps_")
 SNES_CALLBACK_FAILED = -100   # our reason code: a constitutive update raised
 log = logging.getLogger("pfem_dolfinx")
 
@@ -130,7 +134,7 @@ class StepProblem:
                  materials: list, supports, load_selections, n_particles: int,
                  petsc_options: dict, prefix: str, mixed_bodies: np.ndarray,
                  interface: InterfaceData | None = None, x_start: np.ndarray | None = None,
-                 cell_density: np.ndarray | None = None):
+                 cell_density: np.ndarray | None = None, factor_on_rank0: bool = False):
         self.pmesh, self.comm = pmesh, pmesh.mesh.comm
         self.mixed = forms.mixed
         self.spaces = Spaces.on(pmesh.mesh, forms.mixed)
@@ -169,6 +173,7 @@ class StepProblem:
         self._owned_u_dofs = self.spaces.u_dofs[: 2 * self.n_owned_blocks]
         self._last_residual = None
         self._factor_options = []   # (snes, key, value) MUMPS reads at its first factorisation
+        self._factor_on_rank0 = factor_on_rank0 and self.comm.size > 1
         self.snes = self._create_snes(petsc_options, prefix)
         self._tangent_lag = int(petsc_options.get("snes_lag_jacobian", 1))
         self._exact_snes = None      # the same SNES without the lag, made when needed
@@ -269,15 +274,23 @@ class StepProblem:
     def _create_snes(self, petsc_options, prefix):
         snes = PETSc.SNES().create(self.comm)
         snes.setOptionsPrefix(prefix)
+        # the symmetric part is what a Cholesky factor reads (decided from the options:
+        # the same on every rank, as the transpose is collective)
+        symmetric = petsc_options.get("pc_type") == "cholesky"
+        first_solve = {}
+        if self._factor_on_rank0 and _is_mumps_factor(petsc_options):
+            petsc_options, first_solve = factor_on_rank0_options(petsc_options, self.comm.size)
         options = PETSc.Options()
         for key, value in petsc_options.items():
             options[prefix + key] = value
         snes.setFunction(self._residual, self.b)
-        snes.setJacobian(self._jacobian, self.A)
+        snes.setJacobian(partial(self._jacobian, symmetric=symmetric), self.A)
         snes.setFromOptions()
         snes.setConvergenceHistory(reset=True)   # one history per solve
         for key in petsc_options:     # keep the global options table clean for other runs
             options.delValue(prefix + key)
+        # PCTELESCOPE makes its inner solver at its first set-up, in the first solve
+        self._factor_options += [(snes, prefix + key, value) for key, value in first_solve.items()]
         self._factor_options += [(snes, key, value) for key, value in
                                  _set_mumps_controls(snes, self.A, petsc_options).items()]
         return snes
@@ -365,7 +378,7 @@ class StepProblem:
         self._last_residual = (x.array_r.copy(), b.array_r[self._owned_u_dofs].copy())
         set_bc(b, self.bcs, x, -1.0)
 
-    def _jacobian(self, snes, x, A, P):
+    def _jacobian(self, snes, x, A, P, symmetric=False):
         A.zeroEntries()
         assemble_matrix(A, self.forms.jacobian, bcs=self.bcs, diag=1.0,
                         coeffs=self._tangent_coeffs.refresh())
@@ -374,7 +387,7 @@ class StepProblem:
             A.assemblyEnd(PETSc.Mat.AssemblyType.FLUSH)
             self.contact.add_jacobian(A)
         A.assemble()
-        if snes.getKSP().getPC().getType() == "cholesky":
+        if symmetric:
             self._symmetric_part(A)
 
     def _symmetric_part(self, A):
@@ -614,6 +627,28 @@ class StepProblem:
             if obj is None:
                 continue
             obj.destroy()
+
+
+def _is_mumps_factor(petsc_options) -> bool:
+    return (petsc_options.get("pc_type") in ("lu", "cholesky")
+            and petsc_options.get("pc_factor_mat_solver_type") == "mumps")
+
+
+def factor_on_rank0_options(petsc_options: dict, size: int) -> tuple[dict, dict]:
+    """(outer, inner) options that run the factorisation and the triangular solves of
+    `petsc_options` (a direct solve, ksp_type preonly) on rank 0 alone, by PCTELESCOPE
+    (the matrix and vectors gathered there, the solution scattered back). MUMPS on
+    several ranks assembles the contribution blocks of the other ranks in the order
+    their messages arrive: its solution varies at round-off from run to run, and a
+    chaotic flow amplifies that into a different result. On one rank it is
+    deterministic. `inner` goes under the SNES prefix into the options table for the
+    first solve, where PCTELESCOPE sets up its inner solver."""
+    outer = {k: v for k, v in petsc_options.items() if not k.startswith(FACTOR_OPTION_PREFIXES)}
+    outer.update(pc_type="telescope", pc_telescope_reduction_factor=size)
+    inner = {"telescope_" + k: v for k, v in petsc_options.items()
+             if k.startswith(FACTOR_OPTION_PREFIXES)}
+    inner.update(telescope_ksp_type="preonly", telescope_pc_type=petsc_options["pc_type"])
+    return outer, inner
 
 
 def _set_mumps_controls(snes, A, petsc_options) -> dict:

@@ -85,7 +85,23 @@ def asymmetry(A):
     return norms[0] / norms[1]
 
 
-def test_symmetric_part_factor_converges_to_the_lu_steps():
+def factorising_pc_type(snes, folder):
+    """The type of the PC that factorises: SNES's own, or on several ranks (the
+    factorisation on rank 0 alone, reproducible=True) its PCTELESCOPE's inner one, the
+    last PC that KSPView lists (collective)."""
+    pc = snes.getKSP().getPC()
+    if pc.getType() != "telescope":
+        return pc.getType()
+    path = str(MPI.COMM_WORLD.bcast(folder, root=0) / "ksp_view.txt")
+    viewer = PETSc.Viewer().createASCII(path, comm=MPI.COMM_WORLD)
+    snes.getKSP().view(viewer)
+    viewer.destroy()
+    lines = open(path).read().splitlines()
+    pcs = [i for i, line in enumerate(lines) if line.strip().startswith("PC Object")]
+    return lines[pcs[-1] + 1].split("type:")[1].strip()
+
+
+def test_symmetric_part_factor_converges_to_the_lu_steps(tmp_path):
     # without surface loads MUMPS factorises the tangent's symmetric part by LDL^T;
     # 8 steps: the tangent lagged over 16 iterates is refreshed in the bending beam
     ldlt = run(steps=LAGGED_STEPS)
@@ -111,7 +127,7 @@ def test_symmetric_part_factor_converges_to_the_lu_steps():
         reason, _ = prob.solve(prob.du(), prob.dt, sim._absolute_tolerance(),
                                exact_tangent=True)
         assert reason > 0
-        assert prob._exact_snes.getKSP().getPC().getType() == "lu"
+        assert factorising_pc_type(prob._exact_snes, tmp_path) == "lu"
         full = asymmetry(prob.A)
         print(f"|A - A^T| / |A| of the full tangent: {full:.1e}")
         assert 1e-6 < full < 1e-2, full
