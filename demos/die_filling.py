@@ -710,6 +710,8 @@ def main(argv=None):
         fill_max_drop=max_drop(h["fill"]),
         fill_at_strike_off=float(np.interp(motion["t_back_out"], h["t"], h["fill"])),
         powder_area_change=float(h["powder_area"][-1] / area0 - 1.0),
+        # the powder's meshed mass int rho dA since the first step (what remeshing added)
+        powder_mass_change=sim.mass_balance("powder"),
         top_over_cavity_final=float(h["top_over_cavity"][-1]),
         free_max=int(h["free_particles"].max()), inside_die_max=int(h["inside_die"].max()),
         penetration_max=float(h["penetration"].max()),
@@ -741,7 +743,8 @@ def main(argv=None):
               f"  fill ratio: {r['fill_at_strike_off']:.3f} when the back wall leaves the cavity, final "
               f"{r['fill_final']:.3f} (max {r['fill_max']:.3f}, largest drop below the "
               f"running max {r['fill_max_drop']:.4f})\n"
-              f"  powder mesh area change {100 * r['powder_area_change']:+.2f} %; free "
+              f"  powder mesh area change {100 * r['powder_area_change']:+.2f} %, meshed mass "
+              f"{100 * r['powder_mass_change']:+.2f} %; free "
               f"particles at most {r['free_max']}; in contact inside the die at most "
               f"{r['inside_die_max']}, deepest {r['penetration_max'] * 1e3:.3f} mm (shoe "
               f"{r['shoe_penetration_max'] * 1e3:.3f} mm), through a wall (deeper than h/2) "

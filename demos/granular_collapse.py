@@ -472,6 +472,10 @@ def run_case(aspect, args, out, comm):
         retries=int(h["retries"].sum()), steps=sim.step_index, t_end=t_end, tau=tau,
         wall=wall, ranks=comm.size, history=h)
     summary["area_change"] = summary["area_gain"] - summary["base_bound"]
+    # the column body's meshed mass int rho dA (grains, base layer and floor rows) since
+    # the first step, over the grains' initial mass rho_0 L0 H0: what remeshing added
+    masses = np.array([r.body_mass[scene.body_index("column")] for r in sim.history])
+    summary["mass_gain"] = float((masses[-1] - masses[0]) / (GRANULAR["rho"] * area0[0]))
 
     write_history_csv(out / "history.csv", sim.history, comm)
     if comm.rank == 0:
@@ -493,7 +497,8 @@ def run_case(aspect, args, out, comm):
               f"grains {s['area0']:.4g} -> {h['area'][-1]:.4g} m^2, base layer "
               f"{s['base_layer0']:.3g} -> {s['base_layer']:.3g} m^2; the sum gains "
               f"{100 * s['area_gain']:+.2f} % of L0 H0, at most "
-              f"{100 * s['base_bound']:.2f} % is base layer (h (farthest meshed grain - L0))\n"
+              f"{100 * s['base_bound']:.2f} % is base layer (h (farthest meshed grain - L0)); "
+              f"meshed mass {100 * s['mass_gain']:+.2f} % of rho_0 L0 H0\n"
               f"  kinetic energy at t = {t_end:.3f} s ({args.duration:g} tau): "
               f"{s['kinetic_final']:.3e} J/m, peak {s['kinetic_peak']:.3e} J/m; "
               f"grains off the deposit {s['loose']}; lowest meshed grain y = {s['lowest']:.2e} m "

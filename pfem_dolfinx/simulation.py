@@ -109,6 +109,8 @@ class StepRecord:
     residual_norms: np.ndarray = None    # SNES residual norm at each Newton iterate (N/m)
     contact_energy: float = 0.0           # stored penalty energy of the interface (J/m)
     momentum: np.ndarray = None           # total linear momentum int rho v (N s/m)
+    body_area: np.ndarray = None          # per body: area of its cells at the step's end (m^2/m)
+    body_mass: np.ndarray = None          # per body: int rho dA over its cells (kg/m)
 
     @property
     def total_energy(self) -> float:
@@ -116,6 +118,17 @@ class StepRecord:
         nothing dissipates)."""
         return (self.kinetic_energy + self.strain_energy + self.contact_energy
                 - self.external_work)
+
+
+def _body_totals(prob, areas, n_bodies, comm):
+    """Per body, over all ranks: (area (m^2/m), mass int rho dA (kg/m)) of its cells at
+    the step's end (areas: the end-of-step area of each local cell)."""
+    own = prob.owned_body_cells
+    body = prob.particle_body[prob.pmesh.cell_particles[own, 0]]
+    area = np.bincount(body, weights=areas[own], minlength=n_bodies)
+    mass = np.bincount(body, weights=prob.cell_density_new[own] * areas[own],
+                       minlength=n_bodies)
+    return comm.allreduce(area), comm.allreduce(mass)
 
 
 class StepFailed(RuntimeError):
@@ -1021,6 +1034,7 @@ class Simulation:
             complementary_energy_density(sigma_new[own], lmbda[own], mu[own]) * areas_new[own])))
         kinetic = prob.kinetic_energy()
         momentum = prob.linear_momentum()
+        body_area, body_mass = _body_totals(prob, areas_new, len(self.scene.bodies), self.comm)
         self._external_work += work
         if support_force is not None:
             self._reactions = support_force
@@ -1033,9 +1047,21 @@ class Simulation:
         times["transfer"] = time.perf_counter() - t0
         record = StepRecord(self.step_index, self.time, dt, kinetic, strain_energy,
                             self._external_work, int(iterations), remeshed, retries, times,
-                            prob.residual_norms.copy(), contact_energy, momentum)
+                            prob.residual_norms.copy(), contact_energy, momentum,
+                            body_area, body_mass)
         self.history.append(record)
         return record
+
+    def mass_balance(self, name) -> float:
+        """Relative change of the body's meshed mass int rho dA (kg/m) since the first
+        step: rho A is kept on every cell from one step to the next, so only cells the
+        alpha shape creates or drops at a remesh (gaps filled, surfaces closing, parts cut
+        loose) change it; 0.0 before the first step."""
+        if not self.history:
+            return 0.0
+        i = self.scene.body_index(name)
+        first = self.history[0].body_mass[i]
+        return float(self.history[-1].body_mass[i] / first - 1.0) if first > 0.0 else 0.0
 
     def _smooth(self, cell_particles, increments, areas, gathered):
         """Gauss-point increments -> particles (Step II): (smoothed, lumped), where

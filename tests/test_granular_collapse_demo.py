@@ -75,11 +75,18 @@ def test_the_mass_is_kept(collapse):
     # L0), and loses nothing beyond the alpha shape's own surface losses (3 %).
     assert r["area_gain"] > -0.03, r["area_gain"]
     # The bound uses the farthest meshed grain at the end, which the flow (chaotic: 1 and
-    # 2 ranks differ from roundoff on) places within about a spacing: measured gain /
-    # bound 0.12 / 0.29 (1 rank), 0.25 / 0.29, 0.26 / 0.25 and 0.27 / 0.21 (2 ranks,
-    # three realisations). 6 % covers that spread of the bound (h^2 / (L0 H0) = 2.8 %
-    # per spacing, about two spacings); a remesh that invents area grows it by far more.
+    # 2 ranks differ from round-off on, each repeats bit for bit, test_reproducible.py)
+    # places within about a spacing: measured gain / bound 0.226 / 0.212 (1 rank), 0.182
+    # / 0.199 (2 ranks); refined 0.327 / 0.390 on both. 6 % covers the spread of the
+    # bound (h^2 / (L0 H0) = 2.8 % per spacing, about two spacings); a remesh that
+    # invents area grows it by far more.
     assert r["area_gain"] < r["base_bound"] + 0.06, (r["area_gain"], r["base_bound"])
+    # The meshed mass int rho dA is bounded as the area is: cells keep rho A from step to
+    # step and the cells a remesh creates take the particles' density rho_0 exp(p / K),
+    # within 0.2 % of rho_0 here; so what remeshing adds to the mass is the area it adds.
+    print(f"{r['kind']}: area gain {r['area_gain']:.4f}, bound {r['base_bound']:.4f}, "
+          f"mass gain {r['mass_gain']:.4f}")
+    assert -0.03 < r["mass_gain"] < r["base_bound"] + 0.06, (r["mass_gain"], r["base_bound"])
 
 
 def test_the_deposit_comes_to_rest_on_the_floor(collapse):
