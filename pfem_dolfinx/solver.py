@@ -25,6 +25,9 @@ from .mesh import ParticleMesh, node_to_dof_block
 from .packing import PackedCoefficients
 from .transfer import cell_keys
 
+# Newton with a secant line search and MUMPS LU. QAMD ordering: every new mesh needs a
+# new MUMPS analysis, and QAMD's is several times faster than the automatic choice's for
+# factors as fast (benchmarks/results/solver_options.md).
 DEFAULT_PETSC_OPTIONS = {
     "snes_type": "newtonls",
     "snes_linesearch_type": "l2",      # secant line search: stick-slip switches and stiff contact need one
@@ -34,71 +37,21 @@ DEFAULT_PETSC_OPTIONS = {
     "ksp_type": "preonly",
     "pc_type": "lu",
     "pc_factor_mat_solver_type": "mumps",
-    # Approximate minimum degree with quasi-dense row detection (QAMD) for the fill-in
-    # ordering, not MUMPS's automatic choice (METIS here). Every new mesh is a new
-    # matrix and needs a new analysis: at 1e5 particles (cantilever, 2e5 unknowns, CPU
-    # time, best of 3) the analysis takes 0.09 s instead of 0.50 s on 1 and on 2 ranks
-    # (sequential analysis on rank 0 either way), and the factorisation as long (0.56
-    # vs 0.53 s on 1 rank, 0.36 vs 0.34 s on 2); 0.12 vs 0.21 s for both at 2.5e4.
-    "mat_mumps_icntl_7": 6,
+    "mat_mumps_icntl_7": 6,            # QAMD fill-in ordering
 }
-# Without contact or plasticity the residual is smooth and Newton takes full steps: the
-# backtracking line search accepts them after one residual evaluation per iterate, where
-# "l2" spends two more (7.5 instead of 3.2 residuals per step on the fine cantilever).
-# The tangent also changes little from one iterate and step to the next, so it is
-# assembled and factorised every eighth iterate only, counting on across steps (modified
-# Newton, to the same tolerances; a new mesh is a new tangent anyway); with MUMPS
-# (SMOOTH_DISPLACEMENT_MUMPS) every 16th. A factorisation costs many iterates at 1e5
-# particles and fewer at 1e4; where PETSc's LU factorises a few thousand unknowns it
-# costs little, and 16 only adds iterates (stability.py, 156 particles: 4.97 instead
-# of 4.15 per step; nu = 0.4999 in the displacement formulation, ill-conditioned: 13.0
-# instead of 9.2). Cantilever, 30 steps, steady step, 1 rank (2 ranks), with the
-# single-precision MUMPS factors below, tangent every 8 / 12 / 16 iterates:
-#   100252 particles  1.426 / - / 1.307 s (0.888 / - / 0.825 s), Newton 4.77 / - / 5.23
-#                     iterates per step (each run in a process of its own);
-#    25632 particles  0.248 / 0.248 / 0.235 s (0.171 / 0.161 / 0.155 s), Newton
-#                     4.60 / 5.20 / 5.13 (alternated in one process, best of 2);
-#     8241 particles  0.072 / 0.069 / 0.067 s;
-# the tip position the same to 1e-10 m. With double factors, earlier: every third
-# iterate 24 % slower than every eighth at 1e5 particles, 11 % at 8241; every iterate
-# 2.2 iterates with 2.2 factorisations, 18 % slower than every third at 8241.
+# Without contact or plasticity the residual is smooth: Newton takes full steps, which
+# backtracking accepts at one residual each, and the tangent changes little, so it is
+# refreshed every eighth iterate, across steps (benchmarks/results/solver_options.md).
 SMOOTH_PROBLEM_OPTIONS = {"snes_linesearch_type": "bt", "snes_lag_jacobian": 8,
                           "snes_lag_jacobian_persists": "true"}
-# The tangent of these smooth problems, in the displacement formulation, is the
-# Newmark effective stiffness K + M / (beta dt^2): positive, dominated by its diagonal
-# blocks, Dirichlet rows and columns decoupled. MUMPS then needs no row and column
-# scaling (ICNTL(8) = 0: 0.541 -> 0.511 s per factorisation on 1 rank, 0.347 -> 0.305 s
-# on 2, at 2e5 unknowns; the scaling is redone at every factorisation and is no faster
-# on 2 ranks), and its factors can be single precision (float32, MUMPS's mixed
-# precision: the matrix and right-hand sides stay double). Newton's residual stays
-# double, so the step converges to the same tolerances: a single-precision factor is
-# one more approximate tangent, its relative error (2e-7 on a random right-hand side of
-# the 1e5-particle cantilever, condition number of the effective stiffness about 1e5)
-# far below that of the tangent lagged over 16 iterates. Factorisation 0.354 instead
-# of 0.541 s and substitution 0.033 instead of 0.045 s on 1 rank (0.214 / 0.029 instead
-# of 0.347 / 0.038 s on 2); Newton iterations per step unchanged. The exact-tangent
-# retry of a failed lagged solve factorises in double (StepProblem.solve). Not for the
-# u-theta (mixed) formulation, whose tangent is indefinite and as ill-conditioned as
-# lambda / mu is large.
-# Without surface loads (whose follower stiffness is unsymmetric) the tangent of these
-# problems is the symmetric effective stiffness up to the small unsymmetric part of the
-# updated-Lagrangian stress update (StepProblem._symmetric_part): MUMPS factorises its
-# symmetric part by LDL^T (pc_type "cholesky", MUMPS SYM = 2, pivoting kept: the
-# effective stiffness is not assumed positive definite). Half the factor of LU, and a
-# substitution that gains from a second rank, where LU's did not (MUMPS's analysis has
-# no type-2 fronts here: the parallelism is the elimination tree's alone; why the LU
-# substitution still does not gain is not established). At 2e5 unknowns (the
-# 1e5-particle cantilever), single precision: factorisation 0.353 -> 0.272-0.283 s and
-# substitution 0.033 -> 0.027 s on 1 rank, 0.242 -> 0.165-0.169 s and 0.035 ->
-# 0.019-0.020 s on 2. Newton 5.53 instead of 5.23 iterates per step (30 steps), steady
-# step 1.302 -> 1.250 s on 1 rank, 0.833 -> 0.755 s on 2. The exact-tangent retry
-# factorises the full tangent by LU.
+# The smooth displacement tangent, K + M / (beta dt^2), is diagonally dominant and nearly
+# symmetric: unscaled single-precision LDL^T factors of its symmetric part suffice, the
+# residual staying exact (benchmarks/results/solver_options.md; not for u-theta).
 SMOOTH_DISPLACEMENT_MUMPS = {"mat_mumps_icntl_8": 0, "pc_precision": "single",
                              "snes_lag_jacobian": 16, "pc_type": "cholesky"}
-# On one rank and up to this many unknowns PETSc's own LU (quotient minimum degree
-# ordering, no pivoting: for the smooth problems above, whose tangent is dominated by the
-# positive stiffness and mass) factorises faster than MUMPS: 0.3 vs 1.1 ms at 1122
-# unknowns, 3.2 vs 4.6 ms at 4242; MUMPS wins from about 1e4 (27 vs 32 ms at 16482).
+# On one rank and up to this many unknowns PETSc's own LU (quotient minimum degree, no
+# pivoting: the smooth tangent is dominated by stiffness and mass) factorises faster
+# than MUMPS (benchmarks/results/solver_options.md).
 SMALL_PROBLEM_UNKNOWNS = 8000
 SMALL_PROBLEM_LU = {"pc_factor_mat_solver_type": "petsc", "pc_factor_mat_ordering_type": "qmd"}
 # Factorisation options: they go to the factor (and, on rank 0 alone, to the inner PC
@@ -391,18 +344,13 @@ class StepProblem:
             self._symmetric_part(A)
 
     def _symmetric_part(self, A):
-        """A <- (A + A^T) / 2 in place. A Cholesky (LDL^T) factorisation reads one
-        triangle of its matrix only; given the updated-Lagrangian tangent, which the
-        Hughes-Winget rotation of the stress and the pull-back make slightly unsymmetric
-        (|A - A^T|_F / |A|_F = 7e-4 .. 5e-3 over the cantilever's first 30 steps), it
-        takes the symmetric part, the nearest symmetric matrix in the Frobenius norm:
-        one more approximate tangent of modified Newton (as the lag is), the residual
-        exact (cantilever, 25632 particles, 30 steps: 5.43 Newton iterates per step
-        against 5.13 with the full tangent factorised by LU). One triangle alone is a
-        far worse one: a solve with a refreshed factor of the upper triangle erred by
-        5e-2 of a random solution of the full tangent, and Newton slowed to 10-24
-        iterates per step. The sparsity is structurally symmetric (one space for test
-        and trial functions): A^T has A's nonzero pattern, checked once per matrix."""
+        """A <- (A + A^T) / 2 in place: the symmetric part of the slightly unsymmetric
+        updated-Lagrangian tangent, the nearest symmetric matrix in the Frobenius norm,
+        which a Cholesky (LDL^T) factorisation reads one triangle of. It is one more
+        approximate tangent of modified Newton (the residual stays exact); one triangle
+        alone would be a far worse one (benchmarks/results/solver_options.md). The
+        sparsity is structurally symmetric (one space for test and trial functions):
+        A^T has A's nonzero pattern, checked once per matrix."""
         if self._A_transpose is None:
             self._A_transpose = A.transpose(PETSc.Mat())
             rows, cols, _ = A.getValuesCSR()
