@@ -3,8 +3,8 @@ collectives.
 
 mpi4py's lower-case ``allgather`` pickles each rank's array and unpickles every other
 one; for the per-step exchanges of Step II (2e5 cells x 8 values, 1e5 particles x 7)
-that is 3-5 times the time of ``Allgatherv`` on the raw buffers (2 ranks: 15-25 ms
-against 3-10 ms for 100000 x 9 doubles a rank). Only the row counts travel pickled.
+that takes several times as long as ``Allgatherv`` on the raw buffers
+(benchmarks/results/implementation_notes.md). Only the row counts travel pickled.
 """
 import numpy as np
 

@@ -46,14 +46,8 @@ class ParticleMesh:
 def _one_part(comm, nparts, cell_types, cells):
     """Cell partitioner (dolfinx's CellPartitionFunction) of a one-rank run: every cell
     to rank 0, no ghost (dolfinx calls the partitioner on one rank too). On several
-    ranks `create_particle_mesh` hands dolfinx cells already sent to their owners.
-
-    (Until 2026-12 the partitioner ran on rank 0's cells on every rank count: PT-SCOTCH
-    on the dual graph, built on MPI.COMM_SELF because dolfinx's own partitioner builds
-    it on `comm`, and with a bound on the cells per facet above 2, which the interface
-    elements need, it takes every facet with fewer cells as a possible process boundary
-    and matches them all across ranks: 59 s instead of 0.1 s for 2e5 cells on 2 ranks,
-    dolfinx 0.11; then coordinate bisection, now done before create_mesh.)"""
+    ranks `create_particle_mesh` hands dolfinx cells already sent to their owners
+    (docs/method.md, section 2.7)."""
     n = len(cells[0]) // 3
     return graph.adjacencylist(np.zeros(n, np.int32),
                                np.arange(n + 1, dtype=np.int32))._cpp_object
@@ -74,8 +68,7 @@ def _distributed_input(comm, points, cells):
     points in contiguous blocks, as `create_mesh` takes distributed input: (local cells,
     local destination data, offsets, local block of points). Sending the cells to their
     owners ourselves, by one Scatterv, saves `create_mesh` its own distribution from
-    rank 0 (at 2e5 cells on 2 ranks 0.30-0.35 s instead of 0.36-0.45 s for the whole
-    create_mesh)."""
+    rank 0 (benchmarks/results/implementation_notes.md)."""
     if comm.rank == 0:
         owner, data, offsets = cell_destinations(points, cells, comm.size)
         order = np.argsort(owner, kind="stable")
@@ -109,9 +102,9 @@ def create_particle_mesh(comm, domain, points, cells) -> ParticleMesh:
     # create_mesh needs the bound too: it takes a facet with fewer local cells than the
     # bound as a possible process boundary; with the default 2, a facet with two cells on
     # this rank and a third (interface) cell on another hid their shared vertex, which
-    # then got a dof on each rank (a loose dof: singular matrix, seen on 2 ranks).
-    # (Measured on 2 ranks, 22500 particles: create_mesh's bound costs nothing, 0.75 s
-    # with 2 or 8.)
+    # then got a dof on each rank (a loose dof: singular matrix, seen on 2 ranks). The
+    # larger bound costs create_mesh nothing measurable
+    # (benchmarks/results/implementation_notes.md).
     if comm.size == 1:
         msh = dmesh.create_mesh(comm, np.asarray(cells, np.int64), domain,
                                 np.ascontiguousarray(points, np.float64),

@@ -1,13 +1,12 @@
 """Packed form coefficients kept between Newton iterates, refreshed where they change.
 
 Every assembly packs each coefficient of the form per integration entity (the cell's
-dof values, one row per entity) before running the kernels. For the momentum residual
-of the cantilever at 1e5 particles (2e5 cells, 25 values a cell: du, v_n, a_n, sigma_n,
-lambda, mu, rho) dolfinx's packing took 61-87 ms on one rank, against 23-25 ms for the
-assembly with the packed array given; 13-17 ms against 12-15 ms on two ranks. Within
-one Newton solve only the unknown (and, with plasticity, the returned stress and
-tangent at the quadrature points) changes, so the packed array is made once per solve
-and only those columns are gathered again: for a coefficient whose element needs no
+dof values, one row per entity) before running the kernels; for the momentum residual
+that costs as much as the assembly itself, or more
+(benchmarks/results/implementation_notes.md). Within one Newton solve only the unknown
+(and, with plasticity, the returned stress and tangent at the quadrature points)
+changes, so the packed array is made once per solve and only those columns are
+gathered again: for a coefficient whose element needs no
 dof transformation (Lagrange, quadrature and DG elements on triangles), the columns of
 entity e are its values at the dofs of e's cell in dofmap order, component by
 component of a blocked element, which is what dolfinx writes (for facet integrals it

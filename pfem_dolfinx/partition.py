@@ -2,9 +2,9 @@
 
 Every remesh hands `create_mesh` all cells on rank 0 (mesh.py), which then asks a cell
 partitioner for each cell's owner rank and ghost ranks. A graph partitioner (PT-SCOTCH
-on the dual graph) minimises the cut exactly, but on rank 0 alone and at every remesh:
-at 2e5 cells (1e5 particles) the dual graph takes 0.05-0.07 s and SCOTCH 0.07 s on a
-jittered grid, 0.31 s on a regular one, while the other ranks wait. A particle cloud of
+on the dual graph) minimises the cut exactly, but on rank 0 alone and at every remesh,
+while the other ranks wait (benchmarks/results/implementation_notes.md). A particle
+cloud of
 nearly uniform spacing is partitioned about as well by its geometry: recursive
 coordinate bisection (Berger and Bokhari 1987) splits the cells at the median centroid
 across the longer side of their bounding box, the parts in proportion, until there is

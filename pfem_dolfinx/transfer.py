@@ -1,4 +1,5 @@
-"""History transfer between particles and Gauss points (the method's Step II).
+"""History transfer between particles and Gauss points (the method's Step II,
+docs/method.md, sections 5 and 8).
 
 Particles -> Gauss points: sigma_g = sum_I N_I(xi_g) sigma_I. With the one-point rule of
 P1 triangles (xi_g = centroid, N_I = 1/3) this is the mean of the cell's three particles.
@@ -89,7 +90,7 @@ def patch_matrix(incidence, rows=slice(None)):
     cells touching a particle or any of its neighbours (sparse incidence products),
     column indices sorted. Only the rows asked for are multiplied out."""
     # the products count shared vertices (> 0, no explicit zeros): a pattern is ones in
-    # place (astype(bool) and back costs a sparse copy each: 28 of 68 ms at 1e5 cells)
+    # place (astype(bool) and back would cost a sparse copy each)
     neighbours = incidence[rows] @ incidence.T
     neighbours.data[:] = 1.0
     patch = (neighbours @ incidence).tocsr()
@@ -154,9 +155,9 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
     particle position; y = y_c - o, X = x_I - o), e.g. sum w d_x d_x = (sum w y_x^2
     - 2 X_x sum w y_x + X_x^2 sum w) / h^2, they all come from one sparse product of the
     patch pattern with the cells' moments [w, w y, w y y^T, w dsigma, w y dsigma]: no
-    per-(particle, cell) arrays (1e5 cells: 52 instead of 75 ms). The expansion cancels
-    terms of size (R / h)^2 times the result (R: the particles' extent about o), so the
-    round-off is eps (R / h)^2 relative: 4e-11 at 5e4 particles (cantilever, R / h = 250).
+    per-(particle, cell) arrays. The expansion cancels terms of size (R / h)^2 times the
+    result (R: the particles' extent about o), so the round-off is eps (R / h)^2
+    relative (benchmarks/results/implementation_notes.md).
     """
     topo = _patch_topology(comm, cell_particles, n_particles, {} if cache is None else cache)
     patch, rows, incidence = topo["patch"], topo["rows"], topo["incidence_rows"]
@@ -178,7 +179,7 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
 
     # the moments row by row (w b_i b_j for i <= j, and b_i w dsigma, b = (1, y_x, y_y)),
     # each array built C-contiguous at once: column stacking their 6 + 3k columns one
-    # by one cost 13 ms per call at 1e5 particles (cProfile), near the sparse product's
+    # by one costs about as much as the sparse product
     b = gathered[:, :3].copy()
     b[:, 0] = 1.0
     upper_i, upper_j = np.triu_indices(3)

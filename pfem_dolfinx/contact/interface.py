@@ -1,111 +1,24 @@
 """Contact interface mesh between PFEM bodies: the "anticipating" interface (contact domain).
 
-docs/pfem-method.md section 1.3. Each body is meshed on its own (alpha shape); its boundary
-is given as edges (a, b) of global particle indices, oriented with the body on the left
-(counter-clockwise around the body, clockwise around holes), with outward unit normals.
-The boundary particles of all bodies that can touch are then triangulated together
-(Delaunay) and a triangle is kept as an interface element when
+Computes the node-to-segment interface elements (P; Q1, Q2) between bodies from their
+boundaries: the boundary particles of all bodies that can touch are triangulated together
+(Delaunay, on positions shrunk inward by a mitre offset), and each triangle joining two
+bodies gives the elements that pass the selection rules, numbered as in docs/method.md,
+section 4.1 (shrink and coincident particles: section 4.2):
 
-1. its vertices belong to at least two different bodies, and the pair of bodies is one of
-   the requested ``pairs`` whose bounding boxes are within the anticipation distance;
-2. it passes the contact alpha test  S < contact_alpha * h_mean, with h_mean the mean
-   nodal spacing of its three vertices and S the size of the triangulated (shrunk, see
-   below) triangle. This bounds how far ahead contact is anticipated: every vertex of such
-   a triangle is closer than 2 S < 2 contact_alpha h_mean to the others, so a gap wider
-   than that produces no element. Two size measures (``size_measure``):
-   - "half_longest_edge" (default): S = max edge length / 2;
-   - "circumradius": S = R, the classical alpha-shape test (Kratos, PFEM chapter).
-   S <= R always (a chord is at most the diameter) and the two agree on well-shaped
-   triangles. They differ on the flat triangles of a thin strip: between faces a distance
-   w apart, a triangle on a face edge of length L has R ~ L^2 / (8 w), so that R -> inf
-   when bodies touch or penetrate (w -> 0, or w -> the shrink width): the circumradius
-   test then deletes the contact elements exactly when contact is established (seen on two
-   squares of spacings 0.1 and 0.16 penetrating by 0.01). Half the longest edge keeps
-   them and bounds the anticipation the same way;
-3. each vertex P (the slave) of a body B is tried against every boundary edge (Q1, Q2)
-   (the master face) of another body A incident to a vertex of A in the triangle: the
-   edge opposite P when it is a boundary edge (the classical rule: in a triangle with
-   two nodes on A and one on B only the A-A edge can be a boundary edge; two B nodes
-   and one A node give the symmetric element, an A node on a B face), and the faces
-   next to it. The strip between two faces needs these where the Delaunay joins P to a
-   face's end particle only: next to a corner of the facing body the coarse face's own
-   strip triangle is replaced by triangles through the side particle, and that face had
-   no element (36 % pressure error at the ends of the contact patch test). Tests 4-6
-   decide. A triangle with no boundary face of another body gives nothing (released, as
-   in Kratos);
-4. it lies outside both bodies, decided by two vectorised local tests:
-   - outside A (the master body): P lies on the outer side of the master edge, or inside
-     it by less than the anticipation distance contact_alpha * h_mean (a penetrated slave
-     must still be caught), i.e. g >= -contact_alpha * h_mean with the signed gap
-     g = n . (x_P - x_Q1), n the outward normal of Q1 -> Q2;
-   - outside B (the slave body): the outward nodal normal of B at P opposes the master
-     face normal, n . n_P < -0.1 (angle > 95.7 deg). The triangle then leaves P on the
-     side B faces out of; a face whose normal agrees with B's normal at P wraps around a
-     corner of B (or through B) and is not a contact pair. The margin rejects faces at
-     right angles to B's surface at P, where round-off would decide the sign (seen: a
-     penetrated face particle of A paired with the side face of B next to the contact
-     face, with a spurious gap of -0.06 instead of -0.01). This is the orthogonality check
-     of the Kratos contact-domain mesher, with nodal normals (normalised sums of the
-     adjacent edge normals; where they cancel the normal is zero and P is never a slave);
-5. the projection of P on the master segment falls inside it: the weights
-   (w1, w2) = (1 - xi, xi), xi = t . (x_P - x_Q1) / L, satisfy -tol <= xi <= 1 + tol.
-   A slave projecting beyond the segment end is handled by the neighbouring segment;
-6. except at a convex corner Q of the master body: a slave P in the blind wedge between
-   the normals of the two faces at Q (beyond Q on the incoming face, before Q on the
-   leaving one) projects on neither. When P faces the corner (its nodal normal opposes
-   both faces, test 4 for each; a particle beside the corner opposing one face only
-   would meet that face's line extended past the corner), it keeps the face whose line
-   it is further outside of (the larger gap: inside the body near a convex corner the
-   signed distance is max(g1, g2)), with xi outside [0, 1] (the force extrapolated to
-   Q1, Q2 by the same weights), flagged by ``vertex_edge``. Without it two corners
-   meeting head-on had no element at all and interpenetrated (demos/impact.py
-   --aligned: energy +18 % with the merged tributaries, +1.2 % before them). Known
-   limit: the face is fixed for the step, so a wedge slave sliding round the corner
-   within one step to the other face's side meets the chosen face's line (a spurious
-   push for that step).
-7. no penetration through a face beside a convex corner that the slave is not behind:
-   an element with a negative gap g is dropped when its face meets another boundary
-   edge at a convex corner (Q1 or Q2) and the slave's gap g' to that edge's line is
-   larger by more than 0.1 h (``CORNER_DEPTH_MARGIN``): near the corner the body is the
-   intersection of the two half-planes and the slave's signed distance max(g, g') = g'.
-   A slave resting against a wall's side face just above the wall's foot (within the
-   anticipation distance of the foot's bottom face) projects on the bottom face too, at
-   its end, with g = minus its height above the foot: without rule 7 that element
-   pushed it down through the wall by its height in one step (demos/die_filling.py: a
-   kinetic-energy kick of x1000 in a dt-halved step, 17 J/m of penalty energy with no
-   particle deeper than 0.003 mm in any body).
+1. body pair allowed and bounding boxes within the anticipation distance;
+2. contact alpha test S < contact_alpha * h_mean (S: half the longest edge, or R);
+3. slave P against the boundary faces of the other body incident to the triangle;
+4. outside both bodies: g >= -contact_alpha * h_mean and n . n_P < -0.1;
+5. projection inside the face, -tol <= xi <= 1 + tol;
+6. a slave in the blind wedge of a convex corner takes the face it is further outside of;
+7. no penetration claimed through a face beside a convex corner the slave is not behind.
 
-Topology on shrunk positions. As in Kratos (``ShrankAlphaShape``), the Delaunay and alpha
-test see the boundary particles shifted inward by ``shrink_ratio * h``; the shift is a
-mitre offset (``shrink_offsets``: every boundary edge moves parallel to itself, so that
-straight faces stay straight and convex corners move in as far as the faces next to
-them; a plain shift along the nodal normal let a square's corner poke through the facing
-shrunk face and delete the corner element). Touching bodies (gap 0) or slightly
-penetrated ones (penetration < shrink_ratio * (h_A + h_B)) are then separated by a proper
-strip, so the triangulation joins facing boundaries and does not depend on round-off
-between collinear or coincident particles. All kinematic quantities (gap, projection,
-length) use the true positions. ``shrink_ratio = 0`` triangulates the true positions.
-A penetration deeper than the shrink strip tangles the triangulation: contact then
-relies on the elements found before, and the penalty must keep penetrations smaller.
-
-Not every particle of a contact face is a slave: the strip between two faces is tiled by
-triangles alternating between the two sides, and a particle that is the apex of no
-triangle takes part as an end Q1 or Q2 of the elements of the other side.
-
-Coincident particles (Delaunay cannot triangulate duplicate points). Jitter-free:
-- points that coincide in the triangulated positions (within coincidence_tolerance * h)
-  are deduplicated: one representative per cluster goes into the Delaunay, and Qhull's
-  own dropped "coplanar" points are treated the same way;
-- every pair of coincident particles (i of body A, j of body B), found in the true
-  positions by a KD-tree query, and every pair (dropped point, representative) of
-  different bodies, gives node-to-segment candidates: j against the boundary edges of A
-  incident to i (projection at a segment end, gap 0), and i against those of B incident
-  to j. They pass the same tests 4 and 5 as the Delaunay candidates;
-- duplicate elements (same slave, same master edge) from both routes are merged.
-
-The element list is the input of the contact law (law.py) and of the PETSc assembly:
-element e couples the dofs [2P, 2P+1, 2Q1, 2Q1+1, 2Q2, 2Q2+1] (``InterfaceMesh.dofs``).
-Pure numpy / scipy; no DOLFINx, no PETSc.
+Input boundaries are edges (a, b) of global particle indices, oriented with the body on
+the left, with outward unit normals. Gap g = n . (x_P - x_Q1) [length], projection
+xi = t . (x_P - x_Q1) / L. Element e couples the dofs [2P, 2P+1, 2Q1, 2Q1+1, 2Q2, 2Q2+1]
+(``InterfaceMesh.dofs``), the input of the contact law (law.py). Pure numpy / scipy; no
+DOLFINx, no PETSc.
 """
 
 from __future__ import annotations
@@ -130,16 +43,15 @@ __all__ = [
 
 # Default shrink of the triangulated boundary, as a fraction of the nodal spacing h.
 DEFAULT_SHRINK_RATIO = 0.1
-# Default tolerance on the projection parameter xi (dimensionless) for test 5.
+# Default tolerance on the projection parameter xi (dimensionless) for rule 5.
 DEFAULT_PROJECTION_TOLERANCE = 1.0e-6
-# Test 4 (outside the slave body): n . n_P < -NORMAL_OPPOSITION (dimensionless).
+# Rule 4 (outside the slave body): n . n_P < -NORMAL_OPPOSITION (dimensionless).
 NORMAL_OPPOSITION = 0.1
 # Rule 7: a face's element is dropped when its slave is shallower behind the line of the
 # face meeting it at a convex corner by more than CORNER_DEPTH_MARGIN * h (dimensionless).
-# Penalty penetrations stay far below it (0.003-0.02 mm at h = 3 mm in the demos, under
-# 0.01 h), so the depths of a penetrating slave behind the two faces of a corner differ
-# by less; a slave beside the other face, outside this one's side, differs by its
-# distance from the corner along that face (of order h).
+# Penalty penetrations stay far below 0.1 h, so a penetrating slave's depths behind the
+# two faces of a corner differ by less; a slave beside the other face differs by its
+# distance from the corner along that face, of order h.
 CORNER_DEPTH_MARGIN = 0.1
 # Cap of the mitre length of the shrink at sharp corners, in units of the shrink distance.
 MITER_LIMIT = 2.0
@@ -430,8 +342,8 @@ def interface_elements(
 ) -> InterfaceMesh:
     """Build the interface (contact domain) elements (P; Q1, Q2) between bodies.
 
-    See the module docstring for the selection rules 1-7, the shrink and the handling of
-    coincident particles.
+    The selection rules 1-7, the shrink and the handling of coincident particles are
+    those of docs/method.md, sections 4.1 and 4.2.
 
     Args:
         points: (N, 2) current positions [length] of all particles of all bodies.
@@ -453,7 +365,7 @@ def interface_elements(
         coincidence_tolerance: particles closer than this fraction of min(h_i, h_j) are
             coincident.
         size_measure: "half_longest_edge" (default) or "circumradius", the triangle size
-            S of the alpha test (module docstring, rule 2).
+            S of the alpha test (rule 2).
 
     Returns:
         The InterfaceMesh (possibly empty), elements sorted by (slave, master edge).
@@ -490,7 +402,7 @@ def interface_elements(
     boundary = np.unique(edges)
     nodal_normal = boundary_nodal_normals(n_points, edges, edge_normals)
 
-    # Body pairs that can touch (test 1, bounding boxes).
+    # Body pairs that can touch (rule 1, bounding boxes).
     body_pairs = all_body_pairs(body_id[boundary]) if pairs is None else np.asarray(pairs)
     body_pairs = np.sort(body_pairs.astype(np.int64).reshape(-1, 2), axis=1)
     body_pairs = body_pairs[body_pairs[:, 0] != body_pairs[:, 1]]
@@ -545,7 +457,7 @@ def interface_elements(
         # opposite P this offers the faces next to it, which the strip needs where the
         # Delaunay joins P to a face's end particle only (next to a corner of the facing
         # body the coarse face's own strip triangle is replaced by triangles through the
-        # side particle, and that face got no element). Tests 4, 5 keep the right ones.
+        # side particle, and that face got no element). Rules 4, 5 keep the right ones.
         for k in range(3):  # the vertices of every triangle, not a loop over elements
             for m in (1, 2):
                 p, q = triangles[:, k], triangles[:, (k + m) % 3]
@@ -576,13 +488,13 @@ def interface_elements(
     unique_key = np.unique(slave * np.int64(edges.shape[0]) + edge_index)
     slave, edge_index = unique_key // edges.shape[0], unique_key % edges.shape[0]
 
-    # --- Kinematics on the true positions and tests 4, 5, 6 ---
+    # --- Kinematics on the true positions and rules 4, 5, 6 ---
     kin = _kinematics(points, edges, slave, edge_index)
     # Rule 6: a slave in the blind wedge of a convex corner takes the face of the two
     # whose line it is further outside of (the larger gap: near a convex corner the
     # signed distance to the body is max(g1, g2) inside it).
     wedge, following = _in_convex_wedge(points, slave, edges, edge_index, kin, projection_tolerance)
-    if wedge.any():     # P faces the corner: its normal opposes both faces (test 4 twice)
+    if wedge.any():     # P faces the corner: its normal opposes both faces (rule 4 twice)
         leaving = _kinematics(points, edges, slave[wedge], following[wedge])
         facing = ((np.einsum("ed,ed->e", leaving["normal"], nodal_normal[slave[wedge]])
                    < -NORMAL_OPPOSITION)

@@ -1,6 +1,6 @@
 """Penalty contact law with Coulomb friction on node-to-segment interface elements (2D).
 
-docs/pfem-method.md section 1.3. Element e = (P; Q1, Q2) from interface.py; its six dofs
+docs/method.md, section 4.3. Element e = (P; Q1, Q2) from interface.py; its six dofs
 are ordered [P_x, P_y, Q1_x, Q1_y, Q2_x, Q2_y] (global dofs 2i, 2i+1 of particle i). All
 functions are vectorised over the E elements; units: lengths [m], penalties and tractions
 [Pa], energies [J/m] and forces [N/m] per unit thickness (plane strain).
@@ -39,7 +39,7 @@ Normal part (potential, so the tangent is exactly symmetric):
     r_N = dW_N/dx = -t_N L_c dg_N/dx                                      (N/m)
     K_N = d2W_N/dx2 = E_p (L_c / h_c) H(-g_N) dg_N (x) dg_N - t_N L_c d2g_N/dx2
 
-with <a> = max(a, 0) and H the Heaviside step. Active: g_N < 0.
+with <a> = max(a, 0) and H the Heaviside step. Active (closed): g_N <= 0.
 
 Coulomb friction (incremental, return mapping; skipped entirely when mu = 0):
 
@@ -108,7 +108,7 @@ class ContactResponse:
         tangential_slip: (E,) g_T of the step [m] (zeros when frictionless).
         tangential_traction: (E,) t_T [Pa]: the history value for the next step (zeros
             when frictionless).
-        active: (E,) bool, g_N < 0.
+        active: (E,) bool, g_N <= 0.
         sticking: (E,) bool, active and in stick (all False when frictionless).
     """
 

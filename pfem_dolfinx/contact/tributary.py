@@ -20,8 +20,9 @@ particle i of either face. The force of a uniform traction p on particle i is
     p [ W_i (i as slave) + sum_{e: i is Q1 or Q2 of e} W_e N_i(xi_e) ] = p * integral N_i,
 
 the consistent nodal force of p: a uniform pressure is transmitted exactly from any face
-discretisation to any other (the contact patch test, issue 4), which half-tributary
-weights of a two-pass scheme do not do for non-matching spacings (a few %).
+discretisation to any other (the contact patch test, tests/test_contact_patch.py),
+which half-tributary weights of a two-pass scheme do not do for non-matching spacings
+(benchmarks/results/implementation_notes.md).
 
 Ties. A slave projecting on a segment end (coincident with the particle at that end)
 must take the merged tributary of the coincident pair once, not twice: a slave at
@@ -30,9 +31,8 @@ Seen from the other body the pair is traversed in the opposite direction, so the
 takes the other side: the pair shares its tributary exactly. A slave whose projection
 lies within ``tolerance * min(h_P, h_end)`` of a segment end is snapped to it (xi = 0 or
 1): the two views of a (nearly) coincident pair project along different normals, and
-their order must not be left to that (seen: a corner pair of the matching patch test,
-1e-6 apart across the interface, ordered one way on 1 rank and both ways on 2, the
-corner's tributary counted twice, 0.24 % error). A slave
+their order must not be left to that (it may differ with the rank count, and the pair's
+tributary would be counted twice). A slave
 outside the segment (xi <= 0 or xi > 1, within the projection tolerance) takes nothing
 there: its own segment carries it. A slave in the blind wedge of a convex corner Q2
 (``InterfaceMesh.vertex_edge``) counts as sitting at the corner, the end xi = 1 of the
@@ -77,7 +77,7 @@ def merged_tributary_lengths(
     along_length = xi * mesh.length
     xi[np.abs(along_length) <= tolerance * np.minimum(h[slave], h[q1])] = 0.0
     xi[np.abs(mesh.length - along_length) <= tolerance * np.minimum(h[slave], h[q2])] = 1.0
-    # A slave facing a convex corner (rule 6 of interface.py) sits at the corner, the end
+    # A slave facing a convex corner (rule 6, docs/method.md 4.1) sits at the corner, the end
     # xi = 1 of the face arriving there, whichever face carries its element.
     at_corner = mesh.vertex_mask()
     xi[at_corner] = 1.0

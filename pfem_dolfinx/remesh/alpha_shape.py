@@ -1,7 +1,7 @@
 """Delaunay triangulation of a particle cloud filtered by the alpha-shape test (PFEM step 1).
 
 Every time step the PFEM rebuilds the mesh from the particles alone
-(docs/pfem-method.md, section 1.2 step 1): a Delaunay triangulation of the current
+(docs/method.md, section 2.1): a Delaunay triangulation of the current
 positions, of which a triangle e is kept when its circumradius is small compared with the
 local particle spacing,
 

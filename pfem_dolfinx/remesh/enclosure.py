@@ -3,37 +3,30 @@
 The alpha shape (alpha_shape.py) guesses a body's domain from its particles alone: a
 Delaunay triangle is taken in when its circumradius is below alpha h. Nothing in that
 test knows of the other bodies, so a new triangle may span a concave stretch of this
-body's surface that another body fills: e.g. a powder cell whose boundary edge is a
-chord (2.6 h long) across the rounded edge of a die, with the die's particle at the
-round's end 0.19 h inside it (demos/die_filling.py, 2 ranks, t = 0.446 s). Two
-bodies' material cannot share a place, so such a triangle is not part of this body's
-domain: the particle inside it is evidence against the guess. Kept, it makes the
-enclosed particle a contact slave born penetrated by 0.19 h, and the penalty
-p g / h = p / 5 (about 2 E with p = 10 E) throws the body off in one step.
+body's surface that another body fills (e.g. a powder cell whose boundary edge is a
+chord across the rounded edge of a die, with the die's particle inside it). Two bodies'
+material cannot share a place, so such a triangle is not part of this body's domain.
+Kept, it makes the enclosed particle a contact slave born penetrated, and the penalty
+throws the body off in one step.
 
-Rule: a cell of a deformable body that was not in its previous mesh is dropped when a
-particle P of a body it can touch (a boundary or free particle of that body) lies inside
-it and the new mesh puts P deeper below the body's surface than the previous one did
-(the previous cells at the current positions), by more than ``ENCLOSED_DEPTH`` h_e:
+Rule (docs/method.md, section 2.5): a cell of a deformable body that was not in its
+previous mesh is dropped when a particle P of a body it can touch (a boundary or free
+particle of that body) lies inside it and the new mesh puts P deeper below the body's
+surface than the previous one did (the previous cells at the current positions), by
+more than ``ENCLOSED_DEPTH`` h_e:
 
     d_new(P) - d_old(P)  >  0.02 h_e,     d = min over the body's boundary edges e of
                                                dist(x_P, e) if P is inside, else 0,
 
-h_e the mean nodal spacing of the cell. It is the increase that counts, not the depth:
-a particle that has moved into the body is a contact slave already (its penalty acts),
-and a re-triangulation of the cells around it leaves its depth as it was. So it was
-in every case measured: the demos' quick runs (forging, cutting: up to 0.031 h deep in
-new cells) had d_new = d_old to the last digit, while in the die filling the die's
-particle at the round was outside the previous powder mesh (d_old = 0, d_new = 0.19 h,
-and 0.02 - 0.26 h for the die particles enclosed over the next 17 steps as the powder slid over the round; kept at a
-0.1 h margin, those of 0.04 - 0.09 h gave a kinetic-energy kick 15 x the powder's at
-t = 0.476 s). The margin only absorbs a new boundary edge passing just beyond a
-touching particle: a born penetration d costs a penalty energy of about p d^2 / 2 per
-unit depth (1.6 J/m at d = 0.19 h in the die filling, p = 1e7 Pa, measured 1.4 J/m
-of kinetic energy), 0.02 h keeps it below 2e-4 p h^2 (0.02 J/m there). With no previous
-mesh (the first step) the rule is off: the bodies must be apart at t = 0 (checked).
-One pass is enough: a dropped cell brings the body's surface nearer to the other
-enclosed points.
+h_e the mean nodal spacing of the cell (lengths in m). It is the increase that counts,
+not the depth: a particle that has moved into the body is a contact slave already (its
+penalty acts), and a re-triangulation of the cells around it leaves its depth as it
+was. The margin only absorbs a new boundary edge passing just beyond a touching
+particle: a born penetration d costs a penalty energy of about p d^2 / 2 per unit depth,
+and 0.02 h keeps it below 2e-4 p h^2 (the cases measured are in
+benchmarks/results/implementation_notes.md). With no previous mesh (the first step) the
+rule is off: the bodies must be apart at t = 0 (checked). One pass is enough: a dropped
+cell brings the body's surface nearer to the other enclosed points.
 Pure numpy / scipy.
 """
 import numpy as np

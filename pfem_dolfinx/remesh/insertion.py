@@ -136,7 +136,7 @@ def close_pairs(points, h, min_distance, comm=None):
 
 def _pairs_within(points, radius):
     # unbalanced, no node shrinking: the same pairs, built in two thirds of the time
-    # (1e5 particles: 22 instead of 33 ms with the query; reuse.py builds its tree so too)
+    # (benchmarks/results/implementation_notes.md; reuse.py builds its tree so too)
     tree = cKDTree(points, balanced_tree=False, compact_nodes=False)
     return tree.query_pairs(radius, output_type="ndarray").astype(np.int64).reshape(-1, 2)
 
@@ -205,13 +205,13 @@ def coincident_particles(points, h, coincident_distance, protected, pairs=None):
     the lower index (the older particle) stays: crowded_particles' greedy order, so that
     the result is deterministic and no two survivors are that close unless protected.
 
-    Why: the alpha shape bounds a cell's circumradius (R < alpha h), not its shape. Two
-    particles a distance d << h apart on a body's boundary give needle cells (one edge d,
-    two of about h: circumradius about h / 2 to h, area about d h / 2), which pass the
-    alpha test; their strains are those of the pair's relative motion over d, so their
-    trial stresses are h / d times the body's, and Newton stalls on them (die filling, 2
-    ranks: d = 5e-4 h, trial shear stress 1000 times the powder's, dt halved down to dt /
-    1024). A shape criterion in the alpha shape (drop cells of quality q < q_min, or with
+    Why (docs/method.md, section 2.6): the alpha shape bounds a cell's circumradius
+    (R < alpha h), not its shape. Two particles a distance d << h apart on a body's
+    boundary give needle cells (one edge d, two of about h: circumradius about h / 2 to
+    h, area about d h / 2), which pass the alpha test; their strains are those of the
+    pair's relative motion over d, so their trial stresses are h / d times the body's,
+    and Newton stalls on them (benchmarks/results/implementation_notes.md). A shape
+    criterion in the alpha shape (drop cells of quality q < q_min, or with
     an edge shorter than a fraction of h) would not remove the cause: the pair stays and
     the next alpha shape meets it again; dropping the needles at the boundary opens a
     notch whose particles turn free or boundary, and inside the body it would punch

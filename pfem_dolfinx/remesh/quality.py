@@ -1,8 +1,8 @@
 """Element validity and shape quality of a triangle mesh carried by moving particles.
 
 Used for ``remesh='auto'``: between remeshes the particles move with the mesh, and the
-mesh must be rebuilt before an element inverts or degenerates (docs/pfem-method.md,
-section 4, "Remeshing frequency"). Pure numpy; no DOLFINx here.
+mesh must be rebuilt before an element inverts or degenerates (docs/method.md,
+section 7). Pure numpy; no DOLFINx here.
 
 Shape quality (dimensionless, scale-invariant),
 

@@ -2,8 +2,8 @@
 
 Once a deforming body's cells start to flip (a bending beam: a few diagonals per step),
 the reuse test (reuse.py) fails on a handful of shared edges and the full pipeline
-re-runs Qhull on every particle of the body, the one serial stage of a parallel run
-(0.7 s at 1e5 particles). Lawson's algorithm does the same job locally: flip every
+re-runs Qhull on every particle of the body, the one serial stage of a parallel run.
+Lawson's algorithm does the same job locally (docs/method.md, section 2.3): flip every
 shared edge p-q whose opposite angles sum to more than pi + tolerance (the Delaunay
 criterion of hysteresis.py and reuse.py (ii)) into the other diagonal c-d of its quad,
 and repeat until no edge needs it. Each flip lowers the triangulation lifted to the
@@ -26,16 +26,8 @@ found failing (reuse.kept_shape_test with collect), and after the flips only the
 changed cells, the boundary edges whose cell changed and, when a flip touches the
 boundary, test (iv) are tested again (the rest passed that test). The adjacency of the
 new cells (reuse.CellTopology, rebuilt after each round, as the next step's test needs
-it) is returned with them.
-
-Cost (1e5-particle grid, one core): 0.19-0.24 s when anything from 85 % to all of the
-cells change (noise 0.2-2 % of the spacing, a shear of 5 %: 2 rounds each), against
-0.63-0.82 s for Qhull and the alpha test, plus the hysteresis, of the same clouds. On
-the bending cantilever at 1e5 particles (1-2 diagonals per step; three states of a
-run, best of 5, side by side): 93-100 ms from the failed edges instead of 168-175 ms
-with every edge tested in every round and the whole test after them, and the next
-step's test finds the adjacency made (34-40 ms less); the failed kept-shape test costs
-17-20 ms more for going on to (iii) and (iv) (45 instead of 27 ms).
+it) is returned with them. Its cost against Qhull's is in
+benchmarks/results/implementation_notes.md.
 
 Written here rather than taken from a library: scipy's Delaunay (Qhull) has no
 incremental repair of a given triangulation, and the flips are a few vectorised numpy
@@ -55,7 +47,7 @@ from pfem_dolfinx.remesh.reuse import (CellTopology, _boundary_cells_delaunay, _
 __all__ = ["MAX_FLIP_ROUNDS", "FlipRepair", "flip_repair", "flipped_alpha_shape"]
 
 # A round costs about a twentieth of a Qhull of the same particles (a new CellTopology);
-# uniform shear up to 1.5 and noise up to 10 % of the spacing took 2-3 rounds.
+# the deformations tried took 2-3 rounds (benchmarks/results/implementation_notes.md).
 MAX_FLIP_ROUNDS = 8
 
 

@@ -1,10 +1,11 @@
 """Keep the previous alpha shape when the moved particles still have it (no new Delaunay).
 
 Between element flips the particles move a little and the Delaunay + alpha-shape +
-hysteresis pipeline (alpha_shape.py, hysteresis.py) returns the previous cells again; on
-the cantilever that is 97 of 100 steps. Here that outcome is recognised directly, at a
-fraction of the cost of a Delaunay triangulation of all particles. The previous cells C
-are kept at the new positions when
+hysteresis pipeline (alpha_shape.py, hysteresis.py) returns the previous cells again, in
+most steps of a deforming body (benchmarks/results/implementation_notes.md). Here that
+outcome is recognised directly, at a fraction of the cost of a Delaunay triangulation of
+all particles (docs/method.md, section 2.2). The previous cells C are kept at the new
+positions when
 
   (i)   every cell is counter-clockwise, not a sliver and passes the alpha test
         R_e < alpha h_e (alpha_shape.py);
@@ -222,7 +223,7 @@ class SplitBalance:
     rank, which also runs (iv), takes `last_share` of their rows (None: 1 / size), the
     others equal parts of the rest. `update` adapts it to the times each rank spent, so
     that they finish together; the verdict does not depend on it (every row is tested
-    on exactly one rank). At 1e5 particles (iv) costs about two thirds of (i)-(iii)."""
+    on exactly one rank)."""
     last_share: float | None = None
 
     def bounds(self, size: int) -> np.ndarray:
@@ -333,8 +334,8 @@ def _tests_pass(points, h, alpha, previous, angle_tolerance, topology, rank, bou
     if len(bad) and not collect:
         return None
     # an unbalanced tree without node shrinking: the same answers to the ball queries
-    # (the tests use only counts, all and any of them) at a third of the build time
-    # (6.5 vs 20 ms at 1e5 particles)
+    # (the tests use only counts, all and any of them), built in a third of the time
+    # (benchmarks/results/implementation_notes.md)
     tree = cKDTree(points, balanced_tree=False, compact_nodes=False)
     a, b = share(previous.boundary_edges).T
     if not _boundary_cells_delaunay(points, tree, a, b, share(topo.boundary_third),
