@@ -11,7 +11,7 @@ Peric & Owen 2008, section 8.3; ``mandel.pressure``). Compression (p < 0) streng
     Phi(sigma, eps_p) = sqrt(J2(s)) + eta p - xi c(eps_p),    c(eps_p) = c_0 + H eps_p,
     plastic potential  sqrt(J2(s)) + eta_bar p   (eta_bar = eta: associative).
 
-Constants: plane-strain match to Mohr-Coulomb (docs/pfem-method.md 5.2),
+Constants: plane-strain match to Mohr-Coulomb (docs/method.md, section 3.3),
 
     eta = 3 tan(phi) / sqrt(9 + 12 tan^2 phi),   xi = 3 / sqrt(9 + 12 tan^2 phi),
 

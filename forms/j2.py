@@ -1,7 +1,7 @@
 """J2 (von Mises) plasticity: radial return with isotropic hardening, optional Perzyna/Peric
 viscoplasticity, and the consistent tangent. Pure numpy, vectorised over points.
 
-Stress-driven hypoelastic small-increment update (docs/pfem-method.md 5.1, 5.3a): the
+Stress-driven hypoelastic small-increment update (docs/method.md, sections 3.1, 3.3): the
 caller passes the step-start stress sigma_n already rotated objectively, the strain
 increment deps and the step-start equivalent plastic strain eps_p_n. Mandel 4-vectors
 [xx, yy, zz, sqrt(2) xy] (see ``mandel``), tension positive.

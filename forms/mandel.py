@@ -16,7 +16,7 @@ Sign convention (used by every law in ``pfem_dolfinx.forms``): tension positive,
 
     p = pressure(sigma) = tr(sigma) / 3        (mean stress; p > 0 in TENSION)
 
-as in de Souza Neto, Peric & Owen (2008) and docs/pfem-method.md section 5
+as in de Souza Neto, Peric & Owen (2008) and docs/method.md, section 3
 (p_tr = K tr eps_tr). The physical, compression-positive pressure is -p.
 
 Arrays: n points, stress/strain (n, 4), tangents (n, 4, 4), scalars (n,). Every function

@@ -5,7 +5,7 @@ from mpi4py import MPI
 
 import pfem_dolfinx as pfem
 
-# The foundation issue's cantilever: 5 x 1 m, clamped at x = 0, plane strain.
+# The cantilever of benchmarks/drivers/cantilever.py: 5 x 1 m, clamped at x = 0, plane strain.
 CANTILEVER = dict(E=2.1e7, nu=0.3, rho=800.0)
 
 

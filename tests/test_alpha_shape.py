@@ -1,7 +1,8 @@
 """Delaunay + alpha-shape meshing of particle clouds, and element quality checks.
 
 Serial tests (every MPI rank runs them on its own). Clouds use spacing h = 0.1 and
-alpha = 1.3, inside the chapter's range 1.1 - 1.5 (docs/pfem-method.md, section 1.2).
+alpha = 1.3, inside the usual range 1.1 - 1.5 for uniform clouds (docs/method.md,
+section 2.1).
 """
 
 import numpy as np

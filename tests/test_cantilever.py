@@ -1,5 +1,5 @@
-"""The foundation issue's cantilever (5 x 1 m, E = 2.1e7 Pa, nu = 0.3, rho = 800 kg/m^3,
-sudden gravity, dt = 0.01 s, spacing 0.1 m), remeshed every step."""
+"""The cantilever of benchmarks/drivers/cantilever.py (5 x 1 m, E = 2.1e7 Pa, nu = 0.3,
+rho = 800 kg/m^3, sudden gravity, dt = 0.01 s, spacing 0.1 m), remeshed every step."""
 import numpy as np
 import pytest
 from mpi4py import MPI
@@ -9,13 +9,14 @@ import pfem_dolfinx as pfem
 from conftest import cantilever_body, tip_index
 
 # Kratos Multiphysics 10.4.4, updated-Lagrangian linear triangles, Neo-Hookean, fixed 50 x 10
-# grid (../shared/peers/README.md): first peak of u_y(5, 0.5) = -0.634 m at t = 0.48 s.
+# grid (benchmarks/cantilever_peers.py, benchmarks/results/cantilever_peers.md): first
+# peak of u_y(5, 0.5) = -0.634 m at t = 0.48 s.
 KRATOS_PEAK, KRATOS_PEAK_TIME = -0.634, 0.48
 
 
 def run_cantilever(steps, comm=MPI.COMM_WORLD, **options):
     beam = cantilever_body(0.1)
-    options.setdefault("remesh", "always")      # the foundation issue's checks
+    options.setdefault("remesh", "always")      # the method: remesh every step
     sim = pfem.Simulation(pfem.Scene([beam], gravity=(0.0, -9.81)), dt=0.01,
                           progress=False, comm=comm, **options)
     tip = tip_index(beam)

@@ -1,4 +1,4 @@
-"""Contact patch test (issue 4, check 1): two elastic blocks with non-matching spacings.
+"""Contact patch test: two elastic blocks with non-matching spacings.
 
 Lower block [0, 1] x [0, 0.5] on rollers at y = 0, upper block [0, 1] x [0.5, 1], both
 E = 1e6 Pa, nu = 0.3, x fixed at x = 0 for both; a uniform pressure p = 1e3 Pa on top,
@@ -9,10 +9,11 @@ contact force over its tributary length (half its adjacent face edges) equals p.
 
 Measured (benchmarks/contact_patch.py): max |p_i / p - 1| = 2e-14 for spacings
 0.1 / 0.0625 (ratio 1.6) either way up and 0.1 / 0.1 (1 and 2 ranks alike), penetration
-p h_c / E_p = 8.1e-7 m = 0.0008 % of the coarse spacing, 0.4 s per case. The 2 % bound of the issue is what the test
-asserts; the merged-tributary weights (pfem_dolfinx/contact/tributary.py) make the
-two-pass scheme exact for this load, so a failure means an element is missing or
-weighted wrongly (before them: 36 % at the ends, 3 % at coincident particles).
+p h_c / E_p = 8.1e-7 m = 0.0008 % of the coarse spacing, 0.4 s per case. The test
+asserts a 2 % bound; the merged-tributary weights (pfem_dolfinx/contact/tributary.py,
+docs/method.md section 4.4) make the two-pass scheme exact for this load, so a failure
+means an element is missing or weighted wrongly (before them: 36 % at the ends, 3 % at
+coincident particles).
 """
 import numpy as np
 import pytest

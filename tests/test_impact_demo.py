@@ -1,4 +1,4 @@
-"""demos/impact.py --quick (two elastic disks colliding), issue 4 check 4, on 1 and 2 ranks.
+"""demos/impact.py --quick (two elastic disks colliding), on 1 and 2 ranks.
 
 Measured on the quick case (h = 0.1 m, dt = 2 ms, Newmark gamma 0.6, 100 steps):
 momentum drift 3.2e-15 (1 rank) / 3.5e-15 (2 ranks), energy never above E(0) (growth
