@@ -83,17 +83,16 @@ def measure(spacing, steps, comm, every_step_mesh=False):
     """(particles, set-up s, per-step array [stages..., other, total] max over ranks, Newton)."""
     body, _ = cl.beam(spacing)
     t0 = CLOCK()
+    # every_step_mesh: no reuse.py test (a fresh Delaunay), no repair by flips, no kept mesh
+    shortcuts = (pfem.RemeshShortcuts(kept_shape=False, flip_repair=False, kept_mesh=False)
+                 if every_step_mesh else pfem.RemeshShortcuts())
     sim = pfem.Simulation(pfem.Scene([body], gravity=(0.0, -cl.G)), dt=cl.DT, remesh="always",
-                          progress=False, comm=comm)
+                          progress=False, shortcuts=shortcuts, comm=comm)
     setup = CLOCK() - t0
     if every_step_mesh:
         sim.flip_tolerance = -1.0                       # no hysteresis
-        sim._kept_triangulation = lambda *args: None    # no reuse.py test: fresh Delaunay
-        sim._flipped_triangulation = lambda *args: None  # and no repair by flips
     rows = np.zeros((steps, len(STAGES) + 2))
     for k in range(steps):
-        if every_step_mesh:
-            sim._mesh_keys = None                       # no kept mesh: a new one
         t0 = CLOCK()
         rec = sim.step()
         rows[k, -1] = CLOCK() - t0

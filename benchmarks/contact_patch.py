@@ -91,7 +91,7 @@ def measure(sim):
     out["total_force"] = float(total)
     out["total_force_rel_error"] = float(total / (P * 1.0) - 1.0)
     # the follower pressure acts on the current (laterally stretched) top: P = p * width
-    xu = sim.positions("upper")[np.abs(sim.particles.x0[sim._body_rows("upper"), 1] - 1.0) < 1e-9, 0]
+    xu = sim.positions("upper")[np.abs(sim.initial_positions("upper")[:, 1] - 1.0) < 1e-9, 0]
     out["top_width"] = float(xu.max() - xu.min())
     out["total_force_vs_p_times_current_width"] = float(total / (P * out["top_width"]) - 1.0)
     out["contact_force_on_lower"] = sim.contact_force("lower", "upper").tolist()

@@ -162,7 +162,7 @@ def measure(sim, q=Q):
     act_el = cs["active"]
     slave_body = p.body[cs["slave"]]
     cyl_index = sim.scene.body_index("cylinder")
-    top = np.abs(p.x0[sim._body_rows("cylinder"), 1] - R) < 1e-9
+    top = np.abs(sim.initial_positions("cylinder")[:, 1] - R) < 1e-9
     xt = sim.positions("cylinder")[top, 0]
     out = dict(
         h=float(sim.scene.bodies[cyl_index].spacing), n_particles=int(len(p.x)),

@@ -63,7 +63,7 @@ def run_cantilever(steps, material=None, output=False, force_rebuild=False, flip
     hysteresis angle (rad; negative disables it, default 0.05)."""
     beam, tip = cl.beam(0.1, material)
     sim = pfem.Simulation(pfem.Scene([beam], gravity=(0.0, -9.81)), dt=0.01, progress=False,
-                          **options)
+                          shortcuts=pfem.RemeshShortcuts(kept_mesh=not force_rebuild), **options)
     if flip_tolerance is not None:
         sim.flip_tolerance = flip_tolerance
     series, tmp = None, None
@@ -73,8 +73,6 @@ def run_cantilever(steps, material=None, output=False, force_rebuild=False, flip
     tip_y, newton, rebuilt = [], 0, 0
     t0 = time.perf_counter()
     for _ in range(steps):
-        if force_rebuild:
-            sim._mesh_keys = None
         record = sim.step()
         if series is not None:
             series.write(sim)
@@ -96,7 +94,7 @@ def run_cantilever(steps, material=None, output=False, force_rebuild=False, flip
 def run_block(steps, friction=0.0, far_body=False, box_filter=True):
     """tests/test_contact.py's block on a rigid 30 degree incline (gravity tilted),
     Newmark gamma 0.9, beta 0.49; optionally a third, far-away elastic block. Returns
-    (loop time, result dict with the time spent in sim._interface_elements)."""
+    (loop time, result dict with the time spent building the interface elements)."""
     floor = pfem.Body.rectangle("floor", (-0.5, -0.2), (4.0, 0.2), 0.1, pfem.Rigid())
     material = pfem.LinearElastic(E=1e6, nu=0.3, rho=1000.0)
     block = pfem.Body.rectangle("block", (0.0, 0.0), (0.5, 0.25), 0.05, material)
@@ -107,14 +105,6 @@ def run_block(steps, friction=0.0, far_body=False, box_filter=True):
                        contact=pfem.Contact(friction=friction))
     sim = pfem.Simulation(scene, dt=0.01, gamma=0.9, beta=0.49, progress=False)
     spent, pairs_seen = [0.0], []
-    inner = sim._interface_elements
-
-    def timed_interface():
-        t0 = time.perf_counter()
-        out = inner()
-        spent[0] += time.perf_counter() - t0
-        return out
-    sim._interface_elements = timed_interface
 
     original_filter = contact_interface.bounding_boxes_overlap
     original_interface = contact_setup.interface_elements
@@ -130,7 +120,7 @@ def run_block(steps, friction=0.0, far_body=False, box_filter=True):
     try:
         t0 = time.perf_counter()
         for _ in range(steps):
-            sim.step()
+            spent[0] += sim.step().times.get("interface_elements", 0.0)
         elapsed = time.perf_counter() - t0
     finally:
         contact_interface.bounding_boxes_overlap = original_filter
@@ -138,7 +128,7 @@ def run_block(steps, friction=0.0, far_body=False, box_filter=True):
     u = sim.displacements("block")
     return elapsed, dict(interface_time_per_step=spent[0] / steps, steps=steps,
                          pairs_after_filter=int(max(pairs_seen)) if pairs_seen else 0,
-                         requested_pairs=int(len(sim._contact_pairs())),
+                         requested_pairs=len(sim.contact_pairs()),
                          interface_elements=int(len(sim.contact_state()["slave"])),
                          block_displacement=u, mean_dx=float(u[:, 0].mean()))
 

@@ -108,9 +108,9 @@ class Monitor:
         self.energy_in = self.K0
         return sim
 
-    def step(self):
+    def step(self, t_max=None):
         sim = self.sim
-        rec = sim.step()
+        rec = sim.step(t_max)
         cells = sim.current_cells()
         areas = signed_areas(sim.particles.x, cells)
         self.inverted += int((areas <= 0.0).sum())
@@ -133,8 +133,7 @@ class Monitor:
     def run(self, t_end, callback=None):
         sim = self.sim
         while sim.time < t_end - 1e-12 * max(1.0, t_end):
-            sim._dt_next = min(sim._dt_next, t_end - sim.time)   # as Simulation.run does
-            rec = self.step()
+            rec = self.step(t_end)
             if callback is not None:
                 callback(sim, rec)
 
@@ -231,7 +230,7 @@ def jacobian_check(sim, particles=None):
     condition number of the free block; with `particles`, the share of the softest mode
     (smallest singular value) on their displacement dofs. Uses the step problem's
     internals (one rank)."""
-    prob = sim._problem
+    prob = sim.problem
     snes, x = prob.snes, prob.x.copy()
     F = x.duplicate()
     snes.computeFunction(x, F)
@@ -454,7 +453,7 @@ def case4_compression(platens):
         ib = scene.body_index("block")
 
         def diagnose(sim):      # the block's mesh in the step that failed
-            tri, off = sim._triangulation[ib]
+            tri, off = sim.alpha_shape("block"), sim.particles.offsets[ib]
             hinged = hinged_cells(tri.cells)
             return dict(failed_mesh_pieces=components(tri.cells, len(block.points)),
                         failed_mesh_hinged_cells=len(hinged),
@@ -465,7 +464,7 @@ def case4_compression(platens):
 
         def cb(sim, rec):
             x = sim.positions("block")
-            tri = sim._triangulation[ib][0]
+            tri = sim.alpha_shape("block")
             area = float(signed_areas(x, tri.cells).sum())        # the block's mesh only
             hist["comp"].append(1.0 - (x[top, 1].mean() if platens == "rows" else
                                        sim.positions("platen")[:, 1].min()))
@@ -514,7 +513,7 @@ def case5_impact(speed, dt):
             x = sim.positions("disk")
             hist["ymin"].append(float(x[:, 1].min()))
             hist["vy"].append(float(sim.velocities("disk")[:, 1].mean()))
-            tri, off = sim._triangulation[0]
+            tri, off = sim.alpha_shape(sim.scene.bodies[0].name), 0
             inside = particles_inside_body(sim.particles.x, tri.cells + off,
                                            tri.boundary_edges + off, tri.boundary_particles + off,
                                            x)
@@ -543,7 +542,7 @@ def case6_incompressible(formulation, ref):
                                          remesh="always", formulation=formulation,
                                          progress=False))
         mon.extra.update(formulation=formulation,
-                         mixed=bool(sim._mixed_bodies.any()))
+                         mixed=sim.mixed_formulation("beam"))
         t, uy = [0.0], [0.0]
 
         def cb(sim, rec):
@@ -587,7 +586,7 @@ def case7_split_merge(quasi_static):
                          quasi_static=quasi_static)
 
         def diagnose(sim):      # the mesh of the step that failed
-            tri = sim._triangulation[0][0]
+            tri = sim.alpha_shape(sim.scene.bodies[0].name)
             hinged = hinged_cells(tri.cells)
             return dict(failed_mesh_pieces=components(tri.cells, n),
                         failed_mesh_hinged_cells=len(hinged),
@@ -600,7 +599,7 @@ def case7_split_merge(quasi_static):
         events = []
 
         def cb(sim, rec):
-            tri = sim._triangulation[0][0]
+            tri = sim.alpha_shape(sim.scene.bodies[0].name)
             k = components(tri.cells, n)
             if hist["pieces"] and k != hist["pieces"][-1]:
                 events.append((rec.t, hist["pieces"][-1], k))
@@ -641,7 +640,7 @@ def case8_gap(offset):
         def cb(sim, rec):
             cs = sim.contact_state()
             hist["gap"].append(float(cs["gap"].min()) if len(cs["gap"]) else np.inf)
-            tri, off = sim._triangulation[0]
+            tri, off = sim.alpha_shape(sim.scene.bodies[0].name), 0
             x = sim.particles.x
             inside = particles_inside_body(x, tri.cells + off, tri.boundary_edges + off,
                                            tri.boundary_particles + off, sim.positions("up"))

@@ -443,7 +443,8 @@ def measure(sim):
     particles (m) and the height of the highest powder particle over the cavity's mouth
     (0 <= x <= width; m above the plate, -inf if none)."""
     x = sim.particles.x
-    (die, die_off), (shoe, shoe_off), (powder, powder_off) = sim._triangulation
+    (die, die_off), (shoe, shoe_off), (powder, powder_off) = (
+        (sim.alpha_shape(n), sim.particles.offsets[i]) for i, n in enumerate(NAMES))
     rows = np.arange(len(x))[sim.particles.body_slice(NAMES.index("powder"))]
     h = sim.particles.h[rows]
     free = np.isin(rows, powder.isolated + powder_off)
@@ -669,13 +670,13 @@ def main(argv=None):
     rows, frames = [], []
 
     def frame(sim, fill):
-        (_, _), _, (powder, offset) = sim._triangulation
+        powder, offset = sim.alpha_shape("powder"), sim.particles.offsets[NAMES.index("powder")]
         return dict(t=sim.time, x=sim.particles.x.copy(), v=sim.particles.v.copy(),
                     body=sim.particles.body, cells=sim.current_cells(),
                     free=powder.isolated + offset, fill=fill)
 
     def record(sim, rec):
-        m = sim._on_rank0(lambda: measure(sim))
+        m = sim.on_rank0(lambda: measure(sim))
         rows.append(dict(t=rec.t, fill=m["fill"], powder_area=m["powder_area"],
                          powder_x=m["powder_x"], top_over_cavity=m["top_over_cavity"],
                          free_particles=m["free"], inside_die=m["inside_die"],
@@ -692,8 +693,7 @@ def main(argv=None):
 
     if comm.rank == 0:
         frames.append(dict(t=0.0, x=sim.particles.x.copy(), v=sim.particles.v.copy(),
-                           body=sim.particles.body, cells=sim.current_cells()
-                           if sim._triangulation else _initial_cells(sim),
+                           body=sim.particles.body, cells=sim.current_cells(),
                            free=np.zeros(0, np.int64), fill=0.0))
     try:
         wall = run_with_output(sim, t_end, record, out, args.output_every, comm)
@@ -776,10 +776,6 @@ def write_rows(path, rows):
         writer.writerow(list(rows[0]))
         writer.writerows([list(r.values()) for r in rows])
 
-
-def _initial_cells(sim):
-    """Alpha shapes of the initial clouds (the first step has not run yet)."""
-    return np.concatenate([t.cells + off for t, off in sim._triangulate()])
 
 
 if __name__ == "__main__":

@@ -258,8 +258,7 @@ def make_scene(aspect, spacing, floor, floor_friction, E, symmetric, refine=Fals
 
 def column_cells(sim):
     """Rank 0: the column's cells (last alpha shape) over its own particle indices."""
-    tri, _ = sim._triangulation[sim.scene.body_index("column")]
-    return tri.cells
+    return sim.alpha_shape("column").cells
 
 
 def main_mass(x, meshed, reach):
@@ -396,7 +395,7 @@ def run_case(aspect, args, out, comm):
         return cells[grains_now(sim)[cells].any(axis=1)]
 
     def snapshot(sim):
-        return sim._on_rank0(lambda: dict(t=sim.time, x=sim.positions("column"),
+        return sim.on_rank0(lambda: dict(t=sim.time, x=sim.positions("column"),
                                           eps_p=sim.field("column", "eps_p"),
                                           cells=grain_cells(sim), floor_top=floor_top,
                                           symmetric=symmetric))
@@ -407,10 +406,10 @@ def run_case(aspect, args, out, comm):
         if frames[0]["cells"] is None:      # the first step meshed the initial positions
             start = x - sim.displacements("column")     # (of any particle it inserted)
             frames[0].update(x=start, eps_p=np.zeros(len(x)),
-                             cells=sim._on_rank0(lambda: grain_cells(sim)))
-            area0[0] = sim._on_rank0(
+                             cells=sim.on_rank0(lambda: grain_cells(sim)))
+            area0[0] = sim.on_rank0(
                 lambda: deposit_geometry(start, column_cells(sim), grains, spacing, sides)[4])
-        front, centroid_front, tip, top, area, base, loose, lowest, reach = sim._on_rank0(
+        front, centroid_front, tip, top, area, base, loose, lowest, reach = sim.on_rank0(
             lambda: deposit_geometry(x, column_cells(sim), grains, spacing, sides))
         floor_force = (sim.reaction("column", where=floor_rows) if floor_rows
                        else sim.contact_force("column", "floor"))

@@ -189,8 +189,9 @@ def main(argv=None):
                     cells=sim.current_cells() if comm.rank == 0 else None)
 
     def record(sim, rec):
-        gap, inside = sim._on_rank0(lambda: body_geometry(sim.particles.x, sim._triangulation,
-                                                          sim.particles.offsets))
+        gap, inside = sim.on_rank0(lambda: body_geometry(
+            sim.particles.x, [(sim.alpha_shape(n), sim.particles.offsets[i])
+                              for i, n in enumerate(NAMES)], sim.particles.offsets))
         centres = [sim.positions(n).mean(axis=0) for n in NAMES]
         velocity = [sim.velocities(n).mean(axis=0) for n in NAMES]
         force = sim.contact_force("left", "right")

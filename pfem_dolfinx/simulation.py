@@ -19,6 +19,7 @@ from .contact.config import Contact
 from .contact.free_flight import stop_at_rigid_surfaces
 from .contact.setup import interface_data
 from .gather import allgather_rows
+from .parallel import on_rank0
 from .materials import is_rigid
 from .compiled_forms import CompiledForms
 from .particles import ParticleState
@@ -90,6 +91,21 @@ class Scene:
             if body.name == name:
                 return i
         raise ValueError(f"unknown body {name!r}; the scene has {[b.name for b in self.bodies]}")
+
+
+@dataclass(frozen=True)
+class RemeshShortcuts:
+    """The work Step I skips when it provably gives the same mesh (switches for
+    benchmarks that measure what each skip saves; the results are the same either way).
+    kept_shape: keep a body's previous alpha shape when the moved particles still have it
+    (remesh/reuse.py), else a fresh Delaunay + alpha shape; flip_repair: repair it by
+    edge flips where only shared edges fail that test (remesh/repair.py); kept_mesh: keep
+    the current mesh, forms and matrix when the cells are the same; split_test: on
+    several ranks each rank runs its share of the kept-shape test, else rank 0 alone."""
+    kept_shape: bool = True
+    flip_repair: bool = True
+    kept_mesh: bool = True
+    split_test: bool = True
 
 
 @dataclass
@@ -183,7 +199,7 @@ class Simulation:
                  transfer="persist", smoothing="patch", formulation="auto", max_retries=4,
                  min_dt=None, checkpoint_every=0, checkpoint_dir=None, progress=True,
                  refine=None, coincident_distance=0.05, reproducible=True,
-                 comm=MPI.COMM_WORLD):
+                 shortcuts=RemeshShortcuts(), comm=MPI.COMM_WORLD):
         self.scene, self.comm = scene, comm
         self.dt = positive_number("dt", dt, "s")
         self.beta, self.gamma = finite_number("beta", beta), finite_number("gamma", gamma)
@@ -215,6 +231,9 @@ class Simulation:
                              f"{coincident_distance!r}")
         self.quasi_static, self.progress = bool(quasi_static), bool(progress)
         self.reproducible = bool(reproducible)
+        if not isinstance(shortcuts, RemeshShortcuts):
+            raise ValueError(f"shortcuts must be a pfem.RemeshShortcuts, got {shortcuts!r}")
+        self.shortcuts = shortcuts
         self.max_retries = int(max_retries)
         self.checkpoint_every = int(checkpoint_every)
         if self.checkpoint_every < 0 or (self.checkpoint_every and checkpoint_dir is None):
@@ -299,6 +318,11 @@ class Simulation:
                     options["pc_type"] = "lu"
         return options
 
+    def contact_pairs(self) -> list[tuple[str, str]]:
+        """The pairs of bodies that take part in contact (two rigid bodies never do)."""
+        names = [b.name for b in self.scene.bodies]
+        return [(names[i], names[j]) for i, j in self._contact_pairs()]
+
     def _contact_pairs(self) -> np.ndarray:
         """Body pairs that take part in contact (two rigid bodies never do)."""
         n = len(self.scene.bodies)
@@ -341,18 +365,10 @@ class Simulation:
         c["inertia"].value = 0.0 if self.quasi_static else 1.0
         c["gravity"].value[:] = self.scene.gravity
 
-    def _on_rank0(self, fn):
-        """Run fn on rank 0; broadcast its result, or raise its error on every rank."""
-        result, error = None, None
-        if self.comm.rank == 0:
-            try:
-                result = fn()
-            except Exception as exc:
-                error = exc
-        result, error = self.comm.bcast((result, error) if self.comm.rank == 0 else None, root=0)
-        if error is not None:
-            raise error
-        return result
+    def on_rank0(self, fn):
+        """fn() on rank 0, its result on every rank, or its error raised on every rank
+        (collective; parallel.on_rank0)."""
+        return on_rank0(self.comm, fn)
 
     def _triangulate(self, kept=None):
         """Per body alpha shape of the current cloud (rank 0): cells over global ids.
@@ -443,6 +459,8 @@ class Simulation:
         they are kept for the flips that follow (_flip_hints; collect False: no flips
         follow, stop at the first failed test). comm: test it on all its ranks together
         (collective)."""
+        if not self.shortcuts.kept_shape:
+            return None
         previous, topology = self._previous_topology(i, len(x))
         balance = None if comm is None else self._split_balance.setdefault(i, SplitBalance())
         test = kept_shape_test(x, h, self.alpha, previous, self.flip_tolerance, topology,
@@ -454,6 +472,8 @@ class Simulation:
         """Body i's previous alpha shape repaired by edge flips (remesh/repair.py), or
         None when flips cannot give the alpha shape (then: a fresh Delaunay). The
         adjacency of the new cells comes with them (the next step's test needs it)."""
+        if not self.shortcuts.flip_repair:
+            return None
         previous, topology = self._previous_topology(i, len(x))
         repair = flip_repair(x, h, self.alpha, previous, self.flip_tolerance, topology,
                              self._flip_hints.pop(i, None))
@@ -473,7 +493,7 @@ class Simulation:
         particles, on all ranks at once: none waits for it to be sent), or None if that
         fails too (flipped None).
         Otherwise (None, False). {} on one rank."""
-        if self.comm.size == 1 or self.transfer != "persist":
+        if self.comm.size == 1 or self.transfer != "persist" or not self.shortcuts.split_test:
             return {}
 
         def candidates():
@@ -482,7 +502,7 @@ class Simulation:
             return [i for i, (tri, _) in enumerate(self._triangulation)
                     if i not in self._remapped_cells and tri.cells is self._shared_cells.get(i)]
         p, out = self.particles, {}
-        for i in self._on_rank0(candidates):
+        for i in self.on_rank0(candidates):
             sl = p.body_slice(i)
             # through _kept_triangulation, so that what replaces it (benchmarks' switches
             # of the remeshing skips) acts on every rank count
@@ -523,7 +543,7 @@ class Simulation:
                 raise ValueError(f"bodies {hit[0]!r} and {hit[1]!r} overlap at the start: "
                                  f"{hit[2]} particle(s) of {hit[1]!r} lie inside {hit[0]!r}; "
                                  "move them apart (touching is allowed)")
-        self._on_rank0(check)
+        self.on_rank0(check)
 
     # -- Step I: mesh ---------------------------------------------------------------
     def _build_problem(self, times):
@@ -542,7 +562,9 @@ class Simulation:
             self._pending_triangulation = None
             shapes = self._shapes_to_share()
             cells = np.concatenate([t.cells + off for t, off in self._triangulation])
+            t_interface = time.perf_counter()
             interface = self._interface_elements()
+            times["interface_elements"] = time.perf_counter() - t_interface
             cells = np.concatenate([cells, interface.nodes])
             # every body kept its cells (reuse.py) and no interface now or before: same keys
             kept = (previous is not None and self._mesh_keys is not None
@@ -551,6 +573,7 @@ class Simulation:
                             for (new, _), (old, _) in zip(self._triangulation, previous)))
             keys = self._mesh_keys if kept else np.sort(cell_keys(cells, len(self.particles.x)))
             unchanged = (self._problem is not None and self.transfer == "persist"
+                         and self.shortcuts.kept_mesh
                          and len(interface) == 0 and self._problem.contact is None
                          and np.array_equal(keys, self._mesh_keys))
             self._mesh_keys = keys
@@ -759,7 +782,7 @@ class Simulation:
             self._pending_triangulation = triangulation if found is None else None
             return None if found is None else (*found, len(coincident))
 
-        found = self._on_rank0(plan)
+        found = self.on_rank0(plan)
         if found is None:
             return
         edges, removed, n_coincident = found
@@ -814,7 +837,7 @@ class Simulation:
             return False
         if self._steps_since_remesh >= self.remesh_interval:
             return True
-        return bool(self._on_rank0(self._alpha_shape_outdated))
+        return bool(self.on_rank0(self._alpha_shape_outdated))
 
     def _alpha_shape_outdated(self) -> bool:
         """Rank 0, remesh="auto": whether the moved mesh is no longer what Step I would
@@ -862,8 +885,11 @@ class Simulation:
         E = max(b.material.E for b in self.scene.bodies)
         return 1e-12 * E * float(self.particles.h.min())
 
-    def step(self) -> StepRecord:
-        """Advance one step; on divergence halve dt and retry (state never half-updated)."""
+    def step(self, t_max=None) -> StepRecord:
+        """Advance one step, never past t_max (s; the step is shortened to land on it);
+        on divergence halve dt and retry (state never half-updated)."""
+        if t_max is not None:
+            self._dt_next = min(self._dt_next, finite_number("t_max", t_max) - self.time)
         times = {}
         remeshed = self._remesh_due()
         if remeshed:
@@ -1052,6 +1078,10 @@ class Simulation:
         self.history.append(record)
         return record
 
+    def mixed_formulation(self, name) -> bool:
+        """Whether the body is solved in the u-theta (mixed) formulation."""
+        return bool(self._mixed_bodies[self.scene.body_index(name)])
+
     def mass_balance(self, name) -> float:
         """Relative change of the body's meshed mass int rho dA (kg/m) since the first
         step: rho A is kept on every cell from one step to the next, so only cells the
@@ -1117,7 +1147,7 @@ class Simulation:
                                                   edges, boundary, 1e-3 * p.h[free].min())
             return free[caught], x, v
 
-        rows, x, v = self._on_rank0(catch)
+        rows, x, v = self.on_rank0(catch)
         p.x[rows], p.v[rows] = x, v
 
     # -- the loop and queries -------------------------------------------------------
@@ -1131,8 +1161,7 @@ class Simulation:
             bar = tqdm(total=t_end, initial=self.time, unit="s", desc="pfem", leave=False,
                        bar_format="{l_bar}{bar}| t={n:.4g}/{total:.4g} s [{elapsed}<{remaining}{postfix}]")
         while self.time < t_end - 1e-12 * max(1.0, t_end):
-            self._dt_next = min(self._dt_next, t_end - self.time)
-            record = self.step()
+            record = self.step(t_max=t_end)
             if callback is not None:
                 callback(self, record)
             if bar is not None:
@@ -1153,6 +1182,11 @@ class Simulation:
     def velocities(self, name) -> np.ndarray:
         """(N, 2) particle velocities (m/s)."""
         return self.particles.v[self._body_rows(name)].copy()
+
+    def initial_positions(self, name) -> np.ndarray:
+        """(N, 2) the particles' initial positions X (m): body.points while the particles
+        are the initial ones, interpolated for inserted particles."""
+        return self.particles.x0[self._body_rows(name)].copy()
 
     def displacements(self, name) -> np.ndarray:
         """(N, 2) total displacement x - X (m)."""
@@ -1238,10 +1272,23 @@ class Simulation:
         return self._problem.mesh_area() if self._problem is not None else 0.0
 
     def current_cells(self) -> np.ndarray:
-        """(M, 3) triangles of the last alpha shape over global particle ids (rank 0)."""
-        return np.concatenate([t.cells + off for t, off in self._triangulation])
+        """(M, 3) triangles of the last alpha shape over global particle ids (rank 0;
+        before the first step, the initial cloud's)."""
+        return np.concatenate([t.cells + off for t, off in self._alpha_shapes()])
+
+    def alpha_shape(self, name):
+        """Rank 0: the body's last alpha shape, a remesh.alpha_shape.Triangulation over the
+        body's own particle indices (cells, boundary edges and their outward normals,
+        boundary particles, particles in no cell); before the first step, the initial
+        cloud's, which the first step starts from. None on the other ranks."""
+        if self.comm.rank != 0:
+            return None
+        return self._alpha_shapes()[self.scene.body_index(name)][0]
+
+    def _alpha_shapes(self):
+        return self._triangulation or self._pending_triangulation
 
     def boundary_particles(self, name) -> np.ndarray:
         """Body-local indices of the body's boundary particles in the last alpha shape."""
         index = self.scene.body_index(name)
-        return self._on_rank0(lambda: self._triangulation[index][0].boundary_particles.copy())
+        return self.on_rank0(lambda: self._triangulation[index][0].boundary_particles.copy())
