@@ -1,14 +1,20 @@
 """Cantilever under sudden gravity, remeshed every step: the PFEM loop's first test.
 
 A 5 x 1 m elastic beam (E = 2.1e7 Pa, nu = 0.3, rho = 800 kg/m^3, plane strain) is
-clamped at x = 0 and released under gravity at t = 0. Every step the particles are
-re-triangulated (Delaunay + alpha shape), a new dolfinx mesh is built, the Newmark step
-is solved with SNES, and the Gauss-point increments go back to the particles.
+clamped at x = 0 and released under gravity (9.81 m/s^2) at t = 0. Every step the
+particles are re-triangulated (Delaunay + alpha shape), a new dolfinx mesh is built, the
+Newmark step is solved with SNES, and the Gauss-point increments go back to the
+particles. The run prints the first peak of the tip deflection u_y(5, 0.5) (m) and its
+time; tip.csv holds the tip displacement per step, von_mises.png the last state.
 
 Reference: Kratos 10.4.4 on a fixed 50 x 10 mesh gives a first peak of the tip deflection
-u_y(5, 0.5) = -0.634 m at t = 0.48 s.
+u_y(5, 0.5) = -0.634 m at t = 0.48 s. Timings against Kratos and dolfinx:
+benchmarks/cantilever_peers.py; notes: docs/demo_notes.md, section "cantilever".
+
+Default: spacing 0.1 m, dt = 0.01 s, to t = 2 s; --quick: to t = 0.6 s (the first peak).
 
     mpirun -n 2 python demos/cantilever.py --out results/cantilever
+    python demos/cantilever.py --quick
 """
 import csv
 from pathlib import Path

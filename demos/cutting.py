@@ -13,10 +13,7 @@ keep flying ballistically (they stay valid particles, counted in the summary).
 
 Material: J2 plasticity with Voce saturation hardening, steel-like: E = 200 GPa, nu = 0.3,
 rho = 7.85e-9 t/mm^3, sigma_y = 300 MPa rising to 450 MPa (saturation rate 5) plus a
-linear 50 MPa per unit plastic strain. A purely linear hardening H = 500 MPa (flow
-stress 1300 MPa at eps_p = 2, where metals have long saturated) doubles the cutting force
-and lowers the chip (--quick: F_c 152 instead of 84 N/mm, chip height 0.126 instead of
-0.153 mm).
+linear 50 MPa per unit plastic strain.
 
 Quasi-static, not dynamic: at v = 1 m/s the inertia stress rho v^2 = 7.85e-3 MPa is
 1e-5 of the flow stress, and the transit time of an elastic wave through the chip
@@ -25,31 +22,16 @@ inertia is negligible (thermal softening, which does matter at cutting speeds, i
 modelled). Each step solves equilibrium for a tool advance of spacing / 5; v only
 sets the time axis.
 
-Settings that differ from the library defaults, all public options; what the defaults
-do was measured on the --quick case (the library default in brackets):
+Settings that differ from the library defaults (the default in brackets):
 
-* contact penalty_factor = 1 [100]: the penalty modulus E_p = E; the interface pressure
-  t_N = E_p g / h reaches ~1000 MPa on the rake face, so the penetration stays at 0.5 %
-  of a spacing. With 100 E the Newton iterate before a particle's contact is active does
-  not see the tool, pushes the particle up to 0.2 spacings into it, and the stiff spring
-  throws it back: the active set cycles and the run stops at step 7 (0.03 mm of travel,
-  SNES reason -6 after 7 dt halvings).
+* contact penalty_factor = 1 [100]: E_p = E keeps the penetration near 0.5 % of a
+  spacing at the ~1000 MPa rake-face pressure; with 100 E the active set cycles.
 * snes_linesearch_type = "bt" ["l2"], snes_max_it = 60 [25], max_retries = 6 [4]: the
-  stick/slip and active-set switches of the chip particles on the rake face take up to
-  ~50 Newton iterations in some steps; with "l2" the run stops at step 41 (reason -9).
-* A rounded cutting edge (radius one spacing, a polygon arc): the interface mesh gives
-  no element to a particle facing a convex corner of the other body exactly (see
-  demos/impact.py); with a sharp edge (--edge-radius 0) workpiece particles slip into the
-  tool at the edge and the run stops at step 18. Real tools have an edge radius of
-  5-50 um: 20 um here.
-* alpha = 1.5 [1.3]: the chip root is sheared to eps_p ~ 4-8 and its cells are
-  stretched. With 2.0 (this demo's earlier default, with which the table below was
-  measured on the core before the merged contact changes of the interface mesh) the
-  default run on the merged core stops at step 10 (SNES reason -5 after 7 dt halvings;
-  1 and 2 ranks, also at commit 8fa8d88); with 1.5 it runs through (figures below).
-
-Not robust: the frictionless cut (--friction 0) stops at step 28 of the --quick case
-(SNES reason -5, Newton not converging in 60 iterations at dt / 128); not diagnosed.
+  stick/slip switches of the chip particles on the rake face take up to ~50 iterations.
+* a rounded cutting edge (radius one spacing, a polygon arc): a particle facing an exact
+  convex corner of the other body gets no interface element (see demos/impact.py). Real
+  tools have an edge radius of 5-50 um: 20 um here.
+* alpha = 1.5 [1.3]: the chip root is sheared to eps_p ~ 4-8 and its cells are stretched.
 
 Forces: F = sim.contact_force("tool", "workpiece"), the force the workpiece exerts on the
 tool through the interface; cutting force F_c = F_x (the tool moves in -x, the chip
@@ -60,39 +42,23 @@ summary prints Merchant's shear-plane estimate for a rigid-perfectly plastic mat
 the initial yield stress (shear angle phi = 45 + rake/2 - atan(mu)/2 deg).
 
 Chip measures: the chip height is the height of the highest meshed workpiece particle
-above the original free surface (the test asserts it exceeds the depth of cut); the
-contact length is the extent along the rake face of the workpiece particles in active
-contact with the tool; the chip length is the extent of the chip along the rake face,
-and the curl gap the distance of the chip's end from the rake-face line: the chip
+above the original free surface (tests/test_cutting_demo.py asserts it exceeds the depth
+of cut); the contact length is the extent along the rake face of the workpiece particles
+in active contact with the tool; the chip length is the extent of the chip along the rake
+face, and the curl gap the distance of the chip's end from the rake-face line: the chip
 leaves the tool beyond the contact length and its end curls away from the face.
 
-Measured (default run: spacing 0.02 mm, 816 particles, 0.6 mm of travel, 5 steps per
-spacing, alpha 1.5; --quick: spacing 0.025 mm, a 0.6 x 0.2 mm workpiece, 0.3 mm of
-travel; a machine shared with one other run):
-
-                              default, 1 and 2 ranks   --quick (1 rank)
-    steady F_c / F_t (N/mm)   78.4 / 15.4              101.6 / 19.3
-    std over the last third   17.0 / 6.2               20.4 / 7.5
-    Merchant at 300 MPa       28.2 / 4.3               35.3 / 5.4
-    chip height / depth       0.298 / 0.070 mm         0.152 / 0.0875 mm
-    contact length (mm)       0.147                    0.196
-    chip end off the face     0.048 mm                 0.001 mm
-    tool work / least plastic 45.1 / 21.8 N            26.5 / 14.4 N
-    eps_p max                 3.97                     2.89
-    Newton median (max)       10 (30)                  9 (27)
-    dt halvings, steps        1, 151                   1, 61
-    wall time                 35.6 s (1) / 56.3 s (2)  11.8 s
-
-1 and 2 ranks give the same printed figures. No particle was cut loose. The chip's end
-curls away from the rake face in the default run (the free side of the chip above the
-0.15 mm contact length); the short --quick chip still slides on the face. (The earlier
-table, with alpha 2.0 on the code before the merged contact changes: 76.6 / 14.0 N/mm,
-chip 0.298 mm, 17 dt halvings in 161 steps.)
+Measured forces and chip figures, what the library defaults do and the runs that stop:
+docs/demo_notes.md, section "cutting".
 
 Outputs in --out: pfem.pvd (ParaView series, eps_p included), history.csv (per step:
 energies, Newton iterations, stage times), cutting.csv (travel, F_c, F_t, tool reaction,
-chip height, contact and chip length, curl gap, free particles, Newton iterations), forces.png (F_c and F_t against
-tool travel), eps_p.png and von_mises.png (the last state, tool drawn), cutting.gif.
+chip height, contact and chip length, curl gap, free particles, Newton iterations),
+forces.png (F_c and F_t against tool travel), eps_p.png and von_mises.png (the last
+state, tool drawn), cutting.gif.
+
+Default: spacing 0.02 mm, 0.6 mm of travel, 5 steps per spacing; --quick: spacing
+0.025 mm, a 0.6 x 0.2 mm workpiece, 0.3 mm of travel.
 
     mpirun -n 2 python demos/cutting.py --out results/cutting
     python demos/cutting.py --quick          # coarse and short (the test suite)

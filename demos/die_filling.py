@@ -5,9 +5,9 @@ Plane strain, SI units, three bodies remeshed every step:
 * die: rigid (pfem.Rigid(), fixed), a thin-walled U (Body.polygon): a top plate at y = 0
   and a W x D = 20 x 20 mm cavity at x in [0, 20 mm]. The two cavity edges are rounded
   (`--edge-radius` = 2 spacings, 4 segments): a particle facing an exact convex corner of
-  another body gets no interface element (contact/interface.py, test 5), a round leaves
-  no corner to face. `--far-edge chamfer` cuts the far edge at 45 deg instead (see
-  die_outline; measured below, not the default: its quick run is not measured).
+  another body gets no interface element (rule 5 of docs/method.md, section 4.1), a round
+  leaves no corner to face. `--far-edge chamfer` cuts the far edge at 45 deg instead (see
+  die_outline; not the default).
 * shoe: rigid, two walls 2 h thick (a box open at the bottom and the top, inner width
   `--shoe-width` = 40 mm), their feet on the plate (`--lift` = 0). It starts beside the
   die, its front wall's inner face 3 spacings before the cavity's edge, rests
@@ -24,37 +24,14 @@ Plane strain, SI units, three bodies remeshed every step:
   Pa), the rest follows, and the trailing wall, sliding on the plate, strikes off what
   stands above the mouth and carries it away.
 
-Why these values (each tried):
-
-* wall feet on the plate. With a gap under the feet powder is pinched between a foot
-  and the plate (as in this demo's earlier set-ups with 0.5 h and 1.5 h) and the run stops (an inverted cell during the
-  strike-off: 0.25 h, 0.2 m/s, cohesion 200 Pa, t = 0.30 s) or it passes under the
-  trailing wall (0.25 h, 0.1 m/s: a lump left behind on the plate, StepFailed at
-  t = 0.74 s). With the feet on the plate (two rigid bodies never take part in contact)
-  no powder gets under them.
-* cohesion 100 Pa. With 200 Pa the powder's tensile strength c cot(phi) = 346 Pa exceeds
-  the weight of the cavity's contents (rho g D = 294 Pa): the moving surplus pulls the
-  filled cavity's top out (0.1 m/s: fill ratio 0.885 after the filling, 0.733 after
-  the strike-off; that run was stopped by hand at the shoe's stop, dt halving).
-  Without cohesion (0 Pa, to t = 0.42 s) and with 50 Pa the bed flows into the cavity
-  as a nose, then the powder swells into voids and particles shoot upwards. Cohesion 0:
-  fill ratio 0.957 at t = 0.30 s (Newton median 16, 268 dt halvings in 329 steps); then
-  the kinetic energy jumps from 0.010 to 1.39 J/m within 4 steps (t = 0.2979-0.3024 s:
-  energy created, not released: nothing falls that far), voids open all through the
-  powder, its top rises from 22 to 82 mm, up to 18 particles are cut loose, the fill
-  ratio falls to 0.43 and the run stops (StepFailed, SNES reason -9, at t = 0.326 s). 2
-  particles then went through the die floor (3.7 mm deep), both of them free: the core
-  flies a particle in no cell ballistically and no contact catches it (its nodal normal
-  is zero, it is no slave). 50 Pa swelled the same way at t ~ 0.4 s. 100 Pa is the
-  least cohesion tried that runs through.
-* shoe speed 0.1 m/s (the issue's range is 0.1-0.5 m/s): at 0.2 m/s (cohesion 200 Pa)
-  the bed tips into the cavity as a block and leaves a void under its trailing part.
-* h = 3 mm; at h = 4 mm (dt 4 ms, a quick-mode candidate) the bed of 10 x 8 particles
-  swells and sprays particles as the 50 Pa one does (cohesion 100 Pa, 15 and 30 mm
-  beds, edge radius 0.5 h and 2 h), or the strike-off drags the cavity's top out
-  (final fill 0.61).
-* edge radius 2 h: 1 h (fill ratio 0.96 then 0.77-0.81 during the strike-off, noisier)
-  and 0.5 h (h = 4 mm: the bed swelled) do not help.
+Why these values, in short: with the wall feet on the plate no powder is pinched under
+them (two rigid bodies never take part in contact); 100 Pa is the least cohesion tried
+that runs through (less swells and sprays particles, 200 Pa pulls the filled cavity's top
+out with the surplus); at 0.2 m/s the bed tips into the cavity as a block; at h = 4 mm
+the bed swelled, and smaller edge radii than 2 h did not help. Newmark gamma = 0.7 damped
+the ringing of a powder column landing in the cavity (not re-measured for the shoe's
+pass). On more than one rank the LU solver is SuperLU_DIST (--solver): its runs repeat to
+the last digit, MUMPS's do not.
 
 Fill ratio = powder area inside the cavity / cavity area (W D = 400 mm^2): each powder
 triangle of the last alpha shape is clipped exactly to the cavity rectangle
@@ -62,206 +39,28 @@ triangle of the last alpha shape is clipped exactly to the cavity rectangle
 tributary areas would put whole particles on either side of the cavity's mouth (an
 error up to h / (2 D), 7.5 % at h = 3 mm). The die's alpha shape keeps one triangle
 across each concave bottom corner of the cavity (about h^2 / 2 each), where no powder
-can go: a full cavity reads about 1 - h^2 / (W D).
+can go: a full cavity reads about 1 - h^2 / (W D). The run prints the fill ratio when
+the back wall leaves the cavity and at the end.
 
 Other checks per step (die_filling.csv): powder mesh area, free (alpha-shape isolated)
 powder particles, powder particles inside the die's and the shoe's triangles and the
 deepest of them (penalty contact always leaves a small penetration g = p h / E_p), those
 deeper than h/2 (through a wall) and how many of those were free (a free particle flies
 ballistically in the core and takes part in no contact: its nodal normal is zero), the
-bed's mean x (carried with the shoe) and the highest powder particle over the mouth.
+bed's mean x (carried with the shoe) and the highest powder particle over the cavity's mouth.
 
-Measured (defaults: h = 3 mm, dt = 2 ms, to t = 0.86 s; wall times on a shared machine).
-This session's code: contact rule 7 (contact/interface.py) and free particles stopped at
-rigid surfaces (contact/free_flight.py) in the core; "round" / "chamfer" the far edge:
-
-    1 rank, round,       fill ratio 0 until the bed's nose passes the cavity's edge
-      rule 7             (t = 0.12 s), 0.972 at 0.32 s (a strictly monotone rise), peak
-                         0.972, 0.969 at 0.42 s, 0.958 at 0.52 s (the trailing wall at the
-                         cavity), 0.778 at 0.70 s, 0.773 at the end; mesh area -1.45 %; no
-                         free particle, none through a wall, deepest penetration 0.007 mm
-                         (die), 0.010 mm (shoe); Newton median 10 (max 60); 345 dt halvings
-                         in 658 steps; 225 s. The same figures as before rule 7 to the last
-                         printed digit: on 1 rank rule 7 never acted.
-    1 rank, chamfer      killed at t = 0.34 s, not measured (a benchmark on the machine
-                         paused it and no time was left)
-    2 ranks, round,      0.976 at 0.32 s (monotone), peak 0.977; kinetic-energy jumps at
-      rule 7 (run D)     t = 0.438 and 0.4455 s (0.0055 to 0.93 J/m, the trailing wall's
-                         inner face at x = -8 mm, before the near edge), the fill ratio
-                         falls to 0.84 by 0.448 s; 9 particles cut loose, one of them 2.9 mm
-                         inside the die (before the free-particle stop); StepFailed at
-                         t = 0.713 s (step 654, 458 halvings); 496 s
-    2 ranks, round,      to t = 0.5 s only (with checkpoints): 0.968 at 0.32 s (monotone),
-      rule 7 (run D')    0.948 at 0.42 s, 0.970 at 0.5 s, no jump (kinetic energy at most
-                         0.055 J/m), no free particle; 135 halvings in 325 steps; 182 s
-    2 ranks, round,      0.971 at 0.32 s (monotone), no jump (kinetic energy at most 0.056
-      both (run E)       J/m); StepFailed at t = 0.375 s (step 241): Newton fails down to
-                         dt / 64 with the front wall's inner face at x = 25.5 mm, its foot
-                         over the last 0.5 mm of the far round, where the gap under it is
-                         below 0.03 mm: the pinch of a particle between foot and round
-                         that the chamfer removes; 94 halvings in 240 steps; 84 s
-    2 ranks, chamfer,    0.970 at 0.32 s (monotone), passes the far edge; jumps at t =
-      both (run F)       0.357 s (to 0.26 J/m; fill ratio 0.784 at 0.42 s, 0.904 at 0.52 s
-                         as the powder settles back) and at t = 0.685 s (0.0076 to 6.7 J/m
-                         in two dt-halved steps, the trailing wall's inner face at x = 16.5
-                         mm over the cavity, fill ratio 0.645): StepFailed at t = 0.685 s
-                         (step 683, reason: converged to an increment that inverts a cell);
-                         4 particles cut loose at most, none through a wall (deepest 0.08 mm
-                         in the die, 0.90 mm in the shoe); 505 halvings in 682 steps; 812 s
-    --quick (t = 0.32 s) 1 rank: fill ratio 0.972, monotone, 194 steps, 63 halvings,
-                         Newton median 11, deepest penetration 0.003 mm (die), 0.001 mm
-                         (shoe), no free particle, 39.5 s (its test 50 s); 2 ranks:
-                         0.971, monotone, 197 steps, 69 halvings, median 10, 0.003 /
-                         0.001 mm, 99.7 s (its test 153 s)
-    --quick, this code   (bisection partition, the coincidence rule; the rule never acts
-                         here, the closest pair is 0.52 h on 1 rank and 0.46 h on 2, and
-                         the runs are those with it off to the last digit) 1 rank: 0.971,
-                         monotone, 192 steps, 59 halvings, Newton median 12 (max 59),
-                         deepest 0.002 mm (die), 0.001 mm (shoe), 63.5 s; 2 ranks: 0.962
-                         (largest drop 0.0045), 199 steps, 69 halvings, median 10 (max
-                         57), 0.008 / 0.001 mm, no free particle (wall time not measured:
-                         paused by benchmarks)
-
-Earlier code (before rule 7 and the free-particle stop, round far edge): 1 rank the same
-as above; 2-rank runs A (0.816 at the end, 1592 s), B (a jump to 3.9 J/m at t = 0.353 s,
-110 particles cut loose, 2 through the die and 2 through the shoe, all free, StepFailed at
-0.613 s) and C (the same jump at 0.356 s, 0.739 at the end); with the chamfer, 1 rank (to
-0.37 s) and 2 ranks (run G): a jump at t = 0.3588 s and 0.346 s (to 9.2 and 9.9 J/m, the
-powder blown apart in run G: final fill ratio 0.047, 107 particles cut loose, 2 through the
-die and 2 through the shoe).
-
-Where the jump of the 1-rank chamfer run came from (located by restarting it from a
-checkpoint one step before and listing the step's interface elements; runs B, C and G
-had the same signature, a dt-halved step with a contact energy of several J/m and no
-particle deeper than 0.003 mm in any body, with the front wall's inner face at
-x = 22.6-23.9 mm, not verified one by one): a powder particle resting against the front
-wall's inner face 3.76 mm above the foot's inner corner projected on the foot's bottom face at its end (xi = 0), within the
-interface's anticipation distance (1.3 h behind a face is taken as a penetration still
-to catch), and got an element with the gap -3.76 mm although it was outside the shoe
-(0.003 mm behind the inner face only): every dt failed down to dt / 64, where the penalty
-pushed it 1.1 mm down in 31 microseconds (contact energy 17 J/m, kinetic 9 J/m). Rule 7
-of the interface drops such elements (near a convex corner the body is the intersection
-of the two faces' half-planes; the slave's depth is the larger of its two gaps), with a
-unit test. With it the same restart runs on (kinetic energy 0.0099 J/m at that step).
-
-Why 2-rank runs differ: MUMPS. Two 2-rank runs with MUMPS differ from the first step on
-(1e-13 relative in the energies, 15 steps to t = 0.03 s), also with ICNTL(13) = 1 (no
-ScaLAPACK root) or ICNTL(28) = 1 (sequential analysis); two with SuperLU_DIST
-(`--solver superlu_dist`) are identical to the last digit (the same partitioner and
-assembly: so neither differs from run to run), and 1-rank runs repeat. A SuperLU_DIST
-full run on 2 ranks (merged code, machine shared with 3 other processes) completed: fill
-0.974 at most, 0.754 when the back wall leaves the cavity, final 0.748, no free particle,
-none through a wall, deepest 0.006 mm in the die (0.019 mm in the shoe), 606 steps, 296
-dt halvings, Newton median 12, 553 s. Four 2-rank full runs with MUMPS stopped (D, E, F
-and one on the merged code at t = 0.484 s), so SuperLU_DIST is the default on more than
-one rank (--solver mumps for MUMPS).
-
-The cells have since been partitioned by coordinate bisection (pfem_dolfinx/partition.py)
-instead of PT-SCOTCH: a different 2-rank realisation, and with SuperLU_DIST it stopped
-(repeated exactly, twice): StepFailed at t = 0.469 s (step 402, 254 s): Newton stalls at
-a residual of 0.16-0.25 (from 130) over 60 iterates at every dt down to dt / 64, the
-largest free residual at a powder particle 1.3 mm from the cavity's far wall and 1.7 mm
-above its floor (restarted from a checkpoint at step 400 and inspected). With 10 dt
-halvings allowed instead of 6 that step passes at dt / 128, and the run stops later, at
-t = 0.691 s (step 867, 435 s): Newton stalls (0.35-0.58 from 6) down to dt / 1024 =
-2 us. Restarted from the step-860 checkpoint and inspected: no contact, stick/slip or
-plastic state switches over the last 25 residual evaluations, and the contact elements'
-and the return mapping's tangents agree with finite differences (1e-9); the cause is
-two powder particles 1.4 um apart on the die plate at x = 55.05 mm (in the surplus the
-trailing wall drags out), whose cells are needles: areas 2e-5 h^2 and 5e-4 h^2, but
-circumradii of about 1.1 h (a needle with one tiny edge has a small circumcircle), so
-they pass the alpha test, which bounds the circumradius, not the shape. In the stalled
-iterates their trial shear stress is 2.5e5 Pa, 1000 times the powder's (the particle
-removal of pfem.Refinement, min_distance, spares boundary particles, which these are).
-
-The core now drops the younger of two particles of a deformable body closer than 0.05 h,
-boundary particles included (Simulation(coincident_distance=0.05), on by default;
-remesh/insertion.py). Fixed: restarted from the step-860 checkpoint (written by the run
-with 10 halvings; restarted with the demo's 6), it removes 2 particles at step 861 (the
-pair on the plate, then 0.0037 h apart, and one 0.021 h from another) and 1 at step 862,
-passes t = 0.691 s and runs to the end (t = 0.86 s, 182 steps, 149 dt halvings, Newton
-median 10, max 59, 107 s): over the restarted part fill ratio at most 0.685, 0.666 when
-the back wall leaves the cavity, final 0.666; up to 10 free particles, none through a
-wall, deepest 0.012 mm (die), 0.010 mm (shoe); powder mesh area +15.2 % of the initial
-bed (the surplus dragged out loosens). But the full 2-rank run from scratch (defaults:
-SuperLU_DIST, 6 halvings) does not get that far. It is the same run as before to the
-last digit up to step 326 (the rule first acts at step 327, t = 0.4529 s) and then
-StepFailed at t = 0.4668 s (step 365, an increment that inverts a cell at dt / 64; 202
-halvings in 364 steps, Newton median 11; fill ratio at most 0.966, 0.788 at the stop;
-up to 3 free particles; 226 s, 35 s of which the machine's benchmarks paused it). Both that stop and the earlier one at t = 0.469 s (the
-"flow event" above) follow a kinetic-energy jump at t = 0.4462-0.4465 s (step 311, at
-dt / 8: 0.0058 to 0.13 J/m, 1.4 J/m by t = 0.4524 s; the earlier run peaked at 3.6 J/m),
-which comes before any removal. Located (restarted from a step-310 checkpoint, the
-step's interface elements listed): the trailing wall's inner face at x = -7.4 mm, the
-step's alpha shape takes in a new powder cell (circumradius 1.284 h, just below alpha h
-= 1.3 h) whose boundary edge (2.56 h long) is a chord across the near edge's round, from
-(-2.60, -0.43) to (0.00, -7.65) mm, so that the die's particle at the round's end (0, -6
-mm) lies 0.56 mm inside the powder's mesh. The interface then makes that die particle a
-slave of the powder's chord, born penetrated by 0.56 mm: its penalty shoots the powder
-at the mouth off at up to 4 m/s. (A mirror of rule 7's case: the penetrating particle
-is the rigid body's, and the chord is the powder's.)
-
-Fixed in the core (remesh/enclosure.py): a deformable body's new cell is dropped when it
-puts another body's particle more than 0.02 h deeper below the body's surface than the
-previous mesh did (a body's domain cannot hold another body's material point; a
-particle that moved in keeps its depth and is the contact's). Restarted from the
-step-310 checkpoint it drops the chord's cell at step 311 and one or two cells at each
-of the next 16 steps (the same die particle, 0.02-0.26 h inside them, as the powder
-slides over the round): kinetic energy 0.0059 J/m at steps 311-313, 0.0060-0.0061 at
-314-320 (before: 0.13, 0.16, 0.19 ... 0.40 J/m), at most 0.0064 J/m to t = 0.5 s, 9
-halvings in 32 steps. (At a 0.1 h margin the cells enclosing it 0.04-0.09 h deep were
-kept, and the kinetic energy rose to 0.097 J/m at t = 0.476 s.) The full 2-rank run
-(defaults, SuperLU_DIST, 6 halvings) is the same as before to the last digit up to step
-199 (t = 0.3203 s, past the --quick end); the rule first acts at step 200 (t = 0.322 s,
-where the earlier run's kinetic energy went from 0.0056 to 0.039 J/m: a smaller kick of
-the same kind), in 22 steps in all, the last at step 286, and the run completes: fill ratio 0.962 at 0.32 s
-(largest drop below the running maximum 0.0045: not strictly monotone), peak 0.967
-(t = 0.49 s), 0.965 at 0.42 s, 0.964 at 0.52 s, 0.922 at 0.60 s, 0.842 when the back
-wall leaves the cavity, final 0.825; no kinetic-energy jump (at most 0.056 J/m, at
-t = 0.28 s, the filling's fall); no free particle, none through a wall, deepest
-penetration 0.008 mm (die), 0.002 mm (shoe); mesh area -3.7 %; no near-coincident
-removal; 528 steps, 181 dt halvings, Newton median 12 (max 60); 217 s (a quiet
-machine). The 1-rank and 2-rank --quick runs are those above to the last digit (the
-rule never acts before t = 0.32 s). 6 halvings stay the default. (Before the fix,
-restarted from the step-360 checkpoint with 10 halvings, the run had passed t = 0.467 s
-but blown apart: 777 halvings in 806 steps, final fill ratio 0.491, up to 54 free
-particles.)
-
-On the code of 2026-12-13, evening (the enclosure rule, the local flip repair; the
-machine otherwise idle): 1 rank: fill ratio 0.971 at 0.32 s (strictly monotone), peak
-0.975 (t = 0.48 s), 0.833 when the back wall leaves the cavity, final 0.832; kinetic
-energy at most 0.055 J/m; no free particle, none through a wall, deepest penetration
-0.002 mm (die), 0.002 mm (shoe); mesh area -3.9 %; 537 steps, 190 dt halvings, Newton
-median 11 (max 59); 116 s. 2 ranks: the run above to the last figure (0.962, 0.967,
-0.842, 0.825; 528 steps, 181 halvings), 160 s.
-
-Powder through a wall: in every run so far every particle deeper than h/2 inside the die
-or the shoe was a free one (in no cell: no dofs, no interface element). The core now
-stops a free particle's ballistic flight where it crosses a rigid body's surface and
-removes its normal velocity (contact/free_flight.py, tested): run F, with up to 4 free
-particles, put none through a wall. Free particles are cut loose by the jumps.
-
-What does not work: (1) the 2-rank full run with MUMPS is not reliable: runs D and F
-met kinetic-energy jumps that rule 7 did not prevent (not located: 2-rank runs with
-MUMPS cannot be repeated; they predate the enclosure rule, which may be their cause
-too, not verified), run E the pinch under the foot at the far round. The SuperLU_DIST
-2-rank run completes with the enclosure rule (its jump at t = 0.4465 s was a
-born-penetrated interface element under a powder cell spanning the near edge's round;
-above), and the Newton stall at 0.691 s (needle cells of two near-coincident
-particles on the plate) is fixed by the core's removal of such pairs. (2) The strike-off is not clean. The trailing wall's foot slides at
-y = 0, but a PFEM shear band is at least one element (h = 3 mm = 0.15 D) thick: the
-particles within a spacing or two below the mouth are tied by their cells to the
-surplus the wall pushes, and they are dragged out over the far edge (1 rank, before the
-enclosure rule: the fill ratio lost 0.19 = 1.3 h / D between t = 0.52 s and 0.70 s and
-stayed at 0.773; with it 0.14, final 0.832). A
-resolved strike-off needs h well below D; not tried at h = 2 mm, nor with particle
-insertion (pfem.Refinement), for time.
+Measured runs, the settings tried and why they failed, and the fixes in the core they
+led to: docs/demo_notes.md, section "die_filling".
 
 Outputs in --out: pfem.pvd (ParaView series), history.csv (energies, Newton iterations,
 stage timings per step), die_filling.csv (the checks above, shoe position, energies,
 Newton iterations per step), fill_ratio.png, snapshots.png (die and shoe in grey, the
 powder coloured by speed) and die_filling.gif. A run that stops (StepFailed) still
 writes die_filling.csv up to its last step.
+
+Default: h = 3 mm, dt = 2 ms, to t = 0.86 s (the shoe's stop + 0.05 s); --quick: the
+same spacing and dt to t = 0.32 s, when the front wall reaches the cavity's far edge (the
+filling, without the strike-off).
 
     mpirun -n 2 python demos/die_filling.py --out results/die_filling
     python demos/die_filling.py --quick      # the filling, to t = 0.32 s (the test suite)
@@ -306,7 +105,7 @@ def die_outline(width, depth, wall, plate_left, plate_right, radius, segments=4,
     with powder under them, is cut by `far_segments` chords of the same radius (1: a 45
     deg chamfer): under a foot a round closes to a gap thinner than 0.1 mm over its last
     1.1 mm (at radius 6 mm), where a powder particle was pinched and Newton failed (run
-    E); a chamfer's wedge closes at 45 deg, wider than the two friction angles
+    E of docs/demo_notes.md); a chamfer's wedge closes at 45 deg, wider than the two friction angles
     (2 atan 0.3 = 33 deg) that would jam powder in it."""
     left_edge = rounded_corner((0.0, 0.0), (1.0, 0.0), (0.0, -1.0), radius, segments)
     right_edge = rounded_corner((width, 0.0), (0.0, 1.0), (1.0, 0.0), radius, far_segments)
@@ -625,10 +424,7 @@ def main(argv=None):
                         help="Coulomb friction coefficient powder-die and powder-shoe")
     parser.add_argument("--penalty-factor", type=float, default=10.0,
                         help="contact penalty / powder E")
-    # Kept from the earlier set-up (a column dropped into the cavity), whose landing was
-    # an impact: with gamma 0.6 its ringing left Newton on the edge (65 dt halvings, a
-    # particle through the die wall); gamma 0.7 damped it (29 halvings). Not re-measured
-    # for the shoe's pass, where the nose also lands on the cavity floor.
+    # 0.7 damped the ringing of a column landing in the cavity (docs/demo_notes.md)
     parser.add_argument("--gamma", type=float, default=0.7,
                         help="Newmark gamma, beta = (gamma + 1/2)^2 / 4")
     args = parse(parser, argv, checks=[

@@ -17,77 +17,30 @@ Quasi-static, not dynamic: forging at platen speeds of mm/s is ~1e6 times slower
 elastic wave crossing the billet (c = 6 km/s = 6e6 mm/s, 1.5 mm in 0.25 us), so inertia
 is negligible. `quasi_static=True` drops the mass term; each step solves equilibrium for
 one platen increment (100 steps to 50 %: 0.0075 mm = 0.15 spacing per step). Every step
-the particles are re-triangulated (remesh="always"). As in the earlier version of this
-demo (sticking platens as prescribed particle rows): alpha = 2.0, since the cloud
-stretches 2x sideways (there, alpha = 1.3 dropped stretched interior triangles from 40 %
-reduction on), and the backtracking line search "bt" (there, "basic" and "l2" stalled at
-~20 % on the small out-of-balance force a remesh leaves).
+the particles are re-triangulated (remesh="always"), with alpha = 2.0, since the cloud
+stretches 2x sideways, and the backtracking line search "bt", which passes the small
+out-of-balance force a remesh leaves.
 
 Platen force: the contact force of the top platen on the billet,
 F = -sim.contact_force("billet", "top")[1]; the bottom platen's must be equal and
-opposite (quasi-static equilibrium of the free billet; measured to 4e-13 relative).
-It is compared with the slab method for plane-strain upsetting with Coulomb friction,
+opposite (quasi-static equilibrium of the free billet). It is compared with the slab
+method for plane-strain upsetting with Coulomb friction,
 F = 2 k w (1 + mu w / (4 h)), k = sigma_y(eps) / sqrt 3 at the homogeneous strain
 eps = (2 / sqrt 3) ln(h0 / h), h the current height and w the measured contact face
 width (billet particles within 0.1 spacing of the platen face). With mu = 0 the upsetting
-is homogeneous and this is exact: --friction 0 --quick gives 381.6 N/mm at 10 % against
-382.7 (the test suite checks 1 %), every material row equally wide (results below).
+is homogeneous and this is exact (the test suite checks --friction 0 --quick to 1 %).
 
 Contact law of the billet-platen pairs (public options): penalty_factor 1
 (E_p = E = 210 GPa on the interface strain g / h; --penalty-factor) and
 tangential_ratio 0.01 (stick penalty E_t = 0.01 E_p; --tangential-ratio), instead of the
 library defaults 100 and 0.1. The penetration is then t_N h / E_p, 0.4 % of the spacing
-at 900 MPa contact pressure (measured: at most 2.2 % of the spacing, at the folds).
-Measured at spacing 0.05, 100 steps, mu = 0.2 (reduction reached, median Newton
-iterations per step):
+at 900 MPa contact pressure; the stiff defaults fail once the sides fold over onto the
+platens. The platens' particles lie on the billet's grid (the billet's face particles
+start on platen particles): on a shifted grid a billet particle at the end of the contact
+face can get no interface element and sink into the platen.
 
-    penalty_factor  tangential_ratio   reached   Newton median
-        100              0.1            26 %         9        (the library defaults)
-        100              0.01           23 %         6
-         10              0.1            45 %         8
-         10              0.001          31 %         5
-         10              0.01           50 %         7
-          3              0.01           50 %         7
-          1              0.01           50 %         6        (the default here)
-          1              0.03           50 %         6
-          1              0.001          50 %         7
-
-The stiff penalties fail (SNES at 25 iterations, after 4 dt halvings) once the sides
-fold over onto the platens (from ~20 %), with start-of-step residuals of 1e2 to 1e5 N/mm
-measured in the failing steps: with E_p = 100 E an interface element whose face moves
-by 1e-4 mm at a remesh changes its force by ~1000 N/mm; a softer penalty makes these
-jumps proportionally smaller. A softer stick penalty helps too (tangential_ratio 1 stops
-at 3 % with penalty_factor 100 on the coarse cloud of --quick, 0.1 at 13 %, 0.01 at
-40 %).
-
-Particle grids: the platens' particles lie on the billet's grid (the billet's face
-particles start on platen particles). With the platen grid shifted by half a spacing
-(and the library's default penalty) the frictionless run stops at 6 % reduction and
-the mu = 0.2 run at 22 %: a billet particle at the end of the contact face that has just
-slid past a platen particle gets no interface element (the contact Delaunay joins the
-platen segment ahead of it to another billet particle, and its projection falls outside
-the segment behind it), sinks into the platen (up to 0.12 spacing) and Newton fails.
-This is the end-of-face gap of contact/interface.py that benchmarks/contact_patch.py
-diagnoses; its "fix C1" (monkeypatched for the measurement) carries the shifted
-frictionless run to 50 % at 2-3 Newton iterations per step. The aligned grids avoid it
-here; why a few steps still take up to 25 Newton iterations (5 dt halvings in 103 steps)
-is not diagnosed.
-
-Results (default, 1 rank): platen force 398 / 530 / 713 / 1018 / 1521 N/mm at 10 / 20 /
-30 / 40 / 50 % (slab method 370 / 451 / 605 / 866 / 1279; the earlier sticking
-prescribed rows gave 400 / 513 / 656 / 856 / 1139 with a face fixed at 1 mm, the
-folded sides passing through the platen planes). The billet barrels: at 50 % its
-mid-height row is 2.09 mm wide, the contact face 1.74 mm, the initial top row 1.37 mm
-(the sides have folded onto the platens; dead zones under the platens, eps_p ~ 0, the
-shear cross, eps_p up to 1.84 at the face ends). Billet area change -0.26 %, all of it
-the elastic compression under the forging pressure (-0.26 %): nothing is lost to the
-remeshing. Newton median 6 per step (max 25, 5 dt halvings in 103 steps). 1 and 2 ranks
-agree to 5e-13 (forces). Wall time 47 s on 1 rank, 55 s on 2, on a 2-core machine
-shared with other jobs (load ~6; stage sums, 1 / 2 ranks: solve 36 / 42 s, Delaunay +
-alpha shape 3.2 / 2.5 s, form creation 3.0 / 4.2 s, mesh creation 1.4 / 2.7 s, transfer
-2.9 / 3.4 s); at load ~13 the same runs took 188 and 220 s. The frictionless run
-(--friction 0) stays homogeneous to 50 %: force 382 / 508 / 681 / 931 / 1310 N/mm against
-2 k w = 383 / 509 / 683 / 933 / 1313, median 3 Newton iterations, no dt halving, 23 s.
+Measured forces against the slab method, the penalty table and the shifted grids:
+docs/demo_notes.md, section "forging".
 
 Outputs in --out: pfem.pvd (ParaView series: displacement, velocity, von Mises,
 pressure, eps_p, stress; pfem_cells.pvd the body of each cell), eps_p.png (deformed
@@ -96,6 +49,9 @@ reduction, with the slab estimate), forging.gif (animation), history.csv (per st
 energies, Newton iterations, stage times), forging.csv (per step: reduction, top and
 bottom platen forces, billet area, row widths, penetration, energies, Newton iterations,
 slab estimate).
+
+Default: spacing 0.05 mm, 50 % reduction in 100 steps; --quick: spacing 0.1 mm, 10 %
+in 20 steps.
 
     mpirun -n 2 python demos/forging.py --out results/forging
     python demos/forging.py --quick          # 10 % reduction, coarse (the test suite)

@@ -10,168 +10,53 @@ the scaling of the quasi-2D channel experiments of Lube, Huppert, Sparks and Fre
     (L_inf - L0) / L0 = 1.2 a            for a < 2.3,
                         1.9 a^(2/3)      for a > 2.3.
 
-Set-up (defaults):
+Set-up (defaults: L0 = 0.1 m, a = 1, spacing h = L0 / 10):
 
 * Material: pfem.DruckerPrager(E = 1e6 Pa, nu = 0.3, rho = 1500 kg/m^3, cohesion 0,
   friction angle 30 degrees, dilatancy 0), glass beads or dry sand. E does not enter the
   runout of a rigid-plastic flow as long as the elastic compression under the column's
   own weight, rho g H0 / E = 0.6 % at a = 4, is small; a moderate E keeps the elastic
-  (and contact penalty, 100 E) modes soft, so the Newton iterations converge at the
-  dt the flow needs (about 0.2 spacing per step at 1-2 m/s) and the numerical damping
-  of Newmark gamma = 0.6 absorbs the elastic ringing the remeshing excites (the
-  sensitivity of the runout to E was not measured).
-* Wall (--wall smooth, the default): the half column with x fixed on the particles
-  initially at x = 0 (a smooth wall), y free. --wall symmetric simulates the whole
-  column, 2 L0 wide, spreading both ways (runouts averaged over the two sides), whose
-  plane of symmetry is the smooth wall: it checks that the pinned wall particles are
-  not what stops the a = 4 runs (below); they are not, the whole column fails the same.
-* Floor (--floor particles, the default): two rows of fixed particles of the column's
-  own body, at y = -h and -2h. A grain that reaches the floor is meshed with its rows
-  and sticks: a rough floor (no slip; the grains above shear at their own friction
-  angle, as on the sandpaper-lined floors of the experiments). The alpha shape meshes a
-  layer one spacing thick between the grains and the floor's top row under every grain
-  that covers new floor; its area is reported apart ("base layer") and taken off in the
-  mass balance. --floor contact is the rigid body (pfem.Rigid(), two rows below y = 0)
-  in penalty contact with Coulomb friction mu = tan(phi_wall) = 0.5 (--floor-friction),
-  its particles half a spacing off the column's (coincident particles of the two bodies
-  let base particles lose their interface element and sink). It is not the default:
-  particles the alpha shape cuts loose fly free, are in no interface element and fall
-  through the rigid floor, and a grain caught already inside the floor is pushed out by
-  a born-penetrated penalty element and shot off; many dt halvings (73 in the --quick
-  case against none).
-* Dynamic: Newmark gamma = 0.6, beta = (gamma + 1/2)^2 / 4, remeshed every step, alpha
-  1.3, dt 1 ms (the core halves dt on a failed step and grows it back), SNES line search
-  "bt" as in the forging demo (--linesearch; the half column at a = 4 fails at the same
-  time with bt and with the library's l2, a = 1 runs with both).
+  (and contact penalty) modes soft, so Newton converges at the dt the flow needs.
+* Wall (--wall smooth): the half column with x fixed on the particles initially at x = 0
+  (a smooth wall), y free. --wall symmetric simulates the whole column, 2 L0 wide,
+  spreading both ways (runouts averaged over the two sides).
+* Floor (--floor particles): two rows of fixed particles of the column's own body, at
+  y = -h and -2h. A grain that reaches the floor is meshed with its rows and sticks: a
+  rough floor (no slip; the grains above shear at their own friction angle, as on the
+  sandpaper-lined floors of the experiments). The alpha shape meshes a layer one spacing
+  thick between the grains and the floor's top row under every grain that covers new
+  floor; its area is reported apart ("base layer") and taken off in the mass balance.
+  --floor contact is a rigid body (pfem.Rigid()) in penalty contact with Coulomb friction
+  mu = 0.5 (--floor-friction); it is not the default because particles the alpha shape
+  cuts loose take part in no contact and fall through it.
+* Dynamic: Newmark gamma = 0.6, beta = (gamma + 1/2)^2 / 4 (its numerical damping absorbs
+  the elastic ringing the remeshing excites), remeshed every step, alpha 1.3, dt 1 ms
+  (in proportion to h; the core halves dt on a failed step and grows it back), SNES line
+  search "bt" (--linesearch).
 * The run lasts 4 tau, tau = sqrt(H0 / g) the free-fall time scale of the column (the
   experiments stop at about 3 tau); the kinetic energy at the end is printed beside its
   peak (rest: below a few % of it).
-* Particle insertion and removal (--refine, the default; --no-refine; --quick runs
-  without it unless --refine is given): pfem.Refinement(max_edge=1.6, min_distance=0.5)
-  at every remesh puts a particle at the midpoint of every interior cell edge longer
-  than 1.6 h and removes one of two particles closer than 0.5 h (not the supported or
-  boundary ones; remesh/insertion.py gives the reasons of the two numbers). With it the
-  floor reaches 2.5 (else 1.6) times the law's runout beyond the face: the thin tongue
-  ahead of the deposit runs to 1.7-2.0 times it, and a grain past the floor's end falls.
+* Particle insertion and removal (--refine; --no-refine): pfem.Refinement(max_edge=1.6,
+  min_distance=0.5) at every remesh puts a particle at the midpoint of every interior
+  cell edge longer than 1.6 h and removes one of two particles closer than 0.5 h (not the
+  supported or boundary ones; remesh/insertion.py gives the reasons of the two numbers).
+  Without it the runs at a = 2, 3 and 4 stopped where the flowing column shears past the
+  static wedge at the wall. The floor reaches 2.5 (without refinement 1.6) times the law's
+  runout beyond the face: a grain past the floor's end falls.
 
 Runout: L_inf is where the deposit's thickness, averaged over strips one spacing wide,
 first falls below one spacing going out from the wall (the thickness of a strip: the area
 of the cells of grains only inside it, each cell cut exactly at the strip's edges, over
 h). The deposit at rest is a body several particle rows thick, with a straight free
-surface, and ahead of it a tongue of one row of grains on the floor (its cells: the base
-layer under the grains and the zigzag between grains at different heights, 0.6-1.2 h of
-thickness with holes), which runs on to the farthest grain. A strip at least h thick
-holds the area of a full row of cells of grains above the base layer, that is two rows
-of grains; one row of grains is no continuum at spacing h (no particle inside it, one
-cell across; it is a feature of the particle insertion: with
---no-refine the farthest grain stayed within a spacing of the front, 1.09 against 1.00
-at a = 1, measured earlier). So the front is the end of the body the continuum
-resolves, the nearest it has to the toe of the deposit that the experiments read off
-side views. The farthest grain of the deposit (the largest cluster of meshed grains
-each within 1.5 h of another) is printed beside L_inf, and so is the front of the
-earlier measure, which put each cell's whole area in the strip of its centroid.
+surface, and ahead of it a tongue of one row of grains on the floor, which runs on to
+the farthest grain; one row of grains is no continuum at spacing h. So the front is the
+end of the body the continuum resolves, the nearest it has to the toe of the deposit
+that the experiments read off side views. The farthest grain of the deposit (the largest
+cluster of meshed grains each within 1.5 h of another) is printed beside L_inf, and so is
+the front with each cell's whole area put in the strip of its centroid.
 
-Why that earlier measure scattered by +-3 spacings at a = 1 (measured, h = L0 / 10, 1
-and 2 ranks, the thickness profile logged every step): (1) mostly the binning: a cell of
-area ~h^2 / 2 whose centroid crosses a strip's edge moves ~h / 2 of thickness at once,
-and the thin end of the deposit is 1.2-1.6 h thick over several strips, so one cell
-flips the first thin strip by several spacings. In the 1-rank run, with the deposit
-nearly at rest (kinetic energy 4 % of its peak), the strips 1.22 h and 1.32 h became
-0.81 h and 1.74 h in the last 3 steps (their sum kept) and the front went from 1.20 to
-0.70; in the same run continued to 6 tau it went 1.20, 0.70, 1.20 around 4.2 tau. Over
-the last 40 steps of five runs it took 0.7..1.3, 1.0..1.4, 0.9..1.2, 0.9..1.3, 0.7..1.2
-(up to 8 changes); with the cells cut at the strips' edges 1.1..1.2 or 1.3 (at most one
-change). (2) The flow is not quite at rest at 4 tau at a = 1 (kinetic energy 4-6 % of
-its peak; below 0.1 % from 4.8 tau on): the exact front is the same at 4 and 6 tau in a
-1-rank (1.30) and a 2-rank run (1.40); the earlier one went 0.70 -> 1.20 and 0.90 -> 1.30
-(its flicker). (3) Realisations that differ by roundoff are different flows at the
-scale of a spacing: the kinetic energies of a 1- and a 2-rank run differ by 1e-12 of
-the peak from t = 0.06 s, 1e-8 at 0.12 s, then 1e-2 within 5 ms at 0.13-0.28 s, when
-the particle insertion makes a different choice (the particle counts differ from then
-on); the deposits' bodies end within two spacings of each other (below) and their
-farthest grains within two (1.92-2.12). The flip repair changes the realisation, not
-the spread (1.20 with it off). It is not grains joining or leaving the alpha shape at
-the tip: the farthest grain is fixed from 3.5 tau on. With the h / 2 threshold instead
-(not used; the one-row tongue is 0.6-1.2 h thick, so h / 2 falls inside it), a = 1 gives
-1.4-1.6 and a = 4 6.90 (a hole in the tongue).
-
-Measured (defaults, h = L0 / 10, refinement on; 1 rank unless said; the machine was
-shared with other jobs, so the times are loose; runs on 2 ranks differ by a spacing or
-two, the flow amplifies roundoff):
-
-    a     runout (law, error)    farthest  steps  halvings  Newton  K(4 tau)/peak  wall
-    0.5   0.20 (0.6, -67 %)      0.98      286    0         5       2.0 %          29 s
-    1     1.00 (1.2, -17 %)      1.75      405    1         6       4.1 %          51 s
-          2 ranks: 1.00 (-17 %)  1.91      404    0         6       3.7 %          326 s
-    2     2.90 (2.4, +21 %)      4.70      573    3         6       0.09 %         163 s
-    3     4.00 (3.95, +1 %)      6.80      705    10        6       8e-8           315 s
-    4     5.60 (4.79, +17 %)     8.69      816    15        6       6.5e-6         247 s
-          2 ranks: 5.40 (+13 %)  9.52      815    13        6       1.9e-5         1031 s
-
-(Newton: the median per step; the farthest grain of the deposit's cluster, in runout
-units.) Re-measured on the code with the repair by flips (remesh/repair.py) and contact
-rule 7, quiet machine: a = 1: 0.70 (-42 %; farthest 2.04, 404 steps, 0 halvings, 11 s)
-on 1 rank, 1.10 (-8 %; 2.08, 405 steps, 2 halvings) and 0.70, 1.00 in two more 2-rank
-runs; with the flips turned off, 1 rank: 1.30 (+8 %). a = 4: 5.10 (+6.5 %; 8.95, 811
-steps, 5 halvings, 66 s) on 1 rank, 4.80 (+0.3 %; 8.84, 814 steps, 11 halvings, 61 s)
-on 2. So at a = 1 the runout of one run is known to +-0.3 (three spacings), not one: a
-hole in the porous thin end of the deposit (bins of thickness / h ... 1.58, 1.40, 0.61,
-1.37, 1.32 ... in the 1.00 run) stops the first-thin-bin front early. Taking the
-outermost bin at least a spacing thick instead was tried: a = 1 then gave 1.40 and
-a = 4 7.50 (+57 %: some part beyond the first thin bin is a spacing thick; not
-inspected), so it is not used.
-
-The table and the paragraph above used the centroid binning. With the cells cut at the
-strips' edges (the same code otherwise; shared machine, so the times are loose; the
-centroid binning's front and the farthest grain in brackets): a = 1, 1 rank: 1.30
-(+8 %; 0.70, 2.04; 404 steps, 0 halvings, 20 s), the same run to 6 tau 1.30 (1.20), with
-the flips turned off 1.20 (1.30, 2.11; 405 steps, 2 halvings); 2 ranks: 1.30 (1.40,
-1.92; 404 steps, 0 halvings, 49 s), 1.20 (1.20, 2.04; 406 steps, 4 halvings), 1.20 (1.20,
-2.12; 405 steps, 2 halvings) and a run to 6 tau 1.40 (1.30, 2.06; 606 steps, 0 halvings;
-1.40 also at 4 tau), with the flips turned off 1.40 (1.00, 2.05; 404 steps, 0
-halvings). Seven realisations: 1.20 to 1.40 (0 to +17 %), where the centroid binning
-gave 0.70 to 1.40. a = 4, 1 rank: 5.50 (+15 %; 5.10, 8.95; 811 steps, 5
-halvings, 257 s); 2 ranks: 5.90 (+23 %; 5.30, 8.99; 813 steps, 10 halvings, ~120 s) and
-5.70 (+19 %; 5.20, 8.71; 823 steps, 29 halvings, 155 s). There the body ends in a layer
-of two rows of grains, 1.1-1.4 h thick, whose extent differs by up to 4 spacings between
-realisations (the flow's, not the measure's: the front does not change over the last 40
-steps of any of the three); the centroid binning put the front 0.4-0.6 shorter in all
-three, as a first passage below a threshold of a profile made noisy (by the binning)
-comes early. At --resolution 20 (h = L0 / 20, dt 0.5 ms) a = 1 gives 1.50 (+25 %;
-1.45, 2.48; 812 steps, 8 halvings, about 130 s, kinetic energy at the end 6 % of its
-peak): that deposit's toe tapers over more strips, and a layer thinner than L0 / 10 is
-now resolved; with the threshold at L0 / 10 (two of its spacings) on its strips the
-same deposit ends at 1.15, on strips L0 / 10 wide at 1.40. The runout read from a
-tapering toe thus moves with the thinnest layer the continuum resolves; not
-investigated further (a = 4 at resolution 20 gave 7.35 with the centroid binning, not
-re-measured).
-
-The floor carries the weight of the mesh to 1.2 % or better in every run. At
-a = 4 the particle count of the column (grains and floor rows) grows from 713
-to 881 (900 on 2 ranks); the meshed area (grains and base layer) gains 18 % / 19 % of L0 H0,
-within the 23 % / 24 % the base layer can take. At a = 1 the area gains 11.5 % (12.6 %
-on 2 ranks) of L0 H0 within 20.7 % (20.6 %).
-
-Without refinement (--no-refine) a = 1 comes to rest at runout 1.00 (farthest grain
-1.09, 37 s; 0.80 on 2 ranks) and a = 0.5 at 0.20, but a = 2, 3, 4 end in StepFailed at
-t = 0.28, 0.20, 0.19 s (SNES reason -5, or "the increment inverts a cell", at dt / 32),
-the same at a = 4 with dt = 0.5 ms, with the l2 line search, with --wall symmetric and
-with transfer="particles": where the flowing upper column shears past the static wedge
-at the wall the particles along the wedge's top gather into fans of long thin cells, and
-a hole opens at the wall above the wedge (the ParaView series shows it). --alpha 2.0
-keeps the opening cells longer (a = 4 reaches t = 0.46 s, its front at runout 4.4 and
-still advancing) but bridges the hollows of the free surface (a = 1: meshed area +30 %
-of L0 H0 against +14 %). With particles inserted at the midpoints of the long edges
-(those of the fans among them) and removed where the cloud crowds, every a runs to rest
-(the cells' quality along the wedge was not measured).
-
-What the refined runs do not do well: a = 0.5 stays at 0.20 (-67 %: the deposit beyond
-the face is a tongue thinner than one spacing, which the thickness criterion does not
-count); at a >= 1 the farthest grain runs to 1.5-1.8 times L_inf, a thin tongue one or
-two cells thick sliding on the base layer (at --quick, h = L0 / 6, it reaches 2.3
-against 1.0 without refinement). The dt halvings at a = 3 and 4 come in the first 5-6
-steps (the release) and a few late in the spreading (t = 0.3-0.75 s); where in the
-cloud was not measured.
+Measured runouts for a = 0.5 to 4, their scatter between runs and ranks, and what was
+tried: docs/demo_notes.md, section "granular_collapse".
 
 Outputs in --out: pfem.pvd (ParaView series: displacement, velocity, von Mises,
 pressure, eps_p, stress), collapse.png (snapshots coloured by the equivalent plastic
@@ -181,6 +66,8 @@ lowest meshed grain, floor force, Newton iterations, dt halvings), history.csv
 (the core's record with the stage timings). With --sweep A [A ...] each aspect ratio runs
 into --out/a_<A>/, runout.csv lists the runouts and runout.png plots them against the
 two scaling laws (a run that stops with StepFailed is marked and the sweep goes on).
+
+--quick: a = 1, h = L0 / 6, dt = 2 ms, without refinement unless --refine is given.
 
     mpirun -n 2 python demos/granular_collapse.py --aspect 1
     python demos/granular_collapse.py --sweep 0.5 1 2 3 4
@@ -457,11 +344,9 @@ def run_case(aspect, args, out, comm):
         floor_force_final=(float(h["floor_fx"][-1]), float(h["floor_fy"][-1])),
         weight=GRANULAR["rho"] * G * area0[0],
         supported_weight=GRANULAR["rho"] * G * (h["area"][-1] + h["base_layer"][-1] + floor_area),
-        # floor force / weight of the mesh, median over the last 20 steps: a grain that
-        # joins or leaves the alpha shape at the tip changes the meshed weight by a cell
-        # and kicks the floor force for that one step (+10 to +30 % measured in single
-        # steps at rest); the median passes over such kicks, not over a deposit the
-        # floor does not carry (every step off)
+        # floor force / weight of the mesh, median over the last 20 steps: a grain joining
+        # or leaving the alpha shape at the tip kicks the floor force for one step; the
+        # median passes over such kicks, not over a deposit the floor does not carry
         floor_force_ratio=float(np.median(
             h["floor_fy"][-20:] / (GRANULAR["rho"] * G * (h["area"][-20:] + h["base_layer"][-20:]
                                                           + floor_area)))),

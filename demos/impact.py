@@ -8,58 +8,33 @@ t = 1.5 h / 2 m/s, stay in contact for about 0.095 s and fly apart. The run repo
 total linear momentum drift max|p(t) - p(0)| / |p(0)|, the largest growth of the total
 energy E = K + U + contact over E(0) = K(0), the final relative velocity and gap,
 the particles of each disk left inside the other (scene_checks.particles_inside_body on
-the last alpha shapes), the peak contact force and the wall time. p(0) and K(0) are
+the last alpha shapes), the peak contact force (N/m) and the wall time. p(0) and K(0) are
 computed from the initial alpha shapes (exact for the consistent mass of the first mesh,
 which takes its velocities from sim.particles.v).
 
 Time integration: Newmark gamma = 0.6, beta = (gamma + 1/2)^2 / 4 = 0.3025 (--gamma).
-The trapezoidal rule (gamma = 1/2, beta = 1/4) conserves energy for a linear system but
-not through this impact. The penalty spring of an interface element, E_p L_c / h_c =
-E_p / 2 = 50 E, with a boundary particle's mass gives a contact mode of period about
-2.6 ms at h = 0.1 m and 1.3 ms at h = 0.05 m: no usable dt resolves it. The trapezoidal
-rule does not damp that mode, and every time the active set changes within a step the
-one-sided law adds or removes work. The impact rings: the contact force flips between
-consecutive steps (7.6, 0, 12.7, 0.9, 15.0 kN/m at the first touch, h = 0.1 m,
-dt = 2 ms). Measured with gamma = 1/2 (staggered disks, see below):
+The penalty contact mode (a period of a few ms) is resolved by no usable dt; the
+trapezoidal rule (gamma = 1/2) does not damp it and the impact rings, the energy grows.
+gamma = 0.6 damps it; run --gamma 0.5 to see the ringing.
 
-    h = 0.1 m,  dt = 2 ms:    energy +2.3 %, 3 dt halvings            (the --quick case)
-    h = 0.1 m,  dt = 1 ms:    StepFailed at t = 0.170 s (SNES reason -6)
-    h = 0.05 m, dt = 1 ms:    no growth, -0.04 % at the end, force still alternating
-    h = 0.05 m, dt = 0.5 ms:  energy +508 % by t = 0.158 s, then StepFailed (the default case)
+Staggered disks: the right disk's particle cloud is turned by half its boundary spacing,
+so the first touch is particle on segment. A particle facing a convex corner of the other
+body projects beyond both faces there and gets no interface element (rule 5 of
+docs/method.md, section 4.1), so head-on particles are caught only once they have crossed;
+--aligned restores them.
 
-A smaller dt is worse, not better, while dt is of the order of the contact period. With
-gamma = 0.6 (spectral radius 0.82 at omega dt -> infinity, 0.9995 per step for the disks'
-own modes at omega dt = 0.1) the total energy never grows in any of six runs (h = 0.1
-and 0.05 m, dt = 2, 1, 0.5 ms): it falls by 3.5 % (--quick) and 1.5 % (default)
-through the impact, which is the numerical damping of the vibrations the impact leaves
-in the disks (coefficient of restitution 0.962 and 0.982). gamma = 0.6 is the choice;
-run --gamma 0.5 to see the ringing.
-
-Staggered disks. Body.disk puts particles at (x_c +- r, y_c), so two disks on one axis
-meet particle on particle. The interface mesh (contact/interface.py, test 5: the
-projection of the slave on the master segment must lie in [-1e-6, 1 + 1e-6]) gives no
-element to a particle that faces a convex corner of the other body from outside: it
-projects beyond the ends of both segments at that corner. The two leading particles
-are caught only after they have crossed, already some mm deep (up to v_rel dt), and the
-penalty energy of that born-penetrated element is added to the system: with --aligned,
-energy +1.2 % (--quick) and +4.7 % (default) with gamma = 0.6, +958 % with gamma = 1/2.
-The demo therefore turns the right disk's cloud by half its boundary spacing (a generic
-impact: particle against segment); --aligned restores the head-on particles.
-
-Measured (--quick: h = 0.1 m, dt = 2 ms, 100 steps; default: h = 0.05 m, dt = 0.5 ms,
-400 steps; both to t = 0.2 s; 1 and 2 ranks agree to 1e-13):
-
-    momentum drift          3.2e-15 (--quick), 8.6e-15 (default)
-    energy growth           <= 4e-15 (never above E(0)); final -3.5 % / -1.5 %
-    separated               yes: relative velocity +1.924 / +1.964 m/s, gap 0.055 / 0.126 m
-    particles inside        0 and 0
-    peak contact force      2.44e4 / 2.48e4 N/m at the closest approach
+Measured figures, the ringing with gamma = 1/2 and the aligned disks:
+docs/demo_notes.md, section "impact".
 
 Outputs in --out: pfem.pvd (ParaView series), history.csv (the core's per-step record),
 impact.csv (energies, momentum, contact force, gap, relative velocity per step),
 energies.png, closest_approach.png (von Mises at the closest approach) and impact.gif.
 
+Default: spacing h = 0.05 m, dt = 0.5 ms, to t = 0.2 s (400 steps); --quick: h = 0.1 m,
+dt = 2 ms (100 steps).
+
     mpirun -n 2 python demos/impact.py --out results/impact
+    python demos/impact.py --quick
     python demos/impact.py --quick --gamma 0.5          # the ringing trapezoidal rule
 """
 import csv
