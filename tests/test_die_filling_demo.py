@@ -1,10 +1,10 @@
-"""demos/die_filling.py --quick (issue 5, demo 2), on 1 and 2 ranks: a Drucker-Prager
+"""demos/die_filling.py --quick, on 1 and 2 ranks: a Drucker-Prager
 powder bed resting on the die plate in a shoe beside the die is carried at 0.1 m/s over
 a 20 x 20 mm die cavity and falls in as the shoe's open bottom passes over it. The quick
 mode is the full run's filling: it ends when the shoe's front wall reaches the cavity's
 far edge (t = 0.32 s), before the surplus slides over the filled cavity and the trailing
 wall strikes it off (the full run's strike-off, and the 2-rank full runs that did not
-reach the end, are in the demo's docstring).
+reach the end, are in docs/demo_notes.md, section "die_filling").
 
 Fill ratio = powder area inside the cavity / cavity area, from the powder's alpha-shape
 triangles clipped exactly to the cavity rectangle (demos/die_filling.py, fill_ratio).
