@@ -1,6 +1,6 @@
-"""Wall time per PFEM step, split by stage, for the foundation cantilever (issue 6, issue 2).
+"""Wall time per PFEM step, split by stage, for the elastic cantilever.
 
-Measured: the cantilever of the foundation issue (5 x 1 m, clamped at x = 0, E = 2.1e7 Pa,
+Measured: the cantilever of benchmarks/drivers/cantilever.py (5 x 1 m, clamped at x = 0, E = 2.1e7 Pa,
 nu = 0.3, rho = 800 kg/m^3, sudden gravity (0, -9.81), dt = 0.01 s) with remesh="always",
 at particle spacing 0.1, 0.05 and 0.025 m (561, 2121, 8241 particles), N steps each
 (--steps, default 50; --quick: 10 steps at 0.1 and 0.05). Per step, from
@@ -19,7 +19,7 @@ the one-off PETSc/first-assembly costs and is reported on its own):
 plus the total per step, the cost per particle per step (us) and the remeshing share
 (Delaunay+alpha + mesh creation + form creation + Step II smoothing, % of the step), and
 beside it the share with the step end counted too (until 2026-12-13 the whole of Steps
-II-III was the "transfer" column). Reference (issue 6): the remeshing stages (Delaunay,
+II-III was the "transfer" column). Target: the remeshing stages (Delaunay,
 alpha, boundary, mesh creation, transfer) should be <= 30 % of a step at 5e4 particles.
 
 --ladder: the particle-count ladder 1e3 ... 2e5 instead (spacing 1/n m with

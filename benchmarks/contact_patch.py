@@ -1,4 +1,4 @@
-"""Contact patch test (issue 4, check 1): two elastic blocks with non-matching spacings.
+"""Contact patch test: two elastic blocks with non-matching spacings.
 
 Set-up: lower block [0, 1] x [0, 0.5], upper block [0, 1] x [0.5, 1], both LinearElastic
 E = 1e6 Pa, nu = 0.3; the lower block on rollers at y = 0 (fix components (1,)), both
@@ -28,7 +28,7 @@ History (the results before the fix, measured with this script on the earlier co
 half-tributary two-pass weights and the contact Delaunay's strip only gave
 36 % / 16 % (upper / lower, 1.6 case) at the ends, where the coarse face's strip triangle
 next to the corner was missing; offering each slave the faces at its Delaunay
-neighbours (now rule 3 of contact/interface.py) left 2.9 % / 1.8 % at the particles
+neighbours (now rule 3 of docs/method.md, section 4.1) left 2.9 % / 1.8 % at the particles
 where the two grids coincide (x = 0, 0.5, 1), the two-pass weighting itself. The merged
 tributaries make the two-pass scheme exact for a uniform pressure.
 
@@ -225,7 +225,7 @@ def main(argv):
     header = ("| case | total force / (p * 1 m) - 1 (/ (p * current top width) - 1) | max penetration | upper dev interior / all (%) "
               "| lower dev interior / all (%) | upper / lower dev without 2 ends each side (%) "
               "| Newton per step | wall s |\n|---|---|---|---|---|---|---|---|")
-    md = ["# Contact patch test (issue 4, check 1)\n",
+    md = ["# Contact patch test\n",
           "Two blocks 1 x 0.5, E = 1e6 Pa, nu = 0.3, p = 1e3 Pa on top, quasi-static (2 load "
           "steps unless stated), default penalty (100 E). Pressure per face particle = "
           "|contact force| / tributary length; deviation from p. 'interior' = all face "
@@ -254,7 +254,7 @@ def main(argv):
     pen = max(r["max_penetration_over_fine_spacing"] for r in results.values())
     md += ["", "## Result\n",
            f"Largest |p_i / p - 1| over all face particles of all cases: {worst:.1e} "
-           f"(issue: 2 %); largest penetration {100 * pen:.4f} % of the finer spacing (issue: "
+           f"(target: 2 %); largest penetration {100 * pen:.4f} % of the finer spacing (target: "
            "1 %). Before (same script, earlier core): 36 % / 16 % at the ends with the contact "
            "Delaunay's strip only, 2.9 % / 1.8 % at the coincident particles once every face "
            "particle had its elements; see the module docstring."]

@@ -1,4 +1,4 @@
-"""Cook's membrane, plane strain, nearly incompressible (issue 3, item 4).
+"""Cook's membrane, plane strain, nearly incompressible.
 
 Trapezoid (0,0), (48,44), (48,60), (0,44); clamped at x = 0; a uniform vertical shear
 traction F/16 on the edge x = 48 (total force F); lambda = 0.75e4, mu = 0.375, i.e.
@@ -17,7 +17,7 @@ Reference run, in this file: plain dolfinx, Taylor-Hood P2/P1 (displacement, pre
 inf-sup stable), linear elasticity with the same data, gmsh meshes of the same sizes,
 MUMPS LU.
 
-Which reference? The issue quotes 16.43 (docs/pfem-method.md: FinEtools/FinEALE
+Which reference? The value usually quoted is 16.43 (FinEtools/FinEALE
 `Cook_3D_strain`, 16.432584 "NICE-T6 with Richardson"). FinEALE's own script measures the
 displacement at the node box x = 48, y = 52 -- the *mid-point of the loaded edge*
 (`fenode_select(fens, struct('box', [48,48,52,52,0,thickness], ...))`), not the corner

@@ -1,4 +1,4 @@
-"""Hertz line contact (issue 4, checks 3 and 5): an elastic cylinder on a rigid flat.
+"""Hertz line contact: an elastic cylinder on a rigid flat.
 
 Set-up (plane strain, per unit thickness): the lower half of a disk of radius R = 1 m
 (centre (0, R), flat top at y = R), LinearElastic E = 1e6 Pa, nu = 0.3, particles at the
@@ -283,7 +283,7 @@ def main(argv):
         runs=runs, penalty_x10_relative_change=penalty, within_5_percent=ok,
         penalty_a_change_below_2_percent=pen_ok, experiments=experiments,
         core_md5=core_version()), indent=1))
-    md = ["# Hertz line contact: elastic half cylinder on a rigid flat (issue 4, checks 3, 5)\n",
+    md = ["# Hertz line contact: elastic half cylinder on a rigid flat\n",
           f"R = {R} m, E = {E:g} Pa, nu = {NU}, E* = {E_STAR:.6g} Pa; target a = {A_TARGET} R "
           f"(P nominal {P_NOMINAL:.1f} N/m, q = {Q:.1f} Pa on the flat top), {STEPS} quasi-static "
           "load steps, SNES line search l2. Hertz a, p0 from the measured P (floor reaction). "

@@ -1,4 +1,4 @@
-"""Prandtl punch: a flat rigid punch indenting a J2 perfectly plastic block (issue 3, item 3).
+"""Prandtl punch: a flat rigid punch indenting a J2 perfectly plastic block.
 
 Plane strain, quasi-static, small penetration. Half model (x >= 0) of a rough flat punch
 of half-width a = 1 mm pressed into a block 10a wide (half width) and 5a deep:

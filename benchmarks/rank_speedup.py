@@ -1,4 +1,4 @@
-"""1 against 2 ranks at 1e5 particles, side by side in one run (issue 6's speed-up target).
+"""1 against 2 ranks at 1e5 particles, side by side in one run: the speed-up.
 
 The foundation cantilever (benchmarks/drivers/cantilever.py) with remesh="always" at
 spacing 1/141 m (100252 particles), N steps (--steps, default 8; --quick: spacing 1/71,
@@ -17,7 +17,7 @@ differ by about 3 %). Printed and written to results/rank_speedup{,_quick,_<N>_s
                     alpha shape, of all particles; the kept-shape test is split over
                     the ranks), % of the 2-rank steady step
 
-Target (issue 6): speed-up >= 1.6 at 1e5 particles. In the first ~10 steps the cells
+Target: speed-up >= 1.6 at 1e5 particles. In the first ~10 steps the cells
 do not change (the mesh is kept: no mesh creation, the reuse test instead of Qhull,
 each rank testing its share of the cells and edges);
 with --steps 30 the bending beam's cells flip and the run remeshes: rank 0 repairs the

@@ -1,4 +1,4 @@
-"""Skip what a scene does not need (issue 6): each skip's wall time with and without, and
+"""Skip what a scene does not need: each skip's wall time with and without, and
 the agreement of the results, side by side in one process.
 
 Each with/without pair runs in this one process, the order alternating between repeats
@@ -360,7 +360,7 @@ def main():
         "(trial_stress_times_area form) and the tangent is stored for all of them at every "
         "residual evaluation; not measured separately here.",
         "Contact pairs: the bounding-box filter drops a far pair before any interface "
-        "triangulation (contact/interface.py, test 1), so a far body costs the interface "
+        "triangulation (rule 1 of docs/method.md, section 4.1), so a far body costs the interface "
         "stage almost nothing (row 4); the far body's own bulk mesh, solve and transfer "
         "are real work and are not skipped (no sleeping of bodies at rest).",
     ]
@@ -373,13 +373,13 @@ def main():
         for r in rows)
     print(table)
     RESULTS.mkdir(exist_ok=True)
-    md = ("# Skip what a scene does not need (issue 6)\n\n"
+    md = ("# Skip what a scene does not need\n\n"
           f"`python benchmarks/skips.py --repeats {R} --steps {n} --contact-steps {nc}`, one "
           "rank, one process; each with/without pair runs side by side, order alternating, "
           f"median of {R} repeats of the time-stepping loop (set-up excluded). 'without' = the "
           "skip disabled, 'with' = the default. The machine has 2 cores shared with other "
           "jobs: differences of a few % are noise.\n\n" + table +
-          "\n## Skips the issue asks for that the code does not have (or has only in part)\n\n"
+          "\n## Skips the code does not have (or has only in part)\n\n"
           + "".join(f"- {m}\n" for m in missing) + notes(raw))
     stem = "skips_quick" if args.quick else "skips"
     (RESULTS / f"{stem}.md").write_text(md)

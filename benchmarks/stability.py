@@ -1,4 +1,4 @@
-"""Stress tests of numerical stability (issue 6): each run ends clean or with a clean error.
+"""Stress tests of numerical stability: each run ends clean or with a clean error.
 
 Eight cases, one or more runs (rows) each; every run is driven step by step through a
 Monitor that checks, after every committed step:
@@ -16,7 +16,7 @@ Monitor that checks, after every committed step:
 A run that raises pfem.StepFailed or ValueError is a "clean error" (its message is
 reported); any other exception is reported as CRASH with its traceback (a core bug).
 
-Cases (the 5 x 1 m cantilever is the foundation issue's: E = 2.1e7 Pa, nu = 0.3,
+Cases (the 5 x 1 m cantilever of benchmarks/drivers/cantilever.py: E = 2.1e7 Pa, nu = 0.3,
 rho = 800 kg/m^3, clamped at x = 0, sudden gravity, tip (5, 0.5)):
 
  1  10^4-step elastic vibration, spacing 0.2 (--long-spacing), dt 0.01, remesh="always",
@@ -31,8 +31,8 @@ rho = 800 kg/m^3, clamped at x = 0, sudden gravity, tip (5, 0.5)):
     (the geometry stays the 5 x 1 rectangle): first peak against the unjittered one
  4  90 % compression of a 1 x 1 m block (spacing 0.1, J2Plastic E = 1e7 Pa, nu = 0.3,
     sigma_y = 1e5 Pa, perfectly plastic), quasi-static, remeshed every step, dt 0.01 s,
-    top moved down at 1 m/s, bottom row fixed: (a) the top row driven (the issue's
-    set-up), (b) a rigid platen and a rigid floor, frictionless penalty contact. How far
+    top moved down at 1 m/s, bottom row fixed: (a) the top row driven (prescribed
+    particle rows), (b) a rigid platen and a rigid floor, frictionless penalty contact. How far
     it gets, block area, Newton iterations; on failure, a finite-difference check of the
     Jacobian at the last iterate and its condition number
  5  an elastic disk (R = 0.5 m, spacing 0.1, E = 1e8 Pa, nu = 0.3, rho = 1000) thrown at a
@@ -429,7 +429,7 @@ def _min_nn(points):
 
 # ----------------------------------------------------------------------------- case 4
 def case4_compression(platens):
-    """platens "rows": bottom row fixed, top row moved down (the issue's set-up; nothing
+    """platens "rows": bottom row fixed, top row moved down (prescribed rows; nothing
     stops material from flowing round the rows); "rigid": the same block between a
     pfem.Rigid floor (bottom row still fixed) and a rigid platen moving down, frictionless
     penalty contact."""
@@ -1155,7 +1155,7 @@ def findings(rows, meta):
 
 
 def markdown(rows, meta):
-    out = ["# Stress tests of numerical stability (issue 6)", "",
+    out = ["# Stress tests of numerical stability", "",
            f"`python benchmarks/stability.py{' --quick' if meta['quick'] else ''}` on one rank, "
            f"{meta['total_wall_s']:.0f} s in all (load average at the end "
            f"{meta['load_average'][0]:.2f} on a 2-core machine shared with others), finished "

@@ -1,4 +1,4 @@
-"""Work-precision: wall time against error for every verification problem (issue 6).
+"""Work-precision: wall time against error for every verification problem.
 
 Each problem runs a ladder of spacings h (or time steps dt) and records the wall time of
 the run and its error against a reference value:

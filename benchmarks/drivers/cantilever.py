@@ -1,4 +1,4 @@
-"""The foundation issue's cantilever, shared by the benchmark drivers.
+"""The elastic cantilever under sudden gravity, shared by the benchmark drivers.
 
 5 x 1 m, clamped at x = 0, plane strain, E = 2.1e7 Pa, nu = 0.3, rho = 800 kg/m^3,
 gravity (0, -9.81) m/s^2 applied suddenly at t = 0, dt = 0.01 s; tip point (5, 0.5).
@@ -30,7 +30,7 @@ def beam(spacing, material=None):
 
 def first_peak(t, uy, threshold=-0.05):
     """(u_y, t) at the first local minimum of u_y below threshold (m), as in
-    ../shared/peers/kratos/kratos_cantilever.py; (nan, nan) if there is none yet."""
+    the Kratos peer script kratos/kratos_cantilever.py (benchmarks/cantilever_peers.py); (nan, nan) if there is none yet."""
     t, uy = np.asarray(t, float), np.asarray(uy, float)
     i = np.flatnonzero((uy[1:-1] < uy[:-2]) & (uy[1:-1] <= uy[2:]) & (uy[1:-1] < threshold)) + 1
     return (float(uy[i[0]]), float(t[i[0]])) if len(i) else (float("nan"), float("nan"))

@@ -1,6 +1,6 @@
 """Plain dolfinx updated-Lagrangian Newmark run of the cantilever on a fixed mesh.
 
-The peer "dolfinx on a fixed mesh" of issue 6, self-contained (dolfinx + UFL only, so it
+The peer "dolfinx on a fixed mesh" of benchmarks/cantilever_peers.py, self-contained (dolfinx + UFL only, so it
 does not move when pfem_dolfinx changes): the physics of PFEM's elastic law
 (forms/momentum.py, forms/elastic.py, forms/kinematics.py): unknown du on Omega_n,
 midpoint strain and spin increments, Hughes-Winget rotation of sigma_n, hypoelastic
