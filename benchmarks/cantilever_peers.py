@@ -1,4 +1,4 @@
-"""Issue 6 side by side: PFEM vs fixed-mesh dolfinx vs Kratos on the foundation cantilever.
+"""Side by side: PFEM vs fixed-mesh dolfinx vs Kratos on the elastic cantilever.
 
 Measured, in one run on one machine, one rank and OMP_NUM_THREADS=1 each, as the wall time
 of the whole process (each code is spawned as a subprocess, so start-up, imports and mesh
@@ -8,18 +8,20 @@ rho = 800 kg/m^3, sudden gravity, dt = 0.01 s, t_end = 2 s) at spacing 0.1, 0.05
   - PFEM, remesh="always" (the method)          drivers/pfem_cantilever.py
   - PFEM, remesh="never" (our fixed mesh)       drivers/pfem_cantilever.py --remesh never
   - plain dolfinx UL Newmark on the Kratos grid drivers/dolfinx_fixed_cantilever.py
-  - Kratos Multiphysics 10.4.4 (own venv, /tmp/kratos-venv; skipped with a message if it
-    cannot be installed or ../shared/peers/kratos is absent): UpdatedLagrangianElement2D3N,
+  - Kratos Multiphysics 10.4.4 (own venv, /tmp/kratos-venv): UpdatedLagrangianElement2D3N,
     HyperElasticPlaneStrain2DLaw (Neo-Hookean), Newmark beta = 1/4, residual criterion
     rel 1e-6, sparse_lu, fixed nx x ny grid split along one diagonal
-    (../shared/peers/kratos/kratos_cantilever.py).
+    (kratos/kratos_cantilever.py of the peer scripts' folder, which is not part of this
+    repository: give it with --peers DIR or the environment variable PFEM_PEERS_DIR;
+    without it, or if Kratos cannot be installed, the Kratos columns are skipped with a
+    message and the PFEM and dolfinx columns run).
 and the first peak of u_y(5, 0.5) and its time for each (drivers/cantilever.first_peak).
 JIT caches are warmed by one untimed short run of each code first.
 
-Reference numbers (../shared/peers/README.md, "one of these machines", whole process, one
-thread): Kratos 5.2 / 22 / 103 s at 50x10 / 100x20 / 200x40 (issue 6: about 5, 22, 105 s);
+Reference numbers (the peer scripts' README.md, "one of these machines", whole process, one
+thread): Kratos 5.2 / 22 / 103 s at 50x10 / 100x20 / 200x40;
 plain dolfinx 1.1 / 3.2 / 16.4 s; Kratos first peak -0.6339 m at 0.48 s (50x10), -0.6522
-(100x20), -0.6574 (200x40); dolfinx agrees to 1e-4 m. Targets (issue 6): PFEM <= 0.5x Kratos
+(100x20), -0.6574 (200x40); dolfinx agrees to 1e-4 m. Targets: PFEM <= 0.5x Kratos
 at 0.1, <= 0.33x Kratos at 0.025, <= 1.5x fixed-mesh dolfinx at 0.025, first peak within
 1 % of the fixed-mesh (dolfinx) value at the same spacing.
 Writes results/cantilever_peers.{json,md} (cantilever_peers_quick.* with --quick).
@@ -43,10 +45,8 @@ sys.path.insert(0, str(DRIVERS))
 import cantilever as cl  # noqa: E402
 import kratos_env  # noqa: E402
 
-# ../shared next to the repository (a git worktree may sit one level deeper: ../../shared)
-_SHARED = [HERE.parents[1] / "shared", HERE.parents[2] / "shared"]
-KRATOS_SCRIPT = next((s for s in _SHARED if (s / "peers" / "kratos").is_dir()),
-                     _SHARED[0]) / "peers" / "kratos" / "kratos_cantilever.py"
+# the Kratos peer script, relative to the peer scripts' folder (--peers / PFEM_PEERS_DIR)
+KRATOS_SCRIPT = Path("kratos") / "kratos_cantilever.py"
 KRATOS_OPTIONS = ["--element", "UpdatedLagrangianElement2D3N", "--law",
                   "HyperElasticPlaneStrain2DLaw", "--scheme", "newmark", "--tol", "1e-6"]
 TARGET_KRATOS = {0.1: 0.5, 0.025: 0.33}
@@ -66,7 +66,7 @@ def timed(cmd, cwd=None):
     return wall, cl.parse(r.stdout)
 
 
-def commands(spacing, t_end, kratos_py):
+def commands(spacing, t_end, kratos_py, kratos_script=None):
     """{code: (cmd, post-processing)} for one spacing."""
     py, nx, ny = sys.executable, *cl.grid(spacing)
     args = ["--spacing", str(spacing), "--t-end", str(t_end)]
@@ -75,7 +75,7 @@ def commands(spacing, t_end, kratos_py):
             "dolfinx": ([py, DRIVERS / "dolfinx_fixed_cantilever.py", *args], None)}
     if kratos_py:
         out = tempfile.mkdtemp(prefix="kratos-cantilever-")
-        runs["kratos"] = ([kratos_py, KRATOS_SCRIPT.resolve(), "--nx", str(nx), "--ny", str(ny),
+        runs["kratos"] = ([kratos_py, kratos_script, "--nx", str(nx), "--ny", str(ny),
                            "--dt", str(cl.DT), "--tend", str(t_end), *KRATOS_OPTIONS,
                            "--out", out], out)
     return runs
@@ -92,11 +92,17 @@ def run_one(cmd, kratos_out):
     return res
 
 
-def kratos_setup(log):
-    if not KRATOS_SCRIPT.exists():
-        log(f"Kratos skipped: {KRATOS_SCRIPT} not found (needs ../shared next to the repo)")
-        return None
-    return kratos_env.kratos_python(log)
+def kratos_setup(peers, log):
+    """(python with Kratos, path of the Kratos script), or (None, None) with one message."""
+    script = Path(peers).expanduser().resolve() / KRATOS_SCRIPT if peers else None
+    if script is None or not script.exists():
+        log("Kratos columns skipped: "
+            + (f"{script} not found" if script else "no folder of peer scripts given")
+            + f" (give the folder that holds {KRATOS_SCRIPT} with --peers DIR or "
+              "PFEM_PEERS_DIR=DIR)")
+        return None, None
+    py = kratos_env.kratos_python(log)
+    return py, (script if py else None)
 
 
 def ratio_cell(num, den, target):
@@ -112,18 +118,21 @@ def main():
     p.add_argument("--t-end", type=float, default=2.0)
     p.add_argument("--quick", action="store_true", help="spacing 0.1, t_end 0.6 s")
     p.add_argument("--no-kratos", action="store_true")
+    p.add_argument("--peers", metavar="DIR", default=os.environ.get("PFEM_PEERS_DIR"),
+                   help="folder of the peer scripts, holding kratos/kratos_cantilever.py "
+                        "(default: $PFEM_PEERS_DIR; without it the Kratos columns are skipped)")
     a = p.parse_args()
     if a.quick:
         a.spacings, a.t_end = [0.1], 0.6
     notes = []
     log = lambda msg: (print(msg, flush=True), notes.append(msg))  # noqa: E731
-    kratos_py = None if a.no_kratos else kratos_setup(log)
-    for cmd, out in commands(0.1, 2 * cl.DT, kratos_py).values():     # warm JIT/file caches
+    kratos_py, kratos_script = (None, None) if a.no_kratos else kratos_setup(a.peers, log)
+    for cmd, out in commands(0.1, 2 * cl.DT, kratos_py, kratos_script).values():  # warm caches
         run_one(cmd, out)
     rows = []
     for h in a.spacings:
         row = {"spacing": h, "grid": "x".join(map(str, cl.grid(h)))}
-        for code, (cmd, out) in commands(h, a.t_end, kratos_py).items():
+        for code, (cmd, out) in commands(h, a.t_end, kratos_py, kratos_script).items():
             row[code] = run_one(cmd, out)
             print(f"  spacing {h}: {code:10s} {row[code]['wall_s']:7.2f} s, first peak "
                   f"{row[code]['first_peak']:.4f} m at {row[code]['t_first_peak']:.2f} s", flush=True)

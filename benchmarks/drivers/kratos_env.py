@@ -1,8 +1,9 @@
 """A throw-away Kratos Multiphysics 10.4.4 venv (/tmp/kratos-venv) for the peer runs.
 
-../shared/peers/README.md asks for Python 3.11 or 3.12, so one is
-looked for by trying candidates (pyenv shims may exist and not run). Everything is
-best effort: `kratos_python()` returns the venv's python, or None with a message why.
+The README of the Kratos peer scripts (benchmarks/cantilever_peers.py --peers DIR) asks
+for Python 3.11 or 3.12, so one is looked for by trying candidates (pyenv shims may exist
+and not run). Everything is best effort: `kratos_python()` returns the venv's python, or
+None with a message why.
 """
 import glob
 import os
@@ -54,7 +55,7 @@ def kratos_python(log=print):
         return py
     base = find_python()
     if base is None:
-        log("Kratos skipped: no Python 3.11/3.12 found (../shared/peers/README.md asks for 3.11 or 3.12)")
+        log("Kratos skipped: no Python 3.11/3.12 found (the Kratos peer scripts ask for 3.11 or 3.12)")
         return None
     log(f"installing Kratos {VERSION} into {VENV} with {base} (once) ...")
     steps = [[base, "-m", "venv", VENV], [py, "-m", "pip", "install", "-q", *PACKAGES]]
