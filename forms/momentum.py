@@ -53,14 +53,22 @@ class NewmarkCoefficients:
     tangent_q: object = None      # P_q = d sigma / d sigma_tr (4 x 4 quadrature)
 
 
+def newmark_rates(du, v_n, a_n, dt, beta, gamma):
+    """(a_{n+1} (m/s^2), v_{n+1} (m/s)) from the increment du (m): the Newmark
+    displacement update solved for a, then the velocity update. The one implementation
+    of both, for UFL expressions (the residual) and numpy arrays (the end of a step)."""
+    a_new = (du - dt * v_n - dt**2 * (0.5 - beta) * a_n) / (beta * dt**2)
+    return a_new, v_n + dt * ((1.0 - gamma) * a_n + gamma * a_new)
+
+
 def newmark_acceleration(c: NewmarkCoefficients):
-    """a_{n+1} from the increment (Newmark displacement update solved for a)."""
-    return (c.du - c.dt * c.v_n - c.dt**2 * (0.5 - c.beta) * c.a_n) / (c.beta * c.dt**2)
+    """a_{n+1} from the increment (UFL)."""
+    return newmark_rates(c.du, c.v_n, c.a_n, c.dt, c.beta, c.gamma)[0]
 
 
 def newmark_velocity(c: NewmarkCoefficients):
-    """v_{n+1} = v_n + dt ((1 - gamma) a_n + gamma a_{n+1})."""
-    return c.v_n + c.dt * ((1.0 - c.gamma) * c.a_n + c.gamma * newmark_acceleration(c))
+    """v_{n+1} from the increment (UFL)."""
+    return newmark_rates(c.du, c.v_n, c.a_n, c.dt, c.beta, c.gamma)[1]
 
 
 def trial_stress(c: NewmarkCoefficients):

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-FORMAT = 2        # 2: particles carry their support and load tags; the particle count
+FORMAT = 3        # the layout of the pickled state; a checkpoint of another layout is refused
 NAME = "checkpoint.pkl"
 
 
@@ -22,7 +22,7 @@ def state_of(sim) -> dict:
     if gauss is not None:
         keys, values = (np.concatenate(parts) for parts in zip(*sim.comm.allgather(gauss)))
         gauss = (keys, values)
-    fields = ("time", "step_index", "_dt_next", "_external_work", "history", "_reactions",
+    fields = ("clock", "_external_work", "history", "_reactions",
               "_contact_forces", "_friction_history", "_steps_since_remesh")
     # the last triangulation (rank 0) seeds the next one's kept diagonals (hysteresis.py)
     # bodies: the scene's initial particle counts (which scene); particle_count: the

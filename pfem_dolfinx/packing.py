@@ -64,7 +64,7 @@ class PackedCoefficients:
             if same:
                 position[same[0]] = f
         self._updates = {}      # (integral type, index) -> [(column slice, function, index)]
-        self._partial = True
+        self.partial = True     # whether refresh() updates the changing columns only
         for integral_type in cpp.integral_types:
             for i in range(cpp.num_integrals(integral_type, 0)):      # one cell type
                 cells = _entity_cells(cpp, integral_type, i)
@@ -75,7 +75,7 @@ class PackedCoefficients:
                         continue   # dolfinx packs zeros: the points are the cell's
                     index = None if cells is None else _value_index(f, cells)
                     if index is None or index.shape[1] != widths[k]:
-                        self._partial = False
+                        self.partial = False
                         continue
                     updates.append((slice(offsets[k], offsets[k + 1]), f, index))
                 self._updates[(integral_type, i)] = updates
@@ -94,7 +94,7 @@ class PackedCoefficients:
         """Gather the changing functions' current values into their columns (all of
         the form's coefficients when that cannot be done: then it repacks). Returns the
         packed dict."""
-        if self.coeffs is None or not self._partial:
+        if self.coeffs is None or not self.partial:
             return self.repack()
         for key, updates in self._updates.items():
             packed = self.coeffs[key]

@@ -18,6 +18,7 @@ from .contact.assembly import InterfaceData
 from .contact.config import Contact
 from .contact.free_flight import stop_at_rigid_surfaces
 from .contact.setup import interface_data
+from .clock import Clock
 from .gather import allgather_rows
 from .parallel import on_rank0
 from .materials import is_rigid
@@ -127,6 +128,10 @@ class StepRecord:
     momentum: np.ndarray = None           # total linear momentum int rho v (N s/m)
     body_area: np.ndarray = None          # per body: area of its cells at the step's end (m^2/m)
     body_mass: np.ndarray = None          # per body: int rho dA over its cells (kg/m)
+    # per body name, where this step's alpha shape came from: "kept" (the previous shape,
+    # remesh/reuse.py; "kept, split test" when every rank tested its share), "flipped"
+    # (remesh/repair.py) or "delaunay" (a fresh Delaunay + alpha shape); None: no Step I
+    alpha_shapes: dict = None
 
     @property
     def total_energy(self) -> float:
@@ -136,14 +141,13 @@ class StepRecord:
                 - self.external_work)
 
 
-def _body_totals(prob, areas, n_bodies, comm):
+def _body_totals(prob, end, n_bodies, comm):
     """Per body, over all ranks: (area (m^2/m), mass int rho dA (kg/m)) of its cells at
-    the step's end (areas: the end-of-step area of each local cell)."""
+    the end of the step `end` (an EndOfStep)."""
     own = prob.owned_body_cells
     body = prob.particle_body[prob.pmesh.cell_particles[own, 0]]
-    area = np.bincount(body, weights=areas[own], minlength=n_bodies)
-    mass = np.bincount(body, weights=prob.cell_density_new[own] * areas[own],
-                       minlength=n_bodies)
+    area = np.bincount(body, weights=end.areas[own], minlength=n_bodies)
+    mass = np.bincount(body, weights=end.density[own] * end.areas[own], minlength=n_bodies)
     return comm.allreduce(area), comm.allreduce(mass)
 
 
@@ -201,7 +205,7 @@ class Simulation:
                  refine=None, coincident_distance=0.05, reproducible=True,
                  shortcuts=RemeshShortcuts(), comm=MPI.COMM_WORLD):
         self.scene, self.comm = scene, comm
-        self.dt = positive_number("dt", dt, "s")
+        dt = positive_number("dt", dt, "s")
         self.beta, self.gamma = finite_number("beta", beta), finite_number("gamma", gamma)
         if not (0.0 < self.beta <= 0.5 and 0.0 <= self.gamma <= 1.0):
             raise ValueError(f"Newmark needs 0 < beta <= 0.5 and 0 <= gamma <= 1, got "
@@ -234,14 +238,14 @@ class Simulation:
         if not isinstance(shortcuts, RemeshShortcuts):
             raise ValueError(f"shortcuts must be a pfem.RemeshShortcuts, got {shortcuts!r}")
         self.shortcuts = shortcuts
-        self.max_retries = int(max_retries)
         self.checkpoint_every = int(checkpoint_every)
         if self.checkpoint_every < 0 or (self.checkpoint_every and checkpoint_dir is None):
             raise ValueError("checkpoint_every must be >= 0, and > 0 needs a checkpoint_dir")
         self.checkpoint_dir = checkpoint_dir
         self._restart_gauss = None
-        self.min_dt = (self.dt * 0.5**self.max_retries if min_dt is None
-                       else positive_number("min_dt", min_dt, "s"))
+        max_retries = int(max_retries)
+        self.clock = Clock(dt, dt * 0.5**max_retries if min_dt is None
+                           else positive_number("min_dt", min_dt, "s"), max_retries)
         for body in scene.bodies:
             if not hasattr(body.material, "lame"):
                 raise ValueError(f"body {body.name!r}: material must be a pfem material "
@@ -260,12 +264,10 @@ class Simulation:
                                    plastic=any(map(_is_plastic, self._materials)),
                                    dynamic=not self.quasi_static)
         self._set_constants()
-        self.time, self.step_index = 0.0, 0
         self.history: list[StepRecord] = []
         self._external_work = 0.0
         self._problem: StepProblem | None = None
         self._steps_since_remesh = 0
-        self._dt_next = self.dt
         self._reactions = np.zeros((len(scene.bodies), 2))
         self._particle_reactions = np.zeros_like(self.particles.x)
         self._triangulation = None
@@ -281,6 +283,7 @@ class Simulation:
         self._index_map = None     # old -> new particle ids of the last refinement
         self._split_edges = None   # its (edges (old ids), midpoints (new ids))
         self._mesh_keys = None
+        self._shape_sources = None  # per body name, where Step I's alpha shape came from
         self._friction_history = None
         self._contact_forces = {}
         self._check_initial_overlap()
@@ -375,20 +378,25 @@ class Simulation:
         kept: per body, the outcome of the kept-shape test already run by all ranks
         (_kept_shapes); the other bodies are tested here."""
         p, kept = self.particles, kept or {}
-        tris, previous_shapes = [], []
+        tris, previous_shapes, sources = [], [], []
         for i, body in enumerate(self.scene.bodies):
             sl = p.body_slice(i)
             persist = self._triangulation is not None and self.transfer == "persist"
             # a refined body's cells changed ids: fresh alpha shape, old diagonals kept
             remapped = self._remapped_cells.pop(i, None)
-            tri, flipped = None, False
+            tri, flipped, source = None, False, "delaunay"
             if persist and remapped is None:
                 # flipped None: the flips failed already, on all ranks (_kept_shapes)
                 tri, flipped = kept[i] if i in kept else (
                     self._kept_triangulation(i, p.x[sl], p.h[sl]), False)
+                source = "kept, split test" if i in kept else "kept"
                 if tri is None and flipped is False:
                     tri = self._flipped_triangulation(i, p.x[sl], p.h[sl])
                     flipped = tri is not None
+                if tri is None:
+                    source = "delaunay"
+                elif flipped and tri.cells is not self._triangulation[i][0].cells:
+                    source = "flipped"
             if tri is None:
                 try:
                     tri = alpha_shape_triangles(p.x[sl], p.h[sl], self.alpha)
@@ -404,10 +412,12 @@ class Simulation:
                     tri = dataclasses.replace(tri, cells=cells, boundary_edge_cells=(
                         boundary_edge_owners(cells, tri.boundary_edges, sl.stop - sl.start)))
             tris.append((tri, sl.start))
+            sources.append(source)
             # the previous shape, or (refined) its cells over the new ids
             previous_shapes.append(None if self._triangulation is None else
                                    self._triangulation[i][0] if remapped is None
                                    else remapped)
+        self._shape_sources = dict(zip((b.name for b in self.scene.bodies), sources))
         return self._without_enclosing_cells(tris, previous_shapes)
 
     def _without_enclosing_cells(self, tris, previous):
@@ -577,8 +587,8 @@ class Simulation:
                          and len(interface) == 0 and self._problem.contact is None
                          and np.array_equal(keys, self._mesh_keys))
             self._mesh_keys = keys
-        unchanged, interface, shapes = self.comm.bcast(
-            (unchanged, None if unchanged else interface, shapes), root=0)
+        unchanged, interface, shapes, self._shape_sources = self.comm.bcast(
+            (unchanged, None if unchanged else interface, shapes, self._shape_sources), root=0)
         if self.comm.rank != 0:
             self._replica_shapes.update(shapes)
         times["delaunay_alpha"] = time.perf_counter() - t0
@@ -684,7 +694,8 @@ class Simulation:
         for group in prob.plastic_groups:
             c = group.cells[transferred[group.cells]]
             if len(c):
-                result = group.material.return_mapping(sigma[c], prob.eps_p_n[c], self.dt)
+                result = group.material.return_mapping(sigma[c], prob.eps_p_n[c],
+                                                       self.clock.dt_next)
                 sigma[c] = result.stress
                 prob.eps_p_n[c] = result.eps_p
         prob.eps_p_new[:] = prob.eps_p_n
@@ -880,22 +891,35 @@ class Simulation:
             else:
                 value.value = finite_number("pressure value", raw)
 
-    def _absolute_tolerance(self):
+    def absolute_tolerance(self):
         """SNES atol (N/m): 1e-12 of the force E*h of a unit strain over one spacing."""
         E = max(b.material.E for b in self.scene.bodies)
         return 1e-12 * E * float(self.particles.h.min())
 
     def step(self, t_max=None) -> StepRecord:
-        """Advance one step, never past t_max (s; the step is shortened to land on it);
-        on divergence halve dt and retry (state never half-updated)."""
+        """One PFEM step (docs/method.md, section 1), never past t_max (s; the step is
+        shortened to land on it): Step I, the mesh of the particles (when the remesh
+        policy says so); the Newmark step solved on it, dt halved on failure; Steps II
+        and III at its end. The state is never half-updated: a step that fails raises
+        StepFailed with everything as before it."""
         if t_max is not None:
-            self._dt_next = min(self._dt_next, finite_number("t_max", t_max) - self.time)
+            self.clock.land_on(finite_number("t_max", t_max))
         times = {}
         remeshed = self._remesh_due()
         if remeshed:
-            self._build_problem(times)
-        dt, ok, retry, reason = self._dt_next, False, 0, 0
-        while not ok and retry <= self.max_retries and (retry == 0 or dt >= self.min_dt * (1 - 1e-12)):
+            self._build_problem(times)                                   # Step I
+        dt, iterations, retries, remeshed = self._solve(times, remeshed)
+        record = self._commit(dt, iterations, remeshed, retries, times)  # Steps II, III
+        if self.checkpoint_every and self.step_index % self.checkpoint_every == 0:
+            self.checkpoint(self.checkpoint_dir)
+        return record
+
+    def _solve(self, times, remeshed):
+        """The step's nonlinear solve from clock.dt_next: a failure on a moved mesh
+        (remesh="auto") rebuilds the mesh first, then dt is halved up to max_retries
+        times. Returns (dt, Newton iterations, halvings, remeshed); raises StepFailed."""
+        dt, ok, retry, reason = self.clock.dt_next, False, 0, 0
+        while not ok and self.clock.may_retry(retry, dt):
             t0 = time.perf_counter()
             reason, iterations, ok = self._try_step(dt)
             times["solve"] = times.get("solve", 0.0) + time.perf_counter() - t0
@@ -916,14 +940,10 @@ class Simulation:
                 reason = f"{reason} (converged, but the increment inverts a cell or is not finite)"
             raise StepFailed(
                 f"step {self.step_index + 1} from t={self.time:.6g} s did not converge after "
-                f"{retry} dt halvings (last dt={2 * dt:.3g} s, min_dt={self.min_dt:.3g} s, SNES "
+                f"{retry} dt halvings (last dt={2 * dt:.3g} s, min_dt={self.clock.min_dt:.3g} s, SNES "
                 f"reason {reason}); reduce dt, check supports and loads (a load above the limit "
                 "load of the structure has no solution), or raise max_retries")
-        record = self._commit(dt, iterations, remeshed, retry, times)
-        self._dt_next = min(self.dt, 2.0 * dt)
-        if self.checkpoint_every and self.step_index % self.checkpoint_every == 0:
-            self.checkpoint(self.checkpoint_dir)
-        return record
+        return dt, iterations, retry, remeshed
 
     def close(self):
         """Collective: free the PETSc objects of the current mesh's problem (matrix,
@@ -958,6 +978,10 @@ class Simulation:
         self._triangulation = triangulation if self.comm.rank == 0 else None
         for key in ("format", "bodies", "particle_count"):
             state.pop(key)
+        # where the run was in time; the time step settings are this Simulation's own
+        saved = state.pop("clock")
+        self.clock = dataclasses.replace(self.clock, t=saved.t, step=saved.step,
+                                         dt_next=saved.dt_next)
         for name, value in state.items():
             setattr(self, name, value)
         # the particle count may differ from the scene's (refine): the per-particle
@@ -983,7 +1007,7 @@ class Simulation:
         # Newton count from 3 to 7 on the fine cantilever.)
         guess = dt * prob.fields.v_n.x.array.reshape(-1, 2)
         for exact_tangent in (False, True):
-            reason, iterations = prob.solve(guess, dt, self._absolute_tolerance(),
+            reason, iterations = prob.solve(guess, dt, self.absolute_tolerance(),
                                             exact_tangent=exact_tangent)
             du = prob.du()
             ok = reason > 0 and np.isfinite(du).all() and not self._inverts_cells(prob, du)
@@ -1001,82 +1025,117 @@ class Simulation:
         return (prob.end_of_step_cell_areas(du) <= 0.0).any()
 
     @property
+    def time(self) -> float:
+        """t (s) at the end of the last committed step."""
+        return self.clock.t
+
+    @property
+    def step_index(self) -> int:
+        """The number of committed steps."""
+        return self.clock.step
+
+    @property
+    def dt(self) -> float:
+        """The nominal time step (s)."""
+        return self.clock.dt
+
+    @property
     def problem(self) -> StepProblem:
         return self._problem
 
     def _commit(self, dt, iterations, remeshed, retries, times):
-        """Steps II-III: end-of-step fields, smoothing of increments, particle motion."""
+        """The converged step's end: Step II (Gauss-point increments to the particles),
+        the contact bookkeeping, Step III (the particles move), then the step's record."""
         t0 = time.perf_counter()
-        prob, p = self._problem, self.particles
-        dofs = prob.commit_fields(dt, self.beta, self.gamma, self.quasi_static)
-        support_force = prob.support_forces_by_body(len(self.scene.bodies)) if self._supports else None
-        work = prob.gravity_work() + prob.support_work()
-        sigma_new, dsigma, deps_p, areas_new = prob.end_of_step_state()
-        own = prob.owned_body_cells
+        prob = self._problem
+        end = prob.end_of_step(dt, self.beta, self.gamma, self.quasi_static,
+                               len(self.scene.bodies), with_supports=bool(self._supports))
         # owned (particle, du, v_{n+1}, a_{n+1}) of every rank, gathered once
-        gathered = [allgather_rows(self.comm, part) for part in dofs]
+        gathered = [allgather_rows(self.comm, part) for part in end.owned()]
         t_smooth = time.perf_counter()
-        increments, lumped = self._smooth(prob.pmesh.cell_particles[own],
-                                          np.column_stack([dsigma, deps_p])[own],
-                                          areas_new[own], gathered)
+        self._smooth_to_particles(end, gathered)
         times["smoothing"] = time.perf_counter() - t_smooth     # Step II alone
+        self._update_particle_density(gathered[0])
+        contact_energy = self._keep_contact_state(prob)
+        self._update_particles(gathered, dt)                     # Step III
+        prob.advance(end)
+        self._keep_reactions(end)
+        self._external_work += end.work
+        self.clock.advance(dt)
+        self._steps_since_remesh += 1
+        times["transfer"] = time.perf_counter() - t0
+        record = self._step_record(prob, end, dt, iterations, remeshed, retries, times,
+                                   contact_energy)
+        self._shape_sources = None
+        self.history.append(record)
+        return record
+
+    def _smooth_to_particles(self, end, gathered):
+        """Step II: the body cells' increments of stress and eps_p onto the particles."""
+        prob, p = self._problem, self.particles
+        own = prob.owned_body_cells
+        increments, lumped = self._smooth(prob.pmesh.cell_particles[own],
+                                          np.column_stack([end.dsigma, end.deps_p])[own],
+                                          end.areas[own], gathered)
         p.stress += increments[:, :4]
         # the equivalent plastic strain only grows: its increments take the lumped
         # projection (a positive average), as the linear patch fit can undershoot zero
         p.eps_p += lumped[:, 4]
-        # The particle density (which seeds the cells a remesh creates; cells that
-        # survive keep their own rho A) is the density of the particle's elastic state,
-        # rho_I = rho_0 exp(p_I / K) (p compression positive, K the bulk modulus: the
-        # hypoelastic law's ln J = -p / K). Plastic flow is isochoric in J2 and on the
-        # Drucker-Prager cone with zero dilatancy, so this is the Lagrangian density of
-        # the material; it cannot drift. It is not a projection of the cells' densities:
-        # a cohesionless powder opening at its apex (stress-free, no tension) dilates its
-        # cells, which is void between separating grains, not looser grains; projected,
-        # that void entered the particles' density, the next remesh built compact cells
-        # from them, and the density ratcheted down (measured 1500 -> 25 kg/m^3 in a
-        # granular column collapse; the light particles then shot off). Not carried
-        # into new cells: the plastic dilatancy of a Drucker-Prager law with
-        # dilatancy_angle > 0. Particles in no cell (flying free) keep theirs.
+
+    def _update_particle_density(self, meshed_ids):
+        """rho_I = rho_0 exp(-p_I / K) on the meshed particles of deformable bodies: the
+        density of the particle's elastic state, which seeds the cells a remesh creates
+        (docs/method.md, section 5: not a projection of the cells' densities, whose
+        dilation in an opening powder is void, not looser material). Particles in no
+        cell keep theirs."""
+        p = self.particles
         meshed = np.zeros(len(p.x), bool)
-        meshed[gathered[0]] = True
+        meshed[meshed_ids] = True
         rho_0, bulk = self._particle_density_constants
         deformable = meshed & (bulk > 0.0)
         p.rho[deformable] = rho_0[deformable] * np.exp(
             -mandel.pressure(p.stress[deformable]) / bulk[deformable])
-        contact_energy = 0.0
-        if prob.contact is not None:
-            contact_energy = prob.contact.energy(self.comm)
-            self._contact_forces = self._pair_forces(prob)
-            elements, tractions = prob.contact.tangential_tractions(self.comm)
-            keys = prob.contact.interface.face_keys(len(p.x))[elements]
-            order = np.argsort(keys)
-            self._friction_history = (keys[order], tractions[order])
-        else:
+
+    def _keep_contact_state(self, prob) -> float:
+        """The step's contact forces per body pair and the friction history the next
+        interface mesh starts from; returns the stored contact energy (J/m)."""
+        if prob.contact is None:
             self._contact_forces, self._friction_history = {}, None
-        self._update_particles(gathered, dt)
-        prob.advance(sigma_new)
+            return 0.0
+        contact_energy = prob.contact.energy(self.comm)
+        self._contact_forces = self._pair_forces(prob)
+        elements, tractions = prob.contact.tangential_tractions(self.comm)
+        keys = prob.contact.interface.face_keys(len(self.particles.x))[elements]
+        order = np.argsort(keys)
+        self._friction_history = (keys[order], tractions[order])
+        return contact_energy
+
+    def _keep_reactions(self, end):
+        """The support forces of the step, per body and per particle (all ranks)."""
+        if end.support_force is None:
+            return
+        self._reactions = end.support_force
+        n = end.n_owned
+        ids, forces = (allgather_rows(self.comm, part)
+                       for part in (end.particles[:n], end.particle_support_force))
+        self._particle_reactions = np.zeros_like(self.particles.x)
+        self._particle_reactions[ids] = forces
+
+    def _step_record(self, prob, end, dt, iterations, remeshed, retries, times,
+                     contact_energy) -> StepRecord:
+        """The committed step's energies, momentum, mass balance and solver figures."""
+        own = prob.owned_body_cells
         lmbda, mu = prob.cell_lame
         strain_energy = self.comm.allreduce(float(np.sum(
-            complementary_energy_density(sigma_new[own], lmbda[own], mu[own]) * areas_new[own])))
+            complementary_energy_density(end.sigma[own], lmbda[own], mu[own])
+            * end.areas[own])))
         kinetic = prob.kinetic_energy()
         momentum = prob.linear_momentum()
-        body_area, body_mass = _body_totals(prob, areas_new, len(self.scene.bodies), self.comm)
-        self._external_work += work
-        if support_force is not None:
-            self._reactions = support_force
-            ids, forces = (allgather_rows(self.comm, part) for part in prob.particle_support_forces)
-            self._particle_reactions = np.zeros_like(p.x)
-            self._particle_reactions[ids] = forces
-        self.time += dt
-        self.step_index += 1
-        self._steps_since_remesh += 1
-        times["transfer"] = time.perf_counter() - t0
-        record = StepRecord(self.step_index, self.time, dt, kinetic, strain_energy,
-                            self._external_work, int(iterations), remeshed, retries, times,
-                            prob.residual_norms.copy(), contact_energy, momentum,
-                            body_area, body_mass)
-        self.history.append(record)
-        return record
+        body_area, body_mass = _body_totals(prob, end, len(self.scene.bodies), self.comm)
+        return StepRecord(self.step_index, self.time, dt, kinetic, strain_energy,
+                          self._external_work, int(iterations), remeshed, retries, times,
+                          prob.residual_norms.copy(), contact_energy, momentum,
+                          body_area, body_mass, self._shape_sources)
 
     def mixed_formulation(self, name) -> bool:
         """Whether the body is solved in the u-theta (mixed) formulation."""
@@ -1284,6 +1343,15 @@ class Simulation:
         if self.comm.rank != 0:
             return None
         return self._alpha_shapes()[self.scene.body_index(name)][0]
+
+    def cell_topology(self, name):
+        """(shape, adjacency) that the body's next kept-shape test starts from: its last
+        alpha shape as this rank holds it (rank 0 its own, the others the replica they
+        test their share of) and its remesh/reuse.py CellTopology, kept from step to
+        step (made here if it is not yet)."""
+        i = self.scene.body_index(name)
+        return self._previous_topology(i, self.particles.body_slice(i).stop
+                                       - self.particles.body_slice(i).start)
 
     def _alpha_shapes(self):
         return self._triangulation or self._pending_triangulation

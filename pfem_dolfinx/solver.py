@@ -20,6 +20,7 @@ from petsc4py import PETSc
 
 from .compiled_forms import CompiledForms, Fields, Spaces
 from .forms.mandel import elastic_tangent
+from .forms.momentum import newmark_rates
 from .contact.assembly import ContactAssembler, InterfaceData
 from .mesh import ParticleMesh, node_to_dof_block
 from .packing import PackedCoefficients
@@ -80,6 +81,32 @@ class PlasticGroup:
     elastic_compliance: np.ndarray         # C_el^{-1} (4, 4), Mandel
 
 
+@dataclass(frozen=True, eq=False)
+class EndOfStep:
+    """A converged step on one mesh, this rank's part (StepProblem.end_of_step): what
+    Steps II and III, the diagnostics and StepProblem.advance take."""
+
+    du: np.ndarray            # (blocks, 2) displacement increment per local dof block (m)
+    v: np.ndarray             # (blocks, 2) v_{n+1} (m/s)
+    a: np.ndarray             # (blocks, 2) a_{n+1} (m/s^2)
+    particles: np.ndarray     # (blocks,) particle of each block
+    n_owned: int              # the first n_owned blocks are this rank's
+    sigma: np.ndarray         # (cells, 4) sigma_{n+1} per local cell, Mandel (Pa)
+    dsigma: np.ndarray        # (cells, 4) its increment over the step (Pa)
+    deps_p: np.ndarray        # (cells,) increment of the equivalent plastic strain
+    areas: np.ndarray         # (cells,) end-of-step areas (m^2; 1 on interface cells)
+    density: np.ndarray       # (cells,) rho_{n+1} (kg/m^3; 0 on interface cells)
+    support_force: np.ndarray | None   # (bodies, 2) on each body's supports, all ranks (N/m)
+    particle_support_force: np.ndarray  # (n_owned, 2) per owned block, 0 where free (N/m)
+    work: float               # work of gravity and supports over the step, all ranks (J/m)
+
+    def owned(self):
+        """(particle ids, du, v_{n+1}, a_{n+1}) of the owned blocks (copies)."""
+        n = self.n_owned
+        return (self.particles[:n].copy(), self.du[:n].copy(), self.v[:n].copy(),
+                self.a[:n].copy())
+
+
 class StepProblem:
     """Spaces, fields, bound forms, Dirichlet conditions and the SNES of one mesh."""
 
@@ -129,7 +156,7 @@ class StepProblem:
         self._factor_on_rank0 = factor_on_rank0 and self.comm.size > 1
         self.snes = self._create_snes(petsc_options, prefix)
         self._tangent_lag = int(petsc_options.get("snes_lag_jacobian", 1))
-        self._exact_snes = None      # the same SNES without the lag, made when needed
+        self.exact_snes = None       # the same SNES without the lag, made when first needed
         self._petsc_options, self._prefix = petsc_options, prefix
         n_cells = len(pmesh.cell_particles)
         self.eps_p_n = np.zeros(n_cells)          # equivalent plastic strain, step start
@@ -389,12 +416,12 @@ class StepProblem:
         self.dt = dt
         snes = self.snes
         if exact_tangent and self.lags_tangent:
-            if self._exact_snes is None:
-                self._exact_snes = self._create_snes(
+            if self.exact_snes is None:
+                self.exact_snes = self._create_snes(
                     {**self._petsc_options, "snes_lag_jacobian": 1, "pc_precision": "double",
                      "pc_type": "lu"},
                     self._prefix + "exact_")
-            snes = self._exact_snes
+            snes = self.exact_snes
         unknown = self.fields.unknown
         unknown.x.array[:] = 0.0
         unknown.x.array[self.spaces.u_dofs] = initial_du.ravel()
@@ -474,40 +501,47 @@ class StepProblem:
         return _signed_areas(x + self._node_values(du_blocks), self._body_cell_nodes) * \
             self._orientation
 
-    def commit_fields(self, dt, beta, gamma, quasi_static):
-        """Newmark a_{n+1}, v_{n+1} at the dofs (kept until `advance`); returns the owned
-        (particle ids, du, v_{n+1}, a_{n+1}) for the particle update."""
+    def end_of_step(self, dt, beta, gamma, quasi_static, n_bodies, with_supports) -> "EndOfStep":
+        """The converged step's end (collective): Newmark v_{n+1}, a_{n+1} (quasi-static:
+        v = du / dt, a = 0), the support forces (with_supports), the work of gravity and
+        supports, and per local cell sigma_{n+1}, its increment, the plastic strain
+        increment, the end-of-step area and density. Nothing of the mesh changes until
+        `advance`."""
         du = self.du()
         v = self.fields.v_n.x.array.reshape(-1, 2)
         a = self.fields.a_n.x.array.reshape(-1, 2)
         if quasi_static:
             a_new, v_new = np.zeros_like(a), du / dt
         else:
-            a_new = (du - dt * v - dt**2 * (0.5 - beta) * a) / (beta * dt**2)
-            v_new = v + dt * ((1.0 - gamma) * a + gamma * a_new)
-        self._du, self._v_new, self._a_new = du, v_new, a_new
+            a_new, v_new = newmark_rates(du, v, a, dt, beta, gamma)
         n = self.n_owned_blocks
-        return (self.block_particle[:n].copy(), du[:n].copy(), v_new[:n].copy(), a_new[:n].copy())
-
-    def end_of_step_state(self):
-        """Per local cell: sigma_{n+1} (Mandel, Pa), its increment, the increment of the
-        equivalent plastic strain, and the end-of-step areas (m^2)."""
+        support_force, particle_force, supported_work = None, np.zeros((n, 2)), 0.0
+        if with_supports:
+            support_force, particle_force, supported_work = self._support_forces(n_bodies, du)
+        # gravity's work int rho g . du over Omega_n (exact for constant gravity) and the
+        # supports' sum F . du
+        work = (self.comm.allreduce(fem.assemble_scalar(self.forms.gravity_work))
+                + self.comm.allreduce(supported_work))
         sigma_new = self.trial_stress()
         if self.any_plastic:
             self.update_plastic_stress(sigma_new.copy())
             plastic = self.fields.elastic.x.array[self.dg0_dofs] < 0.5
             sigma_new[plastic] = self.fields.sigma_q.x.array.reshape(-1, 4)[plastic]
-        dsigma = sigma_new - self.fields.sigma_n.x.array.reshape(-1, 4)
-        deps_p = self.eps_p_new - self.eps_p_n
         areas_new = np.ones(len(sigma_new))
-        areas_new[self.body_cell] = np.abs(self.end_of_step_cell_areas(self._du))
+        areas_new[self.body_cell] = np.abs(self.end_of_step_cell_areas(du))
         # Lagrangian density: rho_{n+1} A_{n+1} = rho_n A_n on every (affine) cell
         rho = self.fields.rho.x.array[self.dg0_dofs]
-        self.cell_density_new = np.where(self.body_cell, rho * self._area_n / areas_new, 0.0)
-        return sigma_new, dsigma, deps_p, areas_new
+        return EndOfStep(
+            du=du, v=v_new, a=a_new, particles=self.block_particle, n_owned=n,
+            sigma=sigma_new, dsigma=sigma_new - self.fields.sigma_n.x.array.reshape(-1, 4),
+            deps_p=self.eps_p_new - self.eps_p_n, areas=areas_new,
+            density=np.where(self.body_cell, rho * self._area_n / areas_new, 0.0),
+            support_force=support_force, particle_support_force=particle_force, work=work)
 
-    def support_forces_by_body(self, n_bodies) -> np.ndarray:
-        """(n_bodies, 2) total support force on each body's supported particles (N/m)."""
+    def _support_forces(self, n_bodies, du):
+        """((n_bodies, 2) total support force on each body's supported particles, all
+        ranks; (n_owned, 2) the force on each owned block, 0 where free; this rank's
+        work sum F . du), forces in N/m, work in J/m."""
         n = self.n_owned_blocks
         forces = self.support_forces()
         supported = np.zeros((n, 2), bool)
@@ -520,29 +554,20 @@ class StepProblem:
         for c in range(2):
             out[:, c] = np.bincount(body[supported[:, c]], weights=forces[supported[:, c], c],
                                     minlength=n_bodies)
-        self._supported_work = float(np.sum(np.where(supported, forces * self._du[:n], 0.0)))
-        self.particle_support_forces = (self.block_particle[:n],
-                                        np.where(supported, forces, 0.0))   # owned blocks
-        return self.comm.allreduce(out)
+        work = float(np.sum(np.where(supported, forces * du[:n], 0.0)))
+        return self.comm.allreduce(out), np.where(supported, forces, 0.0), work
 
-    def support_work(self) -> float:
-        """Work of the support forces over the increment, sum F . du (J/m)."""
-        return self.comm.allreduce(getattr(self, "_supported_work", 0.0))
-
-    def gravity_work(self) -> float:
-        """int rho g . du over Omega_n (J/m), exact for constant gravity."""
-        return self.comm.allreduce(fem.assemble_scalar(self.forms.gravity_work))
-
-    def advance(self, sigma_new):
+    def advance(self, end: "EndOfStep"):
         """Make the end of step the new step start on this mesh: move the nodes by du,
-        v_n, a_n <- v_{n+1}, a_{n+1}, sigma_n <- sigma_{n+1}, eps_p_n <- eps_p_{n+1}."""
+        v_n, a_n <- v_{n+1}, a_{n+1}, sigma_n <- sigma_{n+1}, eps_p_n <- eps_p_{n+1},
+        rho_n <- rho_{n+1}."""
         x = self.pmesh.mesh.geometry.x
-        x[:, :2] += self._node_values(self._du)
-        self.fields.v_n.x.array[:] = self._v_new.ravel()
-        self.fields.a_n.x.array[:] = self._a_new.ravel()
-        self.fields.sigma_n.x.array[:] = sigma_new.ravel()
+        x[:, :2] += self._node_values(end.du)
+        self.fields.v_n.x.array[:] = end.v.ravel()
+        self.fields.a_n.x.array[:] = end.a.ravel()
+        self.fields.sigma_n.x.array[:] = end.sigma.ravel()
         self.eps_p_n[:] = self.eps_p_new
-        self.fields.rho.x.array[self.dg0_dofs] = self.cell_density_new
+        self.fields.rho.x.array[self.dg0_dofs] = end.density
         self.fields.unknown.x.array[:] = 0.0
         self._area_n = None
 
@@ -564,14 +589,14 @@ class StepProblem:
     def renew_solver(self):
         """Replace the SNES (and the exact-tangent one) by a fresh one, whose first
         iterate factorises the tangent anew."""
-        for snes in (self.snes, self._exact_snes):
+        for snes in (self.snes, self.exact_snes):
             if snes is not None:
                 snes.destroy()
-        self._exact_snes, self._factor_options = None, []
+        self.exact_snes, self._factor_options = None, []
         self.snes = self._create_snes(self._petsc_options, self._prefix)
 
     def destroy(self):
-        for obj in (self.snes, self._exact_snes, self.A, self._A_transpose, self.b, self.x):
+        for obj in (self.snes, self.exact_snes, self.A, self._A_transpose, self.b, self.x):
             if obj is None:
                 continue
             obj.destroy()

@@ -124,10 +124,10 @@ def test_symmetric_part_factor_converges_to_the_lu_steps(tmp_path):
     # Lagrangian stress update), and its symmetric part was factorised instead
     for sim in (ldlt, lu):
         prob = sim.problem
-        reason, _ = prob.solve(prob.du(), prob.dt, sim._absolute_tolerance(),
+        reason, _ = prob.solve(prob.du(), prob.dt, sim.absolute_tolerance(),
                                exact_tangent=True)
         assert reason > 0
-        assert factorising_pc_type(prob._exact_snes, tmp_path) == "lu"
+        assert factorising_pc_type(prob.exact_snes, tmp_path) == "lu"
         full = asymmetry(prob.A)
         print(f"|A - A^T| / |A| of the full tangent: {full:.1e}")
         assert 1e-6 < full < 1e-2, full

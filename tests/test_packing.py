@@ -35,7 +35,7 @@ def test_refresh_gives_dolfinx_packing_after_newton_changes():
     changing = [f.unknown, f.sigma_q, f.tangent_q]
     for form in (prob.forms.residual, prob.forms.jacobian):
         packed = PackedCoefficients(form, changing)
-        assert packed._partial
+        assert packed.partial
         packed.repack()
         rng = np.random.default_rng(0)
         for fn in changing:

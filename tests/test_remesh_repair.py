@@ -140,37 +140,22 @@ def test_the_bending_cantilever_remeshes_to_the_same_cells_with_and_without_flip
     comm = MPI.COMM_WORLD
     runs = []
     for repair in (True, False):
+        # without: no flips, and the kept shape tested on rank 0 alone
+        shortcuts = pfem.RemeshShortcuts() if repair else \
+            pfem.RemeshShortcuts(flip_repair=False, split_test=False)
         sim = pfem.Simulation(pfem.Scene([cantilever_body(0.05)], gravity=(0.0, -9.81)),
-                              dt=0.01, remesh="always", progress=False, comm=comm)
-        flips, shared_keeps = [0], [0]
-        if repair:
-            kept_shapes = sim._kept_shapes
-
-            def counted_keeps():
-                out = kept_shapes()
-                shared_keeps[0] += sum(tri is not None for tri, _ in out.values())
-                return out
-            sim._kept_shapes = counted_keeps
-            original = sim._flipped_triangulation
-
-            def counted(*args):
-                previous = sim._previous_topology(args[0], len(args[1]))[0]
-                tri = original(*args)
-                flips[0] += tri is not None and tri.cells is not previous.cells
-                return tri
-            sim._flipped_triangulation = counted
-        else:
-            sim._flipped_triangulation = lambda *args: None
-            sim._kept_shapes = lambda: {}
-        keys = []
+                              dt=0.01, remesh="always", progress=False, shortcuts=shortcuts,
+                              comm=comm)
+        keys, sources = [], []
         for _ in range(80):
-            sim.step()
+            sources.append(sim.step().alpha_shapes["beam"])
             if comm.rank == 0:
                 keys.append(np.sort(cell_keys(sim.current_cells(), len(sim.particles.x))))
             # the adjacency each rank keeps for the next step's test is the cells'
-            previous, topology = sim._previous_topology(0, len(sim.particles.x))
+            previous, topology = sim.cell_topology("beam")
             assert adjacency_consistent(topology, previous)
-        runs.append((keys, sim.particles.x.copy(), comm.bcast(flips[0], root=0), shared_keeps[0]))
+        runs.append((keys, sim.particles.x.copy(), sources.count("flipped"),
+                     sources.count("kept, split test")))
     (with_keys, with_x, flips, shared_keeps), (without_keys, without_x, _, _) = runs
     assert flips >= 1, "the run never repaired by flips: the test tests nothing"
     assert comm.size == 1 or shared_keeps >= 60, "the kept shape was not tested on all ranks"
