@@ -1,7 +1,11 @@
-"""The time of a run: t, the step count and the time step, with one owner."""
+"""The time of a run (t, the step count, the time step) and its time integrator."""
 from dataclasses import dataclass
 
-__all__ = ["Clock"]
+import numpy as np
+
+from .forms.momentum import newmark_rates
+
+__all__ = ["Clock", "Newmark"]
 
 
 @dataclass
@@ -35,3 +39,30 @@ class Clock:
         self.t += dt_taken
         self.step += 1
         self.dt_next = min(self.dt, 2.0 * dt_taken)
+
+
+@dataclass(frozen=True)
+class Newmark:
+    """Newmark's time integration: beta, gamma (0 < beta <= 1/2, 0 <= gamma <= 1;
+    1/4, 1/2 conserve energy); quasi_static drops the inertia (v = du / dt, a = 0)."""
+
+    beta: float = 0.25
+    gamma: float = 0.5
+    quasi_static: bool = False
+
+    def __post_init__(self):
+        if not (0.0 < self.beta <= 0.5 and 0.0 <= self.gamma <= 1.0):
+            raise ValueError(f"Newmark needs 0 < beta <= 0.5 and 0 <= gamma <= 1, got "
+                             f"beta={self.beta}, gamma={self.gamma} (energy-conserving: 1/4, 1/2)")
+
+    def rates(self, du, v_n, a_n, dt):
+        """(a_{n+1} (m/s^2), v_{n+1} (m/s)) of an increment du (m) over dt (s), numpy."""
+        if self.quasi_static:
+            return np.zeros_like(a_n), du / dt
+        return newmark_rates(du, v_n, a_n, dt, self.beta, self.gamma)
+
+    def set_constants(self, constants: dict):
+        """The forms' constants of the residual's Newmark and inertia terms."""
+        constants["beta"].value = self.beta
+        constants["gamma"].value = self.gamma
+        constants["inertia"].value = 0.0 if self.quasi_static else 1.0

@@ -18,7 +18,7 @@ from .contact.assembly import InterfaceData
 from .contact.config import Contact
 from .contact.free_flight import stop_at_rigid_surfaces
 from .contact.setup import interface_data
-from .clock import Clock
+from .clock import Clock, Newmark
 from .gather import allgather_rows
 from .parallel import on_rank0
 from .materials import is_rigid
@@ -206,10 +206,8 @@ class Simulation:
                  shortcuts=RemeshShortcuts(), comm=MPI.COMM_WORLD):
         self.scene, self.comm = scene, comm
         dt = positive_number("dt", dt, "s")
-        self.beta, self.gamma = finite_number("beta", beta), finite_number("gamma", gamma)
-        if not (0.0 < self.beta <= 0.5 and 0.0 <= self.gamma <= 1.0):
-            raise ValueError(f"Newmark needs 0 < beta <= 0.5 and 0 <= gamma <= 1, got "
-                             f"beta={self.beta}, gamma={self.gamma} (energy-conserving: 1/4, 1/2)")
+        self.integrator = Newmark(finite_number("beta", beta), finite_number("gamma", gamma),
+                                  bool(quasi_static))
         self.alpha = finite_number("alpha", alpha)
         if self.alpha <= 1.0:
             raise ValueError(f"alpha must be > 1 (typically 1.2-1.5), got {self.alpha}")
@@ -233,7 +231,7 @@ class Simulation:
                              f"larger one removes particles of ordinary clouds: use "
                              f"refine=pfem.Refinement(min_distance=...) for that), got "
                              f"{coincident_distance!r}")
-        self.quasi_static, self.progress = bool(quasi_static), bool(progress)
+        self.progress = bool(progress)
         self.reproducible = bool(reproducible)
         if not isinstance(shortcuts, RemeshShortcuts):
             raise ValueError(f"shortcuts must be a pfem.RemeshShortcuts, got {shortcuts!r}")
@@ -262,8 +260,9 @@ class Simulation:
         self.forms = CompiledForms(comm, [load.kind for _, load in self._loads],
                                    mixed=self._mixed_bodies.any(),
                                    plastic=any(map(_is_plastic, self._materials)),
-                                   dynamic=not self.quasi_static)
-        self._set_constants()
+                                   dynamic=not self.integrator.quasi_static)
+        self.integrator.set_constants(self.forms.constants)
+        self.forms.constants["gravity"].value[:] = self.scene.gravity
         self.history: list[StepRecord] = []
         self._external_work = 0.0
         self._problem: StepProblem | None = None
@@ -360,13 +359,6 @@ class Simulation:
         mask = self.particles.support_mask
         return [(np.flatnonzero(mask[:, k]), s.components, s.velocity, i)
                 for k, (s, i) in enumerate(supports)]
-
-    def _set_constants(self):
-        c = self.forms.constants
-        c["beta"].value = self.beta
-        c["gamma"].value = self.gamma
-        c["inertia"].value = 0.0 if self.quasi_static else 1.0
-        c["gravity"].value[:] = self.scene.gravity
 
     def on_rank0(self, fn):
         """fn() on rank 0, its result on every rank, or its error raised on every rank
@@ -1048,8 +1040,8 @@ class Simulation:
         the contact bookkeeping, Step III (the particles move), then the step's record."""
         t0 = time.perf_counter()
         prob = self._problem
-        end = prob.end_of_step(dt, self.beta, self.gamma, self.quasi_static,
-                               len(self.scene.bodies), with_supports=bool(self._supports))
+        end = prob.end_of_step(dt, self.integrator, len(self.scene.bodies),
+                               with_supports=bool(self._supports))
         # owned (particle, du, v_{n+1}, a_{n+1}) of every rank, gathered once
         gathered = [allgather_rows(self.comm, part) for part in end.owned()]
         t_smooth = time.perf_counter()

@@ -20,7 +20,6 @@ from petsc4py import PETSc
 
 from .compiled_forms import CompiledForms, Fields, Spaces
 from .forms.mandel import elastic_tangent
-from .forms.momentum import newmark_rates
 from .contact.assembly import ContactAssembler, InterfaceData
 from .mesh import ParticleMesh, node_to_dof_block
 from .packing import PackedCoefficients
@@ -501,19 +500,16 @@ class StepProblem:
         return _signed_areas(x + self._node_values(du_blocks), self._body_cell_nodes) * \
             self._orientation
 
-    def end_of_step(self, dt, beta, gamma, quasi_static, n_bodies, with_supports) -> "EndOfStep":
-        """The converged step's end (collective): Newmark v_{n+1}, a_{n+1} (quasi-static:
-        v = du / dt, a = 0), the support forces (with_supports), the work of gravity and
+    def end_of_step(self, dt, integrator, n_bodies, with_supports) -> "EndOfStep":
+        """The converged step's end (collective): v_{n+1}, a_{n+1} of the time integrator
+        (clock.Newmark), the support forces (with_supports), the work of gravity and
         supports, and per local cell sigma_{n+1}, its increment, the plastic strain
         increment, the end-of-step area and density. Nothing of the mesh changes until
         `advance`."""
         du = self.du()
         v = self.fields.v_n.x.array.reshape(-1, 2)
         a = self.fields.a_n.x.array.reshape(-1, 2)
-        if quasi_static:
-            a_new, v_new = np.zeros_like(a), du / dt
-        else:
-            a_new, v_new = newmark_rates(du, v, a, dt, beta, gamma)
+        a_new, v_new = integrator.rates(du, v, a, dt)
         n = self.n_owned_blocks
         support_force, particle_force, supported_work = None, np.zeros((n, 2)), 0.0
         if with_supports:
