@@ -11,6 +11,7 @@ import numpy as np
 from mpi4py import MPI
 
 from . import clouds
+from .parallel import on_rank0  # gmsh is not MPI-aware: clouds are made on rank 0
 from .validation import finite_points, positive_number
 
 MaskFn = Callable[[np.ndarray], np.ndarray]
@@ -33,21 +34,6 @@ class BoundaryLoad:
     kind: str                              # "traction" or "pressure"
     selected: np.ndarray
     value: Callable[[float], object]       # t (s) -> (tx, ty) or p
-
-
-def _on_rank0_then_broadcast(make_points, comm=MPI.COMM_WORLD):
-    """Run a gmsh-based cloud generator on rank 0 only (gmsh is not MPI-aware) and
-    broadcast its points, or its error, so every rank gets the same result."""
-    result, error = None, None
-    if comm.rank == 0:
-        try:
-            result = make_points()
-        except Exception as exc:  # re-raised on every rank below
-            error = exc
-    result, error = comm.bcast((result, error), root=0)
-    if error is not None:
-        raise error
-    return result
 
 
 def particle_mask(name: str, mask_fn: MaskFn, x: np.ndarray, what: str) -> np.ndarray:
@@ -97,19 +83,19 @@ class Body:
     @classmethod
     def disk(cls, name, center, radius, spacing, material):
         """Nodes of a gmsh mesh of the disk, characteristic length `spacing` (m)."""
-        points = _on_rank0_then_broadcast(lambda: clouds.disk_cloud(center, radius, spacing))
+        points = on_rank0(MPI.COMM_WORLD, lambda: clouds.disk_cloud(center, radius, spacing))
         return cls(name, points, material, spacing)
 
     @classmethod
     def polygon(cls, name, vertices, spacing, material):
         """Nodes of a gmsh mesh of a simple polygon (vertices (K, 2), m)."""
-        points = _on_rank0_then_broadcast(lambda: clouds.polygon_cloud(vertices, spacing))
+        points = on_rank0(MPI.COMM_WORLD, lambda: clouds.polygon_cloud(vertices, spacing))
         return cls(name, points, material, spacing)
 
     @classmethod
     def from_gmsh(cls, name, model_or_msh_file, material, spacing=None):
         """Nodes of a user's gmsh model (the gmsh.model module) or of a .msh file."""
-        points = _on_rank0_then_broadcast(lambda: clouds.gmsh_cloud(model_or_msh_file))
+        points = on_rank0(MPI.COMM_WORLD, lambda: clouds.gmsh_cloud(model_or_msh_file))
         return cls.from_points(name, points, material, spacing)
 
     @classmethod

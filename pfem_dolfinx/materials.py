@@ -3,7 +3,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .validation import finite_number, positive_number
+from .validation import finite_number, non_negative_number, positive_number
 
 
 @dataclass(frozen=True)
@@ -41,18 +41,11 @@ def _validate_plastic_common(material):
     LinearElastic does), hardening and viscosity (>= 0), rate exponent (> 0)."""
     base = LinearElastic(material.E, material.nu, material.rho)
     checked = dict(E=base.E, nu=base.nu, rho=base.rho,
-                   hardening=_non_negative("hardening", material.hardening),
-                   viscosity=_non_negative("viscosity", material.viscosity),
+                   hardening=non_negative_number("hardening", material.hardening),
+                   viscosity=non_negative_number("viscosity", material.viscosity),
                    rate_exponent=positive_number("rate_exponent", material.rate_exponent))
     for name, value in checked.items():
         object.__setattr__(material, name, value)
-
-
-def _non_negative(name, value):
-    number = finite_number(name, value)
-    if number < 0.0:
-        raise ValueError(f"{name} must be >= 0, got {number!r}")
-    return number
 
 
 @dataclass(frozen=True)
@@ -119,7 +112,7 @@ class DruckerPrager:
 
     def __post_init__(self):
         _validate_plastic_common(self)
-        object.__setattr__(self, "cohesion", _non_negative("cohesion", self.cohesion))
+        object.__setattr__(self, "cohesion", non_negative_number("cohesion", self.cohesion))
         phi = finite_number("friction_angle", self.friction_angle)
         psi = finite_number("dilatancy_angle", self.dilatancy_angle)
         if not 0.0 <= phi < 90.0 or not 0.0 <= psi <= phi:

@@ -2,10 +2,7 @@
 import numpy as np
 from scipy.spatial import cKDTree
 
-
-def _edge_keys(a, b, n):
-    lo, hi = np.minimum(a, b), np.maximum(a, b)
-    return lo.astype(np.int64) * n + hi
+from .keys import lookup, pair_keys
 
 
 def particles_inside_body(points, cells, boundary_edges, boundary_particles, queries,
@@ -31,14 +28,12 @@ def particles_inside_body(points, cells, boundary_edges, boundary_particles, que
     closed = (lam > -tolerance).all(axis=-1)
     zero = np.abs(lam) <= tolerance
     nzero = zero.sum(axis=-1)
-    boundary_keys = np.sort(_edge_keys(boundary_edges[:, 0], boundary_edges[:, 1], n))
+    boundary_keys = np.sort(pair_keys(boundary_edges[:, 0], boundary_edges[:, 1], n))
     # one zero coordinate: the point is on the edge opposite that vertex
     i = np.argmax(zero, axis=-1)
     ea = np.take_along_axis(tri, ((i + 1) % 3)[..., None], axis=-1)[..., 0]
     eb = np.take_along_axis(tri, ((i + 2) % 3)[..., None], axis=-1)[..., 0]
-    keys = _edge_keys(ea, eb, n)
-    pos = np.clip(np.searchsorted(boundary_keys, keys), 0, len(boundary_keys) - 1)
-    on_boundary_edge = boundary_keys[pos] == keys
+    on_boundary_edge = lookup(boundary_keys, pair_keys(ea, eb, n))[1]
     # two zero coordinates: the point is at the vertex with the non-zero one
     j = np.argmax(~zero, axis=-1)
     vertex = np.take_along_axis(tri, j[..., None], axis=-1)[..., 0]

@@ -29,7 +29,7 @@ from .remesh.alpha_shape import boundary_edge_owners, triangulation_of
 from .remesh.enclosure import enclosing_cells, new_cells
 from .remesh.hysteresis import keep_previous_diagonals
 from .remesh.insertion import (Refinement, close_pairs, coincident_particles, crowded_particles,
-                               insertion_edges, key_digits,
+                               insertion_edges,
                                refined_arrays, remap_keys, split_cells)
 from .remesh.repair import flip_repair
 from .remesh.reuse import CellTopology, SplitBalance, kept_shape_test
@@ -38,7 +38,8 @@ from .contact.interface import anticipation_distance, bounding_boxes_overlap
 from .scene_checks import overlapping_bodies
 from .solver import (DEFAULT_PETSC_OPTIONS, SMALL_PROBLEM_LU, SMALL_PROBLEM_UNKNOWNS,
                      SMOOTH_DISPLACEMENT_MUMPS, SMOOTH_PROBLEM_OPTIONS, StepProblem)
-from .transfer import (carried_over_values, cell_keys, gauss_values_from_particles,
+from .keys import cell_keys, key_digits
+from .transfer import (carried_over_values, gauss_values_from_particles,
                        patch_recovered_increments, smoothed_increments)
 from .validation import finite_number, finite_vector, positive_number
 from .forms import mandel

@@ -23,7 +23,8 @@ from .forms.mandel import elastic_tangent
 from .contact.assembly import ContactAssembler, InterfaceData
 from .mesh import ParticleMesh, node_to_dof_block
 from .packing import PackedCoefficients
-from .transfer import cell_keys
+from .keys import cell_keys, lookup
+from .remesh.alpha_shape import triangle_areas
 
 # Newton with a secant line search and MUMPS LU. QAMD ordering: every new mesh needs a
 # new MUMPS analysis, and QAMD's is several times faster than the automatic choice's for
@@ -283,8 +284,7 @@ class StepProblem:
         element_keys = cell_keys(interface.nodes, n_particles)
         order = np.argsort(element_keys)
         keys = cell_keys(self.pmesh.cell_particles[contact_cells], n_particles)
-        pos = np.clip(np.searchsorted(element_keys[order], keys), 0, len(order) - 1)
-        elements = order[pos]
+        elements = order[lookup(element_keys[order], keys)[0]]
         assert np.array_equal(element_keys[elements], keys), "interface cell without element"
         u_dofs = self.spaces.u_dofs.reshape(-1, 2)
         particle_dofs = np.full((n_particles, 2), -1, np.int64)
@@ -496,8 +496,9 @@ class StepProblem:
         x = self.pmesh.mesh.geometry.x[:, :2]
         if self._body_cell_nodes is None:
             self._body_cell_nodes = self.pmesh.mesh.geometry.dofmaps[0][self.body_cell]
-            self._orientation = np.sign(_signed_areas(x, self._body_cell_nodes))
-        return _signed_areas(x + self._node_values(du_blocks), self._body_cell_nodes) * \
+            self._orientation = np.sign(triangle_areas(x, self._body_cell_nodes, signed=True))
+        return triangle_areas(x + self._node_values(du_blocks), self._body_cell_nodes,
+                              signed=True) * \
             self._orientation
 
     def end_of_step(self, dt, integrator, n_bodies, with_supports) -> "EndOfStep":
@@ -575,7 +576,7 @@ class StepProblem:
         """Total area of the owned cells over all ranks (m^2)."""
         cells = self.pmesh.mesh.geometry.dofmaps[0][self.owned_body_cells]
         x = self.pmesh.mesh.geometry.x[:, :2]
-        return self.comm.allreduce(float(np.abs(_signed_areas(x, cells)).sum()))
+        return self.comm.allreduce(float(triangle_areas(x, cells).sum()))
 
     def linear_momentum(self) -> np.ndarray:
         """int rho v dx over the bodies (N s/m)."""
@@ -643,8 +644,3 @@ def _set_mumps_controls(snes, A, petsc_options) -> dict:
     return {(factor.getOptionsPrefix() or "") + "pc_precision": precision}
 
 
-def _signed_areas(x, cells):
-    """Signed triangle areas (m^2) of cells (M, 3) over coordinates x (N, 2)."""
-    p0, p1, p2 = x[cells[:, 0]], x[cells[:, 1]], x[cells[:, 2]]
-    return 0.5 * ((p1[:, 0] - p0[:, 0]) * (p2[:, 1] - p0[:, 1])
-                  - (p1[:, 1] - p0[:, 1]) * (p2[:, 0] - p0[:, 0]))

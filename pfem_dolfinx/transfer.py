@@ -13,6 +13,7 @@ import numpy as np
 from mpi4py import MPI
 
 from .gather import allgather_rows
+from .keys import lookup
 
 
 def gauss_values_from_particles(cell_particles: np.ndarray, particle_values: np.ndarray):
@@ -49,14 +50,6 @@ def lumped_quotient(mass, sums):
     return out
 
 
-def cell_keys(cell_particles: np.ndarray, n_particles: int) -> np.ndarray:
-    """One int64 key per triangle from its sorted particle triple (order-free identity)."""
-    if n_particles >= 2_000_000:   # n^3 must fit in int64
-        raise ValueError("cell keys support up to 2e6 particles")
-    s = np.sort(cell_particles, axis=1).astype(np.int64)
-    return (s[:, 0] * n_particles + s[:, 1]) * n_particles + s[:, 2]
-
-
 def carried_over_values(comm, old_keys, old_values, new_keys):
     """Gauss values of triangles that survive a remesh unchanged (same three particles).
 
@@ -69,8 +62,7 @@ def carried_over_values(comm, old_keys, old_values, new_keys):
     values = allgather_rows(comm, old_values)
     order = np.argsort(keys)
     keys, values = keys[order], values[order]
-    pos = np.clip(np.searchsorted(keys, new_keys), 0, max(len(keys) - 1, 0))
-    found = (keys[pos] == new_keys) if len(keys) else np.zeros(len(new_keys), bool)
+    pos, found = lookup(keys, new_keys)
     out = np.zeros((len(new_keys), old_values.shape[1]))
     out[found] = values[pos[found]]
     return out, found

@@ -27,6 +27,14 @@ def positive_number(name: str, value, unit: str = "") -> float:
     return number
 
 
+def non_negative_number(name: str, value) -> float:
+    """Return value as float, or raise if it is not finite and >= 0."""
+    number = finite_number(name, value)
+    if number < 0.0:
+        raise ValueError(f"{name} must be >= 0, got {number!r}")
+    return number
+
+
 def finite_points(name: str, points) -> np.ndarray:
     """(N, 2) float64 array of finite coordinates, or a ValueError saying what is wrong."""
     array = np.asarray(points, dtype=np.float64)

@@ -135,7 +135,7 @@ def test_the_bending_cantilever_remeshes_to_the_same_cells_with_and_without_flip
 
     import pfem_dolfinx as pfem
     from conftest import cantilever_body
-    from pfem_dolfinx.transfer import cell_keys
+    from pfem_dolfinx.keys import cell_keys
 
     comm = MPI.COMM_WORLD
     runs = []

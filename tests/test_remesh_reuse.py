@@ -5,7 +5,7 @@ import numpy as np
 from pfem_dolfinx.remesh import alpha_shape_triangles
 from pfem_dolfinx.remesh.hysteresis import keep_previous_diagonals
 from pfem_dolfinx.remesh.reuse import CellTopology, SplitBalance, kept_alpha_shape
-from pfem_dolfinx.transfer import cell_keys
+from pfem_dolfinx.keys import cell_keys
 
 H, ALPHA, TOLERANCE = 0.1, 1.3, 0.05
 

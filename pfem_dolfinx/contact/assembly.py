@@ -12,6 +12,7 @@ import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
 
+from ..keys import ordered_triple_keys
 from .law import contact_response, total_contact_force
 
 
@@ -38,8 +39,7 @@ class InterfaceData:
 
     def face_keys(self, n_particles):
         """(slave, Q1, Q2) identity of each element, to carry friction history."""
-        n = np.int64(n_particles)
-        return (self.nodes[:, 0] * n + self.nodes[:, 1]) * n + self.nodes[:, 2]
+        return ordered_triple_keys(self.nodes, n_particles)
 
 
 class ContactAssembler:

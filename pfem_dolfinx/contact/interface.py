@@ -29,6 +29,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
+from ..keys import lookup, pair_keys
 from ..remesh.alpha_shape import QHULL_OPTIONS, circumradii, edge_lengths_squared
 
 __all__ = [
@@ -191,7 +192,7 @@ def bounding_boxes_overlap(
     np.minimum.at(lower, local, points[boundary_particles])
     np.maximum.at(upper, local, points[boundary_particles])
     # Map body ids to box rows; a body without boundary particles gets no box.
-    row, found = _lookup(bodies, pairs)
+    row, found = lookup(bodies, pairs)
     known = found.all(axis=1)
     if not known.any():
         return known
@@ -248,21 +249,6 @@ def shrink_offsets(
         where=norm > 1e-12,
     )
     return -scale[:, None] * summed
-
-
-def _pair_keys(a: npt.NDArray, b: npt.NDArray, size: int) -> npt.NDArray[np.int64]:
-    """Order-independent int64 key of the pairs (a, b), entries in [0, size)."""
-    a = np.asarray(a, dtype=np.int64)
-    b = np.asarray(b, dtype=np.int64)
-    return np.minimum(a, b) * np.int64(size) + np.maximum(a, b)
-
-
-def _lookup(sorted_keys: npt.NDArray, keys: npt.NDArray) -> tuple[npt.NDArray, npt.NDArray]:
-    """Positions of ``keys`` in ``sorted_keys`` and a mask of those found."""
-    if sorted_keys.size == 0:
-        return np.zeros(keys.shape, np.int64), np.zeros(keys.shape, bool)
-    position = np.searchsorted(sorted_keys, keys).clip(max=sorted_keys.size - 1)
-    return position, sorted_keys[position] == keys
 
 
 def _delaunay(points: npt.NDArray[np.float64]):
@@ -416,12 +402,12 @@ def interface_elements(
 
     bodies, body_local = np.unique(body_id, return_inverse=True)
     pair_rows = np.searchsorted(bodies, body_pairs)
-    allowed_keys = np.unique(_pair_keys(pair_rows[:, 0], pair_rows[:, 1], bodies.size))
+    allowed_keys = np.unique(pair_keys(pair_rows[:, 0], pair_rows[:, 1], bodies.size))
     in_pairs = np.isin(body_local, pair_rows.ravel())
     candidates_particles = boundary[in_pairs[boundary]]
 
     def allowed(a, b):
-        return _lookup(allowed_keys, _pair_keys(body_local[a], body_local[b], bodies.size))[1]
+        return lookup(allowed_keys, pair_keys(body_local[a], body_local[b], bodies.size))[1]
 
     # --- Delaunay route (on shrunk, deduplicated positions) ---
     offsets = shrink_offsets(n_points, edges, edge_normals, shrink_ratio * h)
@@ -576,7 +562,7 @@ def _in_convex_wedge(points, slave, edges, edge_index, kin, projection_tolerance
         return beyond, following
     starts = edges[:, 0]
     order = np.argsort(starts, kind="stable")
-    position, found = _lookup(starts[order], edges[edge_index, 1])
+    position, found = lookup(starts[order], edges[edge_index, 1])
     following = np.where(found, order[position], -1)
     segment = points[edges[following, 1]] - points[edges[following, 0]]
     length = np.linalg.norm(segment, axis=1)
@@ -601,7 +587,7 @@ def _beside_convex_corner(points, edges, slave, edge_index, tangent, gap, margin
     beside = np.zeros(slave.shape, bool)
     for corner, ends, arriving in ((q1, edges[:, 1], True), (q2, edges[:, 0], False)):
         order = np.argsort(ends, kind="stable")
-        position, found = _lookup(ends[order], corner)
+        position, found = lookup(ends[order], corner)
         neighbour = order[position]
         t_n = _unit(points[edges[neighbour, 1]] - points[edges[neighbour, 0]])
         first, second = (t_n, tangent) if arriving else (tangent, t_n)

@@ -81,7 +81,7 @@ import numpy.typing as npt
 
 __all__ = [
     "ContactResponse",
-    "characteristic_lengths",
+    "segment_lengths",
     "contact_response",
     "normal_gap",
     "normal_gap_derivatives",
@@ -135,7 +135,7 @@ def _segment_frame(x: npt.NDArray[np.float64]):
     return nodes, length, t, n
 
 
-def characteristic_lengths(x_start: npt.ArrayLike):
+def segment_lengths(x_start: npt.ArrayLike):
     """(h_c, L_c) from step-start positions (E, 6): h_c = |x_Q2 - x_Q1|_n, L_c = h_c / 2 [m]."""
     _, length, _, _ = _segment_frame(np.asarray(x_start, dtype=np.float64))
     return length, 0.5 * length
@@ -233,7 +233,7 @@ def contact_response(
     n_elements = x.shape[0]
     if x_start.shape != x.shape:
         raise ValueError(f"x_start {x_start.shape} must match x {x.shape}")
-    h_start, l_start = characteristic_lengths(x_start) if n_elements else (np.zeros(0),) * 2
+    h_start, l_start = segment_lengths(x_start) if n_elements else (np.zeros(0),) * 2
     h_c = h_start if characteristic_length is None else characteristic_length
     l_c = l_start if tributary_length is None else tributary_length
     h_c = np.broadcast_to(np.asarray(h_c, dtype=np.float64), (n_elements,))

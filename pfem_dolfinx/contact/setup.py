@@ -1,7 +1,7 @@
 """The step's interface elements with their law, built on rank 0 from the alpha shapes."""
 import numpy as np
 
-from ..transfer import cell_keys
+from ..keys import cell_keys, lookup
 from .assembly import InterfaceData
 from .interface import interface_elements
 from .tributary import merged_tributary_lengths
@@ -38,17 +38,16 @@ def interface_data(x, body, h, triangulations, pairs, scene, materials, friction
         tangential[on] = law.tangential_ratio * penalty[on]
     spacing = np.array([np.mean(b.spacing) for b in scene.bodies])
     data = InterfaceData(nodes, pair, penalty, friction, tangential, np.zeros(len(nodes)),
-                         characteristic_lengths(pair, spacing), tributary)
+                         interface_strain_lengths(pair, spacing), tributary)
     if friction_history is not None and len(nodes):
         keys, tractions = friction_history
         new = data.face_keys(len(x))
-        pos = np.clip(np.searchsorted(keys, new), 0, max(len(keys) - 1, 0))
-        found = (keys[pos] == new) if len(keys) else np.zeros(len(new), bool)
+        pos, found = lookup(keys, new)
         data.traction_start[found] = tractions[pos[found]]
     return data
 
 
-def characteristic_lengths(pair, spacing):
+def interface_strain_lengths(pair, spacing):
     """(E,) h_c of the interface strain g / h_c (m): the mean nominal spacing of the two
     bodies, uniform along an interface (so a uniform pressure means a uniform penetration).
     The integration length of each element is the slave's tributary in the merged

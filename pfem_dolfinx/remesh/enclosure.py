@@ -32,7 +32,7 @@ Pure numpy / scipy.
 import numpy as np
 from scipy.spatial import cKDTree
 
-from pfem_dolfinx.remesh.hysteresis import _keys3
+from pfem_dolfinx.keys import cell_keys, lookup
 
 __all__ = ["ENCLOSED_DEPTH", "cells_containing", "distance_to_edges", "enclosing_cells",
            "new_cells", "penetration_depths"]
@@ -47,12 +47,7 @@ def new_cells(cells, previous_cells, n_points):
     vertex order; None: all are new)."""
     if previous_cells is None:
         return np.ones(len(cells), bool)
-    old = np.sort(_keys3(previous_cells, n_points))
-    keys = _keys3(cells, n_points)
-    if len(old) == 0:
-        return np.ones(len(cells), bool)
-    pos = np.clip(np.searchsorted(old, keys), 0, len(old) - 1)
-    return old[pos] != keys
+    return ~lookup(np.sort(cell_keys(previous_cells, n_points)), cell_keys(cells, n_points))[1]
 
 
 def cells_containing(points, cells, queries, k=8):

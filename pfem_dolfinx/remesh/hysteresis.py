@@ -12,10 +12,7 @@ boundary) is unchanged.
 """
 import numpy as np
 
-
-def _keys3(cells, n):
-    s = np.sort(cells, axis=1).astype(np.int64)
-    return (s[:, 0] * n + s[:, 1]) * n + s[:, 2]
+from pfem_dolfinx.keys import cell_keys, lookup
 
 
 def _angle_at(points, apex, a, b):
@@ -32,12 +29,10 @@ def keep_previous_diagonals(points, cells, previous_cells, angle_tolerance=1e-3)
     if previous_cells is None or len(previous_cells) == 0 or len(cells) == 0:
         return cells
     n = len(points)
-    previous_keys = np.sort(_keys3(previous_cells, n))
+    previous_keys = np.sort(cell_keys(previous_cells, n))
 
     def known(c):
-        k = _keys3(c, n)
-        pos = np.clip(np.searchsorted(previous_keys, k), 0, len(previous_keys) - 1)
-        return previous_keys[pos] == k
+        return lookup(previous_keys, cell_keys(c, n))[1]
 
     changed = np.flatnonzero(~known(cells))
     if len(changed) < 2:

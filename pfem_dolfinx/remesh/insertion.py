@@ -49,8 +49,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from pfem_dolfinx.keys import key_digits, lookup, pair_keys
+
 __all__ = ["Refinement", "close_pairs", "coincident_particles", "crowded_particles", "insertion_edges",
-           "interior_edges", "interpolate_on_edges", "key_digits", "long_edges", "refined_arrays",
+           "interior_edges", "interpolate_on_edges", "long_edges", "refined_arrays",
            "remap_keys", "split_cells"]
 
 
@@ -311,13 +313,11 @@ def split_cells(cells, edges, old_to_new, midpoints):
     edges is left out (its pieces are not two triangles)."""
     cells = np.asarray(cells, np.int64).reshape(-1, 3)
     n = np.int64(len(old_to_new))
-    edge_keys = np.sort(edges, axis=1) @ np.array([n, 1])
+    edge_keys = pair_keys(edges[:, 0], edges[:, 1], n)
     order = np.argsort(edge_keys)
     sorted_keys = edge_keys[order]
     a, b = cells, np.roll(cells, -1, axis=1)            # local edge j: cell[j] -> cell[j+1]
-    keys = np.minimum(a, b) * n + np.maximum(a, b)
-    pos = np.clip(np.searchsorted(sorted_keys, keys), 0, max(len(sorted_keys) - 1, 0))
-    hit = (sorted_keys[pos] == keys) if len(sorted_keys) else np.zeros(keys.shape, bool)
+    pos, hit = lookup(sorted_keys, pair_keys(a, b, n))
     parent = np.flatnonzero((hit.sum(axis=1) == 1) & (old_to_new[cells] >= 0).all(axis=1))
     j = np.argmax(hit[parent], axis=1)
     rows = cells[parent]
@@ -328,17 +328,6 @@ def split_cells(cells, edges, old_to_new, midpoints):
     children = np.stack([np.column_stack([first, mid, third]),
                          np.column_stack([mid, second, third])], axis=1)
     return parent, children
-
-
-def key_digits(keys, n, per_key=3):
-    """(K, per_key) particle indices of integer keys k = (i n + j) n + l (per_key = 3)."""
-    keys = np.asarray(keys, np.int64)
-    digits = np.empty((len(keys), per_key), np.int64)
-    rest = keys.copy()
-    for d in range(per_key - 1, -1, -1):
-        digits[:, d] = rest % n
-        rest //= n
-    return digits
 
 
 def remap_keys(keys, old_to_new, per_key, n_old, n_new):

@@ -39,6 +39,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from pfem_dolfinx.keys import pair_keys
+
 from pfem_dolfinx.remesh.alpha_shape import (Triangulation, _outward_normals,
                                              boundary_edge_owners, triangle_areas)
 from pfem_dolfinx.remesh.reuse import (CellTopology, _boundary_cells_delaunay, _cells_pass,
@@ -84,10 +86,6 @@ def _flip(points, cells, p, q, c, d, edge_cells):
     return cells
 
 
-def _edge_keys(edges, n):
-    return edges[:, 0] * np.int64(n) + edges[:, 1]
-
-
 def flipped_alpha_shape(points, h, alpha, previous: Triangulation, angle_tolerance,
                         topology: CellTopology | None = None, bad_edges=None):
     """The previous alpha shape with its non-Delaunay shared edges flipped (module
@@ -129,12 +127,12 @@ def flip_repair(points, h, alpha, previous: Triangulation, angle_tolerance,
         changed.append(rows.ravel())
         (p, q), (c, d) = topo.interior_edges[bad[flip]].T, topo.opposite[bad[flip]].T
         cells = _flip(points, cells, p, q, c, d, rows)
-        left = _edge_keys(topo.interior_edges[bad[~flip]], n)      # still to test
+        left = pair_keys(*topo.interior_edges[bad[~flip]].T, n)      # still to test
         tri = dataclasses.replace(previous, cells=cells, boundary_edge_cells=boundary_edge_owners(
             cells, previous.boundary_edges, n))
         topo = CellTopology.of(tri, n)
         near = np.flatnonzero(np.isin(topo.edge_cells, rows).any(axis=1))
-        candidates = np.union1d(near, np.searchsorted(_edge_keys(topo.interior_edges, n), left))
+        candidates = np.union1d(near, np.searchsorted(pair_keys(*topo.interior_edges.T, n), left))
     else:
         return None
     if not changed:      # nothing to flip (with bad_edges: a stale list; test it all)

@@ -36,7 +36,7 @@ from scipy.spatial import cKDTree
 from pfem_dolfinx.remesh.alpha_shape import (SLIVER_AREA_FACTOR, Triangulation,
                                              _delaunay_simplices, _outward_normals,
                                              circumradii, triangle_areas)
-from pfem_dolfinx.remesh.hysteresis import _keys3
+from pfem_dolfinx.keys import cell_keys, lookup, pair_keys
 
 __all__ = ["CellTopology", "KeptShapeTest", "SplitBalance", "delaunay_within",
            "kept_alpha_shape", "kept_shape_test"]
@@ -66,7 +66,7 @@ class CellTopology:
         a, b = cells[:, local].ravel(), cells[:, (local + 1) % 3].ravel()
         third = cells[:, (local + 2) % 3].ravel()
         lo, hi = np.minimum(a, b), np.maximum(a, b)
-        edge = lo * np.int64(n_points) + hi
+        edge = pair_keys(a, b, n_points)
         order = np.argsort(edge)
         twin = np.flatnonzero(edge[order][1:] == edge[order][:-1])
         first, second = order[twin], order[twin + 1]
@@ -81,7 +81,7 @@ class CellTopology:
     @cached_property
     def keys(self) -> np.ndarray:
         """Sorted cell keys."""
-        return np.sort(_keys3(self.cells, self.n_points))
+        return np.sort(cell_keys(self.cells, self.n_points))
 
     @cached_property
     def star_ptr(self) -> np.ndarray:
@@ -185,9 +185,7 @@ def _no_new_cells(points, h, alpha, tree, topo):
     area = triangle_areas(points, sub)
     passes = (circumradii(points, sub) < alpha * h_cell) & (area >= SLIVER_AREA_FACTOR * h_cell**2)
     candidates = sub[passes]
-    keys = _keys3(candidates, len(points))
-    pos = np.clip(np.searchsorted(topo.keys, keys), 0, len(topo.keys) - 1)
-    candidates = candidates[topo.keys[pos] != keys]
+    candidates = candidates[~lookup(topo.keys, cell_keys(candidates, len(points)))[1]]
     candidates = candidates[~_overlaps_cells(points, topo, candidates)]
     if not len(candidates):
         return True
