@@ -23,12 +23,14 @@ def state_of(sim) -> dict:
         keys, values = (np.concatenate(parts) for parts in zip(*sim.comm.allgather(gauss)))
         gauss = (keys, values)
     fields = ("clock", "_external_work", "history", "_reactions",
-              "_contact_forces", "_friction_history", "_steps_since_remesh")
+              "_contact_forces", "_friction_history")
     # the last triangulation (rank 0) seeds the next one's kept diagonals (hysteresis.py)
     # bodies: the scene's initial particle counts (which scene); particle_count: the
     # current one, which insertion and removal change (Simulation(refine=...))
     return dict(format=FORMAT, bodies=[(b.name, len(b.points)) for b in sim.scene.bodies],
-                particle_count=len(sim.particles.x), particles=sim.particles.copy(), gauss=gauss, triangulation=sim._triangulation,
+                particle_count=len(sim.particles.x), particles=sim.particles.copy(), gauss=gauss,
+                triangulation=sim.remesher.shapes,
+                steps_since_remesh=sim.remesher.steps_since_remesh,
                 **{name: getattr(sim, name) for name in fields})
 
 

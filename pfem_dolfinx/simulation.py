@@ -24,17 +24,10 @@ from .parallel import on_rank0
 from .materials import is_rigid
 from .compiled_forms import CompiledForms
 from .particles import ParticleState
-from .remesh import alpha_shape_triangles
-from .remesh.alpha_shape import boundary_edge_owners, triangulation_of
-from .remesh.enclosure import enclosing_cells, new_cells
-from .remesh.hysteresis import keep_previous_diagonals
+from .remesh.remesher import RemeshShortcuts, Remesher
 from .remesh.insertion import (Refinement, close_pairs, coincident_particles, crowded_particles,
                                insertion_edges,
                                refined_arrays, remap_keys, split_cells)
-from .remesh.repair import flip_repair
-from .remesh.reuse import CellTopology, SplitBalance, kept_shape_test
-from .remesh.quality import needs_remesh
-from .contact.interface import anticipation_distance, bounding_boxes_overlap
 from .scene_checks import overlapping_bodies
 from .solver import (DEFAULT_PETSC_OPTIONS, SMALL_PROBLEM_LU, SMALL_PROBLEM_UNKNOWNS,
                      SMOOTH_DISPLACEMENT_MUMPS, SMOOTH_PROBLEM_OPTIONS, StepProblem)
@@ -46,7 +39,6 @@ from .forms import mandel
 from .forms.elastic import complementary_energy_density
 
 log = logging.getLogger("pfem_dolfinx")
-REMESH_POLICIES = ("always", "auto", "never")
 TRANSFERS = ("persist", "particles")
 FORMULATIONS = ("auto", "displacement", "mixed")
 
@@ -93,21 +85,6 @@ class Scene:
             if body.name == name:
                 return i
         raise ValueError(f"unknown body {name!r}; the scene has {[b.name for b in self.bodies]}")
-
-
-@dataclass(frozen=True)
-class RemeshShortcuts:
-    """The work Step I skips when it provably gives the same mesh (switches for
-    benchmarks that measure what each skip saves; the results are the same either way).
-    kept_shape: keep a body's previous alpha shape when the moved particles still have it
-    (remesh/reuse.py), else a fresh Delaunay + alpha shape; flip_repair: repair it by
-    edge flips where only shared edges fail that test (remesh/repair.py); kept_mesh: keep
-    the current mesh, forms and matrix when the cells are the same; split_test: on
-    several ranks each rank runs its share of the kept-shape test, else rank 0 alone."""
-    kept_shape: bool = True
-    flip_repair: bool = True
-    kept_mesh: bool = True
-    split_test: bool = True
 
 
 @dataclass
@@ -212,13 +189,9 @@ class Simulation:
         self.alpha = finite_number("alpha", alpha)
         if self.alpha <= 1.0:
             raise ValueError(f"alpha must be > 1 (typically 1.2-1.5), got {self.alpha}")
-        if remesh not in REMESH_POLICIES:
-            raise ValueError(f"remesh must be one of {REMESH_POLICIES}, got {remesh!r}")
-        self.remesh, self.remesh_interval = remesh, int(remesh_interval)
         if transfer not in TRANSFERS:
             raise ValueError(f"transfer must be one of {TRANSFERS}, got {transfer!r}")
         self.transfer = transfer
-        self.flip_tolerance = 0.05   # rad: keep a previous diagonal this close to Delaunay
         if smoothing not in SMOOTHINGS:
             raise ValueError(f"smoothing must be one of {SMOOTHINGS}, got {smoothing!r}")
         self.smoothing = smoothing
@@ -234,9 +207,6 @@ class Simulation:
                              f"{coincident_distance!r}")
         self.progress = bool(progress)
         self.reproducible = bool(reproducible)
-        if not isinstance(shortcuts, RemeshShortcuts):
-            raise ValueError(f"shortcuts must be a pfem.RemeshShortcuts, got {shortcuts!r}")
-        self.shortcuts = shortcuts
         self.checkpoint_every = int(checkpoint_every)
         if self.checkpoint_every < 0 or (self.checkpoint_every and checkpoint_dir is None):
             raise ValueError("checkpoint_every must be >= 0, and > 0 needs a checkpoint_dir")
@@ -267,23 +237,16 @@ class Simulation:
         self.history: list[StepRecord] = []
         self._external_work = 0.0
         self._problem: StepProblem | None = None
-        self._steps_since_remesh = 0
         self._reactions = np.zeros((len(scene.bodies), 2))
         self._particle_reactions = np.zeros_like(self.particles.x)
-        self._triangulation = None
-        self._cell_topology = {}   # per body: adjacency of its current cells (reuse.py)
-        self._flip_hints = {}      # per body: the shared edges its last kept-shape test failed
-        self._split_balance = {}   # per body: the ranks' shares of the kept-shape test
         self._coincident_pairs = {}  # per body, during a remesh: close pairs found by all ranks
-        # per body, the alpha shape the other ranks hold for the parallel kept-shape test:
-        # rank 0 keeps the cells it last sent, the others the Triangulation received
-        self._shared_cells, self._replica_shapes = {}, {}
-        self._pending_triangulation = None   # rank 0: the refinement's, if the cloud stayed
-        self._remapped_cells = {}  # rank 0, per refined body: its previous cells, new ids
+        self.remesher = Remesher(comm, [b.name for b in scene.bodies],
+                                 [is_rigid(m) for m in self._materials], self._contact_pairs(),
+                                 self.alpha, scene.contact.alpha, transfer == "persist",
+                                 shortcuts, remesh, remesh_interval)
         self._index_map = None     # old -> new particle ids of the last refinement
         self._split_edges = None   # its (edges (old ids), midpoints (new ids))
         self._mesh_keys = None
-        self._shape_sources = None  # per body name, where Step I's alpha shape came from
         self._friction_history = None
         self._contact_forces = {}
         self._check_initial_overlap()
@@ -366,171 +329,6 @@ class Simulation:
         (collective; parallel.on_rank0)."""
         return on_rank0(self.comm, fn)
 
-    def _triangulate(self, kept=None):
-        """Per body alpha shape of the current cloud (rank 0): cells over global ids.
-        kept: per body, the outcome of the kept-shape test already run by all ranks
-        (_kept_shapes); the other bodies are tested here."""
-        p, kept = self.particles, kept or {}
-        tris, previous_shapes, sources = [], [], []
-        for i, body in enumerate(self.scene.bodies):
-            sl = p.body_slice(i)
-            persist = self._triangulation is not None and self.transfer == "persist"
-            # a refined body's cells changed ids: fresh alpha shape, old diagonals kept
-            remapped = self._remapped_cells.pop(i, None)
-            tri, flipped, source = None, False, "delaunay"
-            if persist and remapped is None:
-                # flipped None: the flips failed already, on all ranks (_kept_shapes)
-                tri, flipped = kept[i] if i in kept else (
-                    self._kept_triangulation(i, p.x[sl], p.h[sl]), False)
-                source = "kept, split test" if i in kept else "kept"
-                if tri is None and flipped is False:
-                    tri = self._flipped_triangulation(i, p.x[sl], p.h[sl])
-                    flipped = tri is not None
-                if tri is None:
-                    source = "delaunay"
-                elif flipped and tri.cells is not self._triangulation[i][0].cells:
-                    source = "flipped"
-            if tri is None:
-                try:
-                    tri = alpha_shape_triangles(p.x[sl], p.h[sl], self.alpha)
-                except ValueError as exc:
-                    raise ValueError(f"body {body.name!r}: {exc}") from None
-            # flips (repair.py) keep every diagonal within the tolerance already
-            if persist and not flipped and tri.cells is not self._triangulation[i][0].cells:
-                previous = self._triangulation[i][0].cells if remapped is None else remapped
-                cells = keep_previous_diagonals(p.x[sl], tri.cells, previous,
-                                                self.flip_tolerance)
-                # an undone flip moves boundary edges between its two cells' rows
-                if cells is not tri.cells:
-                    tri = dataclasses.replace(tri, cells=cells, boundary_edge_cells=(
-                        boundary_edge_owners(cells, tri.boundary_edges, sl.stop - sl.start)))
-            tris.append((tri, sl.start))
-            sources.append(source)
-            # the previous shape, or (refined) its cells over the new ids
-            previous_shapes.append(None if self._triangulation is None else
-                                   self._triangulation[i][0] if remapped is None
-                                   else remapped)
-        self._shape_sources = dict(zip((b.name for b in self.scene.bodies), sources))
-        return self._without_enclosing_cells(tris, previous_shapes)
-
-    def _without_enclosing_cells(self, tris, previous):
-        """Rank 0: each deformable body's alpha shape without its new cells (not in its
-        `previous` shape) that hold a boundary or free particle of a body it can touch
-        more than ENCLOSED_DEPTH h deeper below its surface than the previous shape did
-        (remesh/enclosure.py: two bodies' material cannot share a place; kept, such a
-        cell makes the enclosed particle a contact slave born penetrated). A kept shape
-        has no new cell: nothing to do; with no previous shape (the first step) neither:
-        the scene check (_check_initial_overlap) has the bodies apart at t = 0."""
-        p = self.particles
-        pairs = self._contact_pairs()
-        out = list(tris)
-        for i, (tri, offset) in enumerate(tris):
-            old = previous[i]
-            others = np.concatenate([pairs[pairs[:, 0] == i, 1], pairs[pairs[:, 1] == i, 0]])
-            if (is_rigid(self._materials[i]) or old is None or len(others) == 0
-                    or tri.cells is getattr(old, "cells", old)):
-                continue
-            sl = p.body_slice(i)
-            new = new_cells(tri.cells, getattr(old, "cells", old), sl.stop - sl.start)
-            if not new.any():
-                continue
-            if isinstance(old, np.ndarray):          # a refined body's previous cells
-                old = triangulation_of(p.x[sl], old)
-            foreign = np.concatenate(
-                [np.union1d(tris[j][0].boundary_particles, tris[j][0].isolated) + tris[j][1]
-                 for j in others])
-            drop = enclosing_cells(p.x[sl], p.h[sl], tri, new, p.x[foreign], old)
-            if drop.any():
-                log.info("step %d: body %r: %d new cell(s) dropped that hold another body's "
-                         "particle", self.step_index + 1, self.scene.bodies[i].name,
-                         int(drop.sum()))
-                out[i] = (triangulation_of(p.x[sl], tri.cells[~drop]), offset)
-        return out
-
-    def _previous_topology(self, i, n_points):
-        """(body i's previous alpha shape, the CellTopology of its cells), the latter
-        computed once per cell set (on a rank other than 0: the replica of the shape)."""
-        previous = self._triangulation[i][0] if self.comm.rank == 0 else self._replica_shapes[i]
-        topology = self._cell_topology.get(i)
-        if topology is None or topology.cells is not previous.cells:
-            topology = self._cell_topology[i] = CellTopology.of(previous, n_points)
-        return previous, topology
-
-    def _kept_triangulation(self, i, x, h, comm=None, collect=True):
-        """Body i's previous alpha shape if the moved particles still have it (within
-        the flip tolerance; remesh/reuse.py), else None; when only shared edges failed,
-        they are kept for the flips that follow (_flip_hints; collect False: no flips
-        follow, stop at the first failed test). comm: test it on all its ranks together
-        (collective)."""
-        if not self.shortcuts.kept_shape:
-            return None
-        previous, topology = self._previous_topology(i, len(x))
-        balance = None if comm is None else self._split_balance.setdefault(i, SplitBalance())
-        test = kept_shape_test(x, h, self.alpha, previous, self.flip_tolerance, topology,
-                               comm=comm, balance=balance, collect=collect)
-        self._flip_hints[i] = test.bad_edges
-        return test.shape
-
-    def _flipped_triangulation(self, i, x, h):
-        """Body i's previous alpha shape repaired by edge flips (remesh/repair.py), or
-        None when flips cannot give the alpha shape (then: a fresh Delaunay). The
-        adjacency of the new cells comes with them (the next step's test needs it)."""
-        if not self.shortcuts.flip_repair:
-            return None
-        previous, topology = self._previous_topology(i, len(x))
-        repair = flip_repair(x, h, self.alpha, previous, self.flip_tolerance, topology,
-                             self._flip_hints.pop(i, None))
-        if repair is None:
-            return None
-        self._cell_topology[i] = repair.topology
-        return repair.shape
-
-    def _kept_shapes(self) -> dict:
-        """Collective, Step I on more than one rank: per body whose previous alpha shape
-        every rank holds (and no refinement renumbered), (shape, flipped): its kept shape
-        at the moved particles (reuse.py), each rank testing its share of the cells and
-        edges (the test is the larger part of Step I's serial work while the mesh is
-        kept: 60 ms of a 1 s step on 2 ranks at 1e5 particles), with flipped False; or,
-        when only shared edges failed the test, the shape repaired by flips, which every
-        rank then makes itself from the same failed edges (flipped True; 93-100 ms at 1e5
-        particles, on all ranks at once: none waits for it to be sent), or None if that
-        fails too (flipped None).
-        Otherwise (None, False). {} on one rank."""
-        if self.comm.size == 1 or self.transfer != "persist" or not self.shortcuts.split_test:
-            return {}
-
-        def candidates():
-            if self._triangulation is None or self._pending_triangulation is not None:
-                return []
-            return [i for i, (tri, _) in enumerate(self._triangulation)
-                    if i not in self._remapped_cells and tri.cells is self._shared_cells.get(i)]
-        p, out = self.particles, {}
-        for i in self.on_rank0(candidates):
-            sl = p.body_slice(i)
-            # through _kept_triangulation, so that what replaces it (benchmarks' switches
-            # of the remeshing skips) acts on every rank count
-            tri = self._kept_triangulation(i, p.x[sl], p.h[sl], self.comm)
-            flipped = False
-            if tri is None and self._flip_hints.get(i) is not None:
-                tri = self._flipped_triangulation(i, p.x[sl], p.h[sl])
-                flipped = tri is not None or None
-                if tri is not None and self.comm.rank == 0:
-                    self._shared_cells[i] = tri.cells      # every rank holds it
-                elif tri is not None:
-                    self._replica_shapes[i] = tri
-            out[i] = (tri, flipped)
-        return out
-
-    def _shapes_to_share(self) -> dict:
-        """Rank 0: the bodies' alpha shapes the other ranks do not hold yet (for
-        _kept_shapes), marked as sent."""
-        if self.comm.size == 1 or self.transfer != "persist":
-            return {}
-        shapes = {i: tri for i, (tri, _) in enumerate(self._triangulation)
-                  if tri.cells is not self._shared_cells.get(i)}
-        self._shared_cells.update({i: tri.cells for i, tri in shapes.items()})
-        return shapes
-
     def _check_initial_overlap(self):
         """Bodies must not overlap at t = 0 (and every body's cloud must triangulate:
         duplicates, collinear clouds raise here). The alpha shapes this needs are the
@@ -538,8 +336,7 @@ class Simulation:
         triangulation of the initial cloud would cost as much again (2 s of Qhull on
         a 1e5-particle grid, whose cocircular points are its slow case)."""
         def check():
-            tris = self._triangulate()
-            self._pending_triangulation = tris
+            tris = self.remesher.pending = self.remesher.triangulate(self.particles, step=1)
             hit = overlapping_bodies(self.particles.x, self.particles.body, tris,
                                      [b.name for b in self.scene.bodies])
             if hit:
@@ -555,16 +352,18 @@ class Simulation:
         elements, history kept per cell), the current mesh, forms and matrix already are
         that mesh: they are kept (the usual case between element flips)."""
         t0 = time.perf_counter()
-        self._flip_hints = {}
+        remesher = self.remesher
+        remesher.flip_hints = {}
         self._refine_particles()
-        tested = self._kept_shapes()
+        tested = remesher.kept_shapes(self.particles)
         cells, interface, unchanged, shapes = None, None, False, None
         if self.comm.rank == 0:
-            previous = self._triangulation
-            self._triangulation = self._pending_triangulation or self._triangulate(tested)
-            self._pending_triangulation = None
-            shapes = self._shapes_to_share()
-            cells = np.concatenate([t.cells + off for t, off in self._triangulation])
+            previous = remesher.shapes
+            remesher.shapes = remesher.pending or remesher.triangulate(
+                self.particles, tested, self.step_index + 1)
+            remesher.pending = None
+            shapes = remesher.shapes_to_share()
+            cells = np.concatenate([t.cells + off for t, off in remesher.shapes])
             t_interface = time.perf_counter()
             interface = self._interface_elements()
             times["interface_elements"] = time.perf_counter() - t_interface
@@ -573,20 +372,19 @@ class Simulation:
             kept = (previous is not None and self._mesh_keys is not None
                     and len(interface) == 0 and len(self._mesh_keys) == len(cells)
                     and all(new.cells is old.cells
-                            for (new, _), (old, _) in zip(self._triangulation, previous)))
+                            for (new, _), (old, _) in zip(remesher.shapes, previous)))
             keys = self._mesh_keys if kept else np.sort(cell_keys(cells, len(self.particles.x)))
             unchanged = (self._problem is not None and self.transfer == "persist"
-                         and self.shortcuts.kept_mesh
+                         and remesher.shortcuts.kept_mesh
                          and len(interface) == 0 and self._problem.contact is None
                          and np.array_equal(keys, self._mesh_keys))
             self._mesh_keys = keys
-        unchanged, interface, shapes, self._shape_sources = self.comm.bcast(
-            (unchanged, None if unchanged else interface, shapes, self._shape_sources), root=0)
-        if self.comm.rank != 0:
-            self._replica_shapes.update(shapes)
+        unchanged, interface, shapes, remesher.sources = self.comm.bcast(
+            (unchanged, None if unchanged else interface, shapes, remesher.sources), root=0)
+        remesher.receive(shapes)
         times["delaunay_alpha"] = time.perf_counter() - t0
+        remesher.steps_since_remesh = 0
         if unchanged:
-            self._steps_since_remesh = 0
             return
         t0 = time.perf_counter()
         old_gauss = self._owned_gauss_stress()
@@ -605,13 +403,12 @@ class Simulation:
                                     x_start=self.particles.x,
                                     factor_on_rank0=self.reproducible)
         self._load_particles_into_fields(with_stress=True, old_gauss=old_gauss)
-        self._steps_since_remesh = 0
         times["form_creation"] = time.perf_counter() - t0
 
     def _interface_elements(self) -> InterfaceData:
         """Rank 0: the interface elements of this step (contact/setup.py)."""
         p = self.particles
-        return interface_data(p.x, p.body, p.h, self._triangulation, self._contact_pairs(),
+        return interface_data(p.x, p.body, p.h, self.remesher.shapes, self._contact_pairs(),
                               self.scene, self._materials, self._friction_history)
 
     def _owned_gauss_stress(self):
@@ -777,13 +574,14 @@ class Simulation:
             if self.refine is None:
                 if len(coincident) == 0:
                     return None
-                self._pending_triangulation = None      # the cloud changes
+                self.remesher.pending = None      # the cloud changes
                 return np.zeros((0, 2), np.int64), coincident, len(coincident)
             # the initial overlap check's, on the first step (the cloud has not moved)
-            triangulation = self._pending_triangulation or self._triangulate()
+            triangulation = self.remesher.pending or self.remesher.triangulate(
+                self.particles, step=self.step_index + 1)
             found = self._refinement_plan(triangulation, coincident)
             # nothing to do: Step I takes this triangulation rather than redo it
-            self._pending_triangulation = triangulation if found is None else None
+            self.remesher.pending = triangulation if found is None else None
             return None if found is None else (*found, len(coincident))
 
         found = self.on_rank0(plan)
@@ -823,49 +621,22 @@ class Simulation:
             self._friction_history = (keys[order], tractions[alive][order])
         self._index_map = old_to_new
         self._mesh_keys = None
-        if self.comm.rank == 0 and self._triangulation is not None:
-            for i in refined_bodies:
-                tri, offset = self._triangulation[i]
-                cells = old_to_new[tri.cells + offset]
-                self._remapped_cells[int(i)] = (cells[(cells >= 0).all(axis=1)]
-                                                - p.offsets[i])
-                self._cell_topology.pop(int(i), None)
-            # the other bodies keep their local cells; only their offsets move
-            self._triangulation = [(tri, int(p.offsets[i]))
-                                   for i, (tri, _) in enumerate(self._triangulation)]
+        self.remesher.renumber(old_to_new, p.offsets, refined_bodies)
 
-    def _remesh_due(self) -> bool:
-        if self._problem is None or self.remesh == "always":
-            return True
-        if self.remesh == "never":
-            return False
-        if self._steps_since_remesh >= self.remesh_interval:
-            return True
-        return bool(self.on_rank0(self._alpha_shape_outdated))
+    def _refinement_due(self) -> bool:
+        """Rank 0: whether the insertion and removal rule would change the cloud."""
+        return (self.refine is not None
+                and self._refinement_plan(self.remesher.shapes) is not None)
 
-    def _alpha_shape_outdated(self) -> bool:
-        """Rank 0, remesh="auto": whether the moved mesh is no longer what Step I would
-        build: an inverted or poor cell (quality.py), a body whose moved particles no
-        longer have its alpha shape (the exact test of remesh/reuse.py: cells failing
-        the alpha test, edges Delaunay would flip, new triangles where a surface closes
-        or a free particle lands), or two bodies close enough for contact (the interface
-        mesh is rebuilt with the triangulation)."""
-        p = self.particles
-        cells = np.concatenate([t.cells + off for t, off in self._triangulation])
-        if needs_remesh(p.x, cells)[0]:
-            return True
-        if self.refine is not None and self._refinement_plan(self._triangulation) is not None:
-            return True
-        for i in range(len(self.scene.bodies)):
-            sl = p.body_slice(i)
-            if self._kept_triangulation(i, p.x[sl], p.h[sl], collect=False) is None:
-                return True
-        pairs = self._contact_pairs()
-        if len(pairs) == 0:
-            return False
-        edges = np.concatenate([t.boundary_edges + off for t, off in self._triangulation])
-        grow = anticipation_distance(p.h, self.scene.contact.alpha)
-        return bool(bounding_boxes_overlap(p.x, p.body, np.unique(edges), pairs, grow).any())
+    @property
+    def flip_tolerance(self) -> float:
+        """rad: a previous diagonal this close to Delaunay is kept (remesh/hysteresis.py;
+        negative: never)."""
+        return self.remesher.flip_tolerance
+
+    @flip_tolerance.setter
+    def flip_tolerance(self, value):
+        self.remesher.flip_tolerance = float(value)
 
     # -- the step -------------------------------------------------------------------
     def _prescribed_increments(self, t, dt):
@@ -898,7 +669,8 @@ class Simulation:
         if t_max is not None:
             self.clock.land_on(finite_number("t_max", t_max))
         times = {}
-        remeshed = self._remesh_due()
+        remeshed = self.remesher.due(self.particles, self._problem is not None,
+                                     self._refinement_due)
         if remeshed:
             self._build_problem(times)                                   # Step I
         dt, iterations, retries, remeshed = self._solve(times, remeshed)
@@ -916,7 +688,7 @@ class Simulation:
             t0 = time.perf_counter()
             reason, iterations, ok = self._try_step(dt)
             times["solve"] = times.get("solve", 0.0) + time.perf_counter() - t0
-            if not ok and not remeshed and self.remesh == "auto":
+            if not ok and not remeshed and self.remesher.policy == "auto":
                 # the moved mesh may be what failed: rebuild it before cutting dt
                 log.info("step %d at t=%.6g: SNES reason %d on the moved mesh; remeshing",
                          self.step_index + 1, self.time, reason)
@@ -967,8 +739,8 @@ class Simulation:
         state = checkpoint.read(self, path)
         self.particles = state.pop("particles")
         self._restart_gauss = state.pop("gauss")
-        triangulation = state.pop("triangulation")
-        self._triangulation = triangulation if self.comm.rank == 0 else None
+        # the last alpha shapes (rank 0) seed the next Step I's kept diagonals
+        self.remesher.reset(state.pop("triangulation"), state.pop("steps_since_remesh"))
         for key in ("format", "bodies", "particle_count"):
             state.pop(key)
         # where the run was in time; the time step settings are this Simulation's own
@@ -982,9 +754,7 @@ class Simulation:
         self._supports = self._global_supports()
         self._particle_density_constants = self._density_constants()
         self._particle_reactions = np.zeros_like(self.particles.x)
-        self._cell_topology, self._remapped_cells = {}, {}
-        self._shared_cells, self._replica_shapes = {}, {}
-        self._pending_triangulation, self._index_map, self._split_edges = None, None, None
+        self._index_map, self._split_edges = None, None
         if self._problem is not None:
             self._problem.destroy()
         self._problem, self._mesh_keys = None, None
@@ -1055,11 +825,11 @@ class Simulation:
         self._keep_reactions(end)
         self._external_work += end.work
         self.clock.advance(dt)
-        self._steps_since_remesh += 1
+        self.remesher.steps_since_remesh += 1
         times["transfer"] = time.perf_counter() - t0
         record = self._step_record(prob, end, dt, iterations, remeshed, retries, times,
                                    contact_energy)
-        self._shape_sources = None
+        self.remesher.sources = None
         self.history.append(record)
         return record
 
@@ -1128,7 +898,7 @@ class Simulation:
         return StepRecord(self.step_index, self.time, dt, kinetic, strain_energy,
                           self._external_work, int(iterations), remeshed, retries, times,
                           prob.residual_norms.copy(), contact_energy, momentum,
-                          body_area, body_mass, self._shape_sources)
+                          body_area, body_mass, self.remesher.sources)
 
     def mixed_formulation(self, name) -> bool:
         """Whether the body is solved in the u-theta (mixed) formulation."""
@@ -1189,9 +959,9 @@ class Simulation:
         p = self.particles
 
         def catch():
-            if self._triangulation is None:         # no alpha shape yet: nothing to stop at
+            if self.remesher.shapes is None:       # no alpha shape yet: nothing to stop at
                 return free[:0], np.zeros((0, 2)), np.zeros((0, 2))
-            parts = [self._triangulation[i] for i in rigid]
+            parts = [self.remesher.shapes[i] for i in rigid]
             cells = np.concatenate([t.cells + off for t, off in parts])
             edges = np.concatenate([t.boundary_edges + off for t, off in parts])
             boundary = np.concatenate([t.boundary_particles + off for t, off in parts])
@@ -1343,13 +1113,13 @@ class Simulation:
         test their share of) and its remesh/reuse.py CellTopology, kept from step to
         step (made here if it is not yet)."""
         i = self.scene.body_index(name)
-        return self._previous_topology(i, self.particles.body_slice(i).stop
-                                       - self.particles.body_slice(i).start)
+        rows = self.particles.body_slice(i)
+        return self.remesher.previous_topology(i, rows.stop - rows.start)
 
     def _alpha_shapes(self):
-        return self._triangulation or self._pending_triangulation
+        return self.remesher.shapes or self.remesher.pending
 
     def boundary_particles(self, name) -> np.ndarray:
         """Body-local indices of the body's boundary particles in the last alpha shape."""
         index = self.scene.body_index(name)
-        return self.on_rank0(lambda: self._triangulation[index][0].boundary_particles.copy())
+        return self.on_rank0(lambda: self._alpha_shapes()[index][0].boundary_particles.copy())
