@@ -18,7 +18,7 @@ NAME = "checkpoint.pkl"
 
 def state_of(sim) -> dict:
     """The restartable state (collective: gathers the Gauss state of all ranks)."""
-    gauss = sim._owned_gauss_stress()
+    gauss = sim.cell_history()
     if gauss is not None:
         keys, values = (np.concatenate(parts) for parts in zip(*sim.comm.allgather(gauss)))
         gauss = (keys, values)

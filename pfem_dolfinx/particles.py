@@ -60,6 +60,22 @@ class ParticleState:
     def body_slice(self, index: int) -> slice:
         return slice(int(self.offsets[index]), int(self.offsets[index + 1]))
 
+    def protected(self) -> np.ndarray:
+        """(N,) bool: supported or loaded (never removed by a refinement)."""
+        return self.support_mask.any(axis=1) | self.load_mask.any(axis=1)
+
+    def refined(self, removed, edges, n_bodies):
+        """(the state with the particles `removed` (global ids) dropped and one inserted
+        at the midpoint of each of `edges` (E, 2), every field its P1 interpolant;
+        old_to_new (N,) new id of each old particle, -1 if removed; the new ids of the
+        midpoints); remesh/insertion.py refined_arrays."""
+        from .remesh.insertion import refined_arrays
+        arrays = {k: v for k, v in self.__dict__.items() if k not in ("body", "offsets")}
+        new, body, old_to_new, midpoints = refined_arrays(arrays, self.body, removed, edges)
+        counts = np.bincount(body, minlength=n_bodies)
+        state = ParticleState(**new, body=body, offsets=np.concatenate([[0], np.cumsum(counts)]))
+        return state, old_to_new, midpoints
+
     def copy(self) -> "ParticleState":
         return ParticleState(**{k: np.copy(v) for k, v in self.__dict__.items()})
 

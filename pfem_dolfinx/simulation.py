@@ -25,14 +25,13 @@ from .materials import is_rigid
 from .compiled_forms import CompiledForms
 from .particles import ParticleState
 from .remesh.remesher import RemeshShortcuts, Remesher
-from .remesh.insertion import (Refinement, close_pairs, coincident_particles, crowded_particles,
-                               insertion_edges,
-                               refined_arrays, remap_keys, split_cells)
+from .remesh.insertion import (Refinement, close_pairs, coincident_removals, refinement_plan,
+                               remap_keys, renumbered_cell_state)
 from .scene_checks import overlapping_bodies
 from .solver import (DEFAULT_PETSC_OPTIONS, SMALL_PROBLEM_LU, SMALL_PROBLEM_UNKNOWNS,
                      SMOOTH_DISPLACEMENT_MUMPS, SMOOTH_PROBLEM_OPTIONS, StepProblem)
 from .keys import cell_keys, key_digits
-from .transfer import (carried_over_values, gauss_values_from_particles,
+from .transfer import (carried_over_values,
                        patch_recovered_increments, smoothed_increments)
 from .validation import finite_number, finite_vector, positive_number
 from .forms import mandel
@@ -387,7 +386,8 @@ class Simulation:
         if unchanged:
             return
         t0 = time.perf_counter()
-        old_gauss = self._owned_gauss_stress()
+        old_gauss = self.cell_history()
+        self._restart_gauss = None
         self._index_map, self._split_edges = None, None
         if self._problem is not None:
             self._problem.destroy()
@@ -402,7 +402,10 @@ class Simulation:
                                     mixed_bodies=self._mixed_bodies, interface=interface,
                                     x_start=self.particles.x,
                                     factor_on_rank0=self.reproducible)
-        self._load_particles_into_fields(with_stress=True, old_gauss=old_gauss)
+        carried = (None if old_gauss is None else carried_over_values(
+            self.comm, *old_gauss, cell_keys(mesh.cell_particles, len(self.particles.x))))
+        # a transferred state returns to the yield surface with the next step's dt
+        self._problem.start_from(self.particles, carried, self.clock.dt_next)
         times["form_creation"] = time.perf_counter() - t0
 
     def _interface_elements(self) -> InterfaceData:
@@ -411,146 +414,48 @@ class Simulation:
         return interface_data(p.x, p.body, p.h, self.remesher.shapes, self._contact_pairs(),
                               self.scene, self._materials, self._friction_history)
 
-    def _owned_gauss_stress(self):
-        """(keys, state) of the current mesh's owned cells, for carrying history over
-        (after a restart: the checkpoint's, on rank 0)."""
+    def cell_history(self):
+        """(keys, state) of this rank's owned cells of the current mesh, over the current
+        particle ids (keys.cell_keys; state per cell: sigma_n (4, Mandel, Pa), eps_p_n,
+        rho_n (kg/m^3)): the history a remesh carries over cell by cell, and that a
+        checkpoint stores (after a restart, until the first mesh: the checkpoint's, on
+        rank 0). None with transfer="particles"."""
         prob = self._problem
         if prob is None and self._restart_gauss is not None:
             keys, values = self._restart_gauss
-            self._restart_gauss = None
             if self.comm.rank != 0:
                 keys, values = keys[:0], values[:0]
-            if self._index_map is not None:    # the first step after the restart refined
-                cells = key_digits(keys, len(self._index_map))
-                # (no interface element has a split edge: split edges are interior)
-                cells, values = self._renumbered_gauss_state(cells, values,
-                                                             np.ones(len(cells), bool))
-                keys = cell_keys(cells, len(self.particles.x))
-            return keys, values
-        if prob is None or self.transfer != "persist":
+            if self._index_map is None:
+                return keys, values
+            # the first step after the restart refined (no interface element has a split
+            # edge: split edges are interior)
+            cells, values = key_digits(keys, len(self._index_map)), values
+            body_cell = np.ones(len(cells), bool)
+        elif prob is None or self.transfer != "persist":
             return None
-        n_own = prob.pmesh.n_owned_cells
-        cells = prob.pmesh.cell_particles[:n_own]
-        state = np.column_stack([prob.fields.sigma_n.x.array.reshape(-1, 4)[:n_own],
-                                 prob.eps_p_n[:n_own],
-                                 prob.fields.rho.x.array[prob.dg0_dofs][:n_own]])
-        if self._index_map is not None:     # particles inserted/removed since this mesh
-            cells, state = self._renumbered_gauss_state(cells, state, prob.body_cell[:n_own])
-        return cell_keys(cells, len(self.particles.x)), state
-
-    def _renumbered_gauss_state(self, cells, state, body_cell):
-        """The old mesh's (cells, Gauss state) over the refined particles: the cells whose
-        particles all survive, and the two halves of every body cell bisected by one
-        inserted midpoint, each with its parent's state (stress, eps_p and rho are
-        constant on the cell: the halves take them exactly, and keep its mass rho A)."""
-        edges, midpoints = self._split_edges
-        parent, children = split_cells(cells, edges, self._index_map, midpoints)
-        keep = body_cell[parent]
-        parent, children = parent[keep], children[keep]
-        renumbered = self._index_map[cells]
-        alive = (renumbered >= 0).all(axis=1)
-        return (np.concatenate([renumbered[alive], children.reshape(-1, 3)]),
-                np.concatenate([state[alive], np.repeat(state[parent], 2, axis=0)]))
-
-    def _load_particles_into_fields(self, with_stress, old_gauss=None):
-        """Particle v, a (and stress, at a remesh) -> the mesh's Functions. Cells that
-        survive the remesh keep their Gauss stress when transfer == "persist"."""
-        prob, p = self._problem, self.particles
-        prob.fields.v_n.x.array.reshape(-1, 2)[:] = p.v[prob.block_particle]
-        prob.fields.a_n.x.array.reshape(-1, 2)[:] = p.a[prob.block_particle]
-        if with_stress:
-            cells = prob.pmesh.cell_particles
-            sigma = prob.fields.sigma_n.x.array.reshape(-1, 4)
-            rho = np.empty(len(cells))
-            found = np.zeros(len(cells), bool)
-            if old_gauss is not None:
-                kept, found = carried_over_values(self.comm, *old_gauss,
-                                                  cell_keys(cells, len(p.x)))
-                found &= prob.body_cell
-                sigma[found] = kept[found, :4]
-                prob.eps_p_n[found] = kept[found, 4]
-                rho[found] = kept[found, 5]
-            new = np.flatnonzero(~found)     # only these take the particles' values
-            sigma[new] = gauss_values_from_particles(cells[new], p.stress)
-            prob.eps_p_n[new] = gauss_values_from_particles(cells[new], p.eps_p)
-            rho[new] = gauss_values_from_particles(cells[new], p.rho)
-            prob.fields.rho.x.array[prob.dg0_dofs] = np.where(prob.body_cell, rho, 0.0)
-            self._return_transferred_state(prob, ~found)
-
-    def _return_transferred_state(self, prob, transferred):
-        """Interpolated stresses can leave the yield surface: return them (a zero strain
-        increment) before the next step, on plastic cells whose state came from particles."""
-        sigma = prob.fields.sigma_n.x.array.reshape(-1, 4)
-        for group in prob.plastic_groups:
-            c = group.cells[transferred[group.cells]]
-            if len(c):
-                result = group.material.return_mapping(sigma[c], prob.eps_p_n[c],
-                                                       self.clock.dt_next)
-                sigma[c] = result.stress
-                prob.eps_p_n[c] = result.eps_p
-        prob.eps_p_new[:] = prob.eps_p_n
+        else:
+            cells, values = prob.cell_history()
+            body_cell = prob.body_cell[:len(cells)]
+            if self._index_map is None:
+                return cell_keys(cells, len(self.particles.x)), values
+        # particles inserted or removed since this mesh: the cells over the new ids
+        cells, values = renumbered_cell_state(cells, values, body_cell, self._index_map,
+                                              *self._split_edges)
+        return cell_keys(cells, len(self.particles.x)), values
 
     # -- particle insertion and removal (remesh/insertion.py) ---------------------------
-    def _protected_particles(self):
-        """Per particle: supported or loaded (never removed)."""
-        p = self.particles
-        return p.support_mask.any(axis=1) | p.load_mask.any(axis=1)
-
-    def _coincident_removals(self):
-        """Rank 0: (R,) global ids of the particles the coincidence rule drops (of two of
-        one deformable body closer than coincident_distance h, the younger unless it is
-        supported or loaded; boundary ones included), sorted. Needs no triangulation."""
-        p, protected = self.particles, self._protected_particles()
-        removed = [np.zeros(0, np.int64)]
-        if self.coincident_distance > 0.0:
-            for i in range(len(self.scene.bodies)):
-                if not is_rigid(self._materials[i]):
-                    sl = p.body_slice(i)
-                    removed.append(coincident_particles(
-                        p.x[sl], p.h[sl], self.coincident_distance, protected[sl],
-                        self._coincident_pairs.get(i)) + sl.start)
-        return np.concatenate(removed)
+    def _deformable(self) -> np.ndarray:
+        """(bodies,) bool: not rigid."""
+        return np.array([not is_rigid(m) for m in self._materials])
 
     def _find_coincident_pairs(self):
         """Collective, on more than one rank: each deformable body's close pairs for the
-        coincidence rule, searched by all ranks (each its slab of the cloud: 1e5
-        particles, 2 ranks: 17 instead of 25 ms on rank 0 alone, measured; close_pairs)."""
+        coincidence rule, searched by all ranks (each its slab of the cloud; close_pairs)."""
         p = self.particles
         self._coincident_pairs = {
             i: close_pairs(p.x[p.body_slice(i)], p.h[p.body_slice(i)],
                            self.coincident_distance, self.comm)
-            for i in range(len(self.scene.bodies)) if not is_rigid(self._materials[i])}
-
-    def _refinement_plan(self, triangulation, coincident=None):
-        """Rank 0: (edges to split (E, 2), particles to remove (R,)), global ids, for the
-        cells of `triangulation` (the deformable bodies'), or None if there is nothing
-        to do. The min_distance rule never removes supported, loaded, boundary and free
-        (unmeshed) particles: they carry the boundary conditions and the shape of the
-        body; the coincidence rule's removals (`coincident`, default: computed here) are
-        added, and the min_distance rule acts on the particles they leave."""
-        p, rule = self.particles, self.refine
-        coincident = self._coincident_removals() if coincident is None else coincident
-        protected = self._protected_particles()
-        alive = np.ones(len(p.x), bool)
-        alive[coincident] = False
-        edges, removed = [np.zeros((0, 2), np.int64)], [coincident]
-        for i, (tri, offset) in enumerate(triangulation):
-            if is_rigid(self._materials[i]):
-                continue
-            sl = p.body_slice(i)
-            x, h = p.x[sl], p.h[sl]
-            removable = ~protected[sl]
-            removable[tri.boundary_particles] = False
-            removable[tri.isolated] = False
-            survivors = np.flatnonzero(alive[sl])
-            gone = survivors[crowded_particles(x[survivors], h[survivors], rule.min_distance,
-                                               removable[survivors])]
-            gone = np.union1d(gone, np.flatnonzero(~alive[sl]))
-            split = insertion_edges(x, tri.cells, h, rule.max_edge, rule.min_distance, gone)
-            edges.append(split + sl.start)
-            removed.append(gone[alive[sl][gone]] + sl.start)
-        edges, removed = np.concatenate(edges), np.sort(np.concatenate(removed))
-        return (edges, removed) if len(edges) or len(removed) else None
+            for i in np.flatnonzero(self._deformable())}
 
     def _refine_particles(self):
         """Collective, before Step I: the coincidence rule (coincident_distance > 0) and,
@@ -570,7 +475,8 @@ class Simulation:
     def _apply_refinement_plan(self):
         """Collective: rank 0 plans the insertions and removals, every rank applies them."""
         def plan():
-            coincident = self._coincident_removals()
+            coincident = coincident_removals(self.particles, self._deformable(),
+                                             self.coincident_distance, self._coincident_pairs)
             if self.refine is None:
                 if len(coincident) == 0:
                     return None
@@ -579,7 +485,8 @@ class Simulation:
             # the initial overlap check's, on the first step (the cloud has not moved)
             triangulation = self.remesher.pending or self.remesher.triangulate(
                 self.particles, step=self.step_index + 1)
-            found = self._refinement_plan(triangulation, coincident)
+            found = refinement_plan(self.particles, triangulation, self._deformable(),
+                                    self.refine, coincident)
             # nothing to do: Step I takes this triangulation rather than redo it
             self.remesher.pending = triangulation if found is None else None
             return None if found is None else (*found, len(coincident))
@@ -592,14 +499,10 @@ class Simulation:
             log.info("step %d: %d near-coincident particle(s) removed (closer than %g h)",
                      self.step_index + 1, n_coincident, self.coincident_distance)
         p, n_old = self.particles, len(self.particles.x)
-        arrays = {k: v for k, v in p.__dict__.items() if k not in ("body", "offsets")}
-        new, body, old_to_new, midpoints = refined_arrays(arrays, p.body, removed, edges)
-        counts = np.bincount(body, minlength=len(self.scene.bodies))
-        self.particles = ParticleState(**new, body=body,
-                                       offsets=np.concatenate([[0], np.cumsum(counts)]))
+        self.particles, old_to_new, midpoints = p.refined(removed, edges, len(self.scene.bodies))
         if self.refine is not None:
             log.info("step %d: %d particle(s) inserted, %d removed (now %d)",
-                     self.step_index + 1, len(edges), len(removed), len(body))
+                     self.step_index + 1, len(edges), len(removed), len(self.particles.x))
         self._renumber(old_to_new, n_old, np.unique(p.body[np.concatenate(
             [edges.ravel(), removed])]))
         self._split_edges = (edges, midpoints)
@@ -625,8 +528,12 @@ class Simulation:
 
     def _refinement_due(self) -> bool:
         """Rank 0: whether the insertion and removal rule would change the cloud."""
-        return (self.refine is not None
-                and self._refinement_plan(self.remesher.shapes) is not None)
+        if self.refine is None:
+            return False
+        coincident = coincident_removals(self.particles, self._deformable(),
+                                         self.coincident_distance)
+        return refinement_plan(self.particles, self.remesher.shapes, self._deformable(),
+                               self.refine, coincident) is not None
 
     @property
     def flip_tolerance(self) -> float:

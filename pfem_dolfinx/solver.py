@@ -24,6 +24,7 @@ from .contact.assembly import ContactAssembler, InterfaceData
 from .mesh import ParticleMesh, node_to_dof_block
 from .packing import PackedCoefficients
 from .keys import cell_keys, lookup
+from .transfer import gauss_values_from_particles
 from .remesh.alpha_shape import triangle_areas
 
 # Newton with a secant line search and MUMPS LU. QAMD ordering: every new mesh needs a
@@ -500,6 +501,49 @@ class StepProblem:
         return triangle_areas(x + self._node_values(du_blocks), self._body_cell_nodes,
                               signed=True) * \
             self._orientation
+
+    # -- the step's start ----------------------------------------------------------
+    def cell_history(self):
+        """(cells (owned, 3) over particle ids, state (owned, 6): sigma_n (Mandel, Pa),
+        eps_p_n, rho_n (kg/m^3)) of this rank's owned cells."""
+        n_own = self.pmesh.n_owned_cells
+        state = np.column_stack([self.fields.sigma_n.x.array.reshape(-1, 4)[:n_own],
+                                 self.eps_p_n[:n_own],
+                                 self.fields.rho.x.array[self.dg0_dofs][:n_own]])
+        return self.pmesh.cell_particles[:n_own], state
+
+    def start_from(self, particles, carried=None, dt=None):
+        """The step-start fields of this new mesh: v, a from the particles at the dofs;
+        per body cell sigma, eps_p, rho carried over where `carried` (values (cells, 6)
+        as cell_history's, found (cells,)) has the cell, else the P1 interpolant of the
+        particles' values at the centroid. Interpolated stresses can leave the yield
+        surface: on plastic cells they are returned (a zero strain increment over dt,
+        s) before the step."""
+        p = particles
+        self.fields.v_n.x.array.reshape(-1, 2)[:] = p.v[self.block_particle]
+        self.fields.a_n.x.array.reshape(-1, 2)[:] = p.a[self.block_particle]
+        cells = self.pmesh.cell_particles
+        sigma = self.fields.sigma_n.x.array.reshape(-1, 4)
+        rho = np.empty(len(cells))
+        found = np.zeros(len(cells), bool)
+        if carried is not None:
+            kept, found = carried
+            found &= self.body_cell
+            sigma[found] = kept[found, :4]
+            self.eps_p_n[found] = kept[found, 4]
+            rho[found] = kept[found, 5]
+        new = np.flatnonzero(~found)     # only these take the particles' values
+        sigma[new] = gauss_values_from_particles(cells[new], p.stress)
+        self.eps_p_n[new] = gauss_values_from_particles(cells[new], p.eps_p)
+        rho[new] = gauss_values_from_particles(cells[new], p.rho)
+        self.fields.rho.x.array[self.dg0_dofs] = np.where(self.body_cell, rho, 0.0)
+        for group in self.plastic_groups:
+            c = group.cells[~found[group.cells]]
+            if len(c):
+                result = group.material.return_mapping(sigma[c], self.eps_p_n[c], dt)
+                sigma[c] = result.stress
+                self.eps_p_n[c] = result.eps_p
+        self.eps_p_new[:] = self.eps_p_n
 
     def end_of_step(self, dt, integrator, n_bodies, with_supports) -> "EndOfStep":
         """The converged step's end (collective): v_{n+1}, a_{n+1} of the time integrator

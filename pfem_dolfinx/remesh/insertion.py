@@ -51,7 +51,8 @@ from scipy.spatial import cKDTree
 
 from pfem_dolfinx.keys import key_digits, lookup, pair_keys
 
-__all__ = ["Refinement", "close_pairs", "coincident_particles", "crowded_particles", "insertion_edges",
+__all__ = ["Refinement", "close_pairs", "coincident_particles", "coincident_removals",
+           "crowded_particles", "insertion_edges", "refinement_plan", "renumbered_cell_state",
            "interior_edges", "interpolate_on_edges", "long_edges", "refined_arrays",
            "remap_keys", "split_cells"]
 
@@ -340,3 +341,66 @@ def remap_keys(keys, old_to_new, per_key, n_old, n_new):
     for d in range(per_key):
         new = new * np.int64(n_new) + mapped[alive, d]
     return new, alive
+
+
+def coincident_removals(p, deformable, distance, pairs=None):
+    """(R,) sorted global ids of the particles of ParticleState p that the coincidence
+    rule drops: of two of one deformable body (deformable: (bodies,) bool) closer than
+    `distance` h, the younger unless it is supported or loaded (boundary ones included;
+    coincident_particles). pairs: per body, its close pairs already found (close_pairs
+    on all ranks), else searched here. Needs no triangulation."""
+    protected = p.protected()
+    removed = [np.zeros(0, np.int64)]
+    if distance > 0.0:
+        for i in np.flatnonzero(deformable):
+            sl = p.body_slice(i)
+            removed.append(coincident_particles(p.x[sl], p.h[sl], distance, protected[sl],
+                                                (pairs or {}).get(i)) + sl.start)
+    return np.concatenate(removed)
+
+
+def refinement_plan(p, shapes, deformable, rule, coincident):
+    """(edges to split (E, 2), particles to remove (R,)), global ids, of the rule (a
+    Refinement) on the cells of `shapes` (per body (Triangulation, offset)) of the
+    deformable bodies, or None if there is nothing to do. The min_distance rule never
+    removes supported, loaded, boundary and free (unmeshed) particles: they carry the
+    boundary conditions and the shape of the body; the coincidence rule's removals
+    (`coincident`, global ids) are added, and the min_distance rule acts on the
+    particles they leave."""
+    protected = p.protected()
+    alive = np.ones(len(p.x), bool)
+    alive[coincident] = False
+    edges, removed = [np.zeros((0, 2), np.int64)], [coincident]
+    for i, (tri, offset) in enumerate(shapes):
+        if not deformable[i]:
+            continue
+        sl = p.body_slice(i)
+        x, h = p.x[sl], p.h[sl]
+        removable = ~protected[sl]
+        removable[tri.boundary_particles] = False
+        removable[tri.isolated] = False
+        survivors = np.flatnonzero(alive[sl])
+        gone = survivors[crowded_particles(x[survivors], h[survivors], rule.min_distance,
+                                           removable[survivors])]
+        gone = np.union1d(gone, np.flatnonzero(~alive[sl]))
+        split = insertion_edges(x, tri.cells, h, rule.max_edge, rule.min_distance, gone)
+        edges.append(split + sl.start)
+        removed.append(gone[alive[sl][gone]] + sl.start)
+    edges, removed = np.concatenate(edges), np.sort(np.concatenate(removed))
+    return (edges, removed) if len(edges) or len(removed) else None
+
+
+def renumbered_cell_state(cells, state, body_cell, old_to_new, edges, midpoints):
+    """An old mesh's (cells (M, 3), per-cell state (M, k)) over the refined particles:
+    the cells whose particles all survive, and the two halves of every body cell
+    (body_cell (M,) bool) bisected by one inserted midpoint, each with its parent's
+    state (stress, eps_p and rho are constant on a cell: the halves take them exactly
+    and keep its mass rho A). old_to_new, edges (old ids), midpoints (new ids) as in
+    split_cells."""
+    parent, children = split_cells(cells, edges, old_to_new, midpoints)
+    keep = body_cell[parent]
+    parent, children = parent[keep], children[keep]
+    renumbered = old_to_new[cells]
+    alive = (renumbered >= 0).all(axis=1)
+    return (np.concatenate([renumbered[alive], children.reshape(-1, 3)]),
+            np.concatenate([state[alive], np.repeat(state[parent], 2, axis=0)]))
