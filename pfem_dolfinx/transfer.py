@@ -161,7 +161,7 @@ def patch_recovered_increments(comm, cell_particles, cell_increments, cell_areas
     gathered = allgather_rows(comm, own)
     if topo["patch_cells"] is not None:
         gathered = gathered[topo["patch_cells"]]
-    w, y_x, y_y, incs = gathered[:, 0], gathered[:, 1], gathered[:, 2], gathered[:, 3:]
+    w, incs = gathered[:, 0], gathered[:, 3:]
     w_inc = w[:, None] * incs
     # lumped projection (M_L^-1 int N_I dsigma) of this rank's particles: the sums of
     # A_e dsigma_e / 3 over those of A_e / 3, the thirds cancelled

@@ -9,7 +9,6 @@ and matrices of law.py go in with local indices, no pattern enlargement needed.
 from dataclasses import dataclass
 
 import numpy as np
-from mpi4py import MPI
 from petsc4py import PETSc
 
 from ..keys import ordered_triple_keys
