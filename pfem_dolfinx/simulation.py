@@ -733,9 +733,9 @@ class Simulation:
         self._external_work += end.work
         self.clock.advance(dt)
         self.remesher.steps_since_remesh += 1
-        times["transfer"] = time.perf_counter() - t0
         record = self._step_record(prob, end, dt, iterations, remeshed, retries, times,
                                    contact_energy)
+        times["transfer"] = time.perf_counter() - t0     # Steps II-III and the record
         self.remesher.sources = None
         self.history.append(record)
         return record
