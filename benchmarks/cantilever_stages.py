@@ -79,7 +79,7 @@ def ladder_steps(n_particles, steps):
 CLOCK = time.perf_counter
 
 
-def measure(spacing, steps, comm, every_step_mesh=False):
+def measure(spacing, steps, comm, every_step_mesh=False, **options):
     """(particles, set-up s, per-step array [stages..., other, total] max over ranks, Newton)."""
     body, _ = cl.beam(spacing)
     t0 = CLOCK()
@@ -87,7 +87,7 @@ def measure(spacing, steps, comm, every_step_mesh=False):
     shortcuts = (pfem.RemeshShortcuts(kept_shape=False, flip_repair=False, kept_mesh=False)
                  if every_step_mesh else pfem.RemeshShortcuts())
     sim = pfem.Simulation(pfem.Scene([body], gravity=(0.0, -cl.G)), dt=cl.DT, remesh="always",
-                          progress=False, shortcuts=shortcuts, comm=comm)
+                          progress=False, shortcuts=shortcuts, comm=comm, **options)
     setup = CLOCK() - t0
     if every_step_mesh:
         sim.flip_tolerance = -1.0                       # no hysteresis

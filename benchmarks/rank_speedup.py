@@ -43,13 +43,13 @@ SPACING, QUICK_SPACING = 1.0 / 141, 1.0 / 71
 SERIAL_STAGES = ("Delaunay+alpha",)
 
 
-def child(spacing, steps, path):
+def child(spacing, steps, path, reproducible=True):
     """Under mpiexec: measure one run and write its figures (rank 0) to `path`."""
     from mpi4py import MPI
 
     import cantilever_stages as stages
     comm = MPI.COMM_WORLD
-    n, setup, rows, newton = stages.measure(spacing, steps, comm)
+    n, setup, rows, newton = stages.measure(spacing, steps, comm, reproducible=reproducible)
     if comm.rank == 0:
         mean = rows[1:].mean(axis=0)
         names = list(stages.STAGES.values()) + ["other"]
@@ -60,12 +60,13 @@ def child(spacing, steps, path):
             stage_ms={k: 1e3 * float(v) for k, v in zip(names, mean[:-1])})))
 
 
-def run(ranks, spacing, steps):
+def run(ranks, spacing, steps, reproducible=True):
     mpiexec = Path(sys.executable).with_name("mpiexec")
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "figures.json"
         subprocess.run([str(mpiexec), "-n", str(ranks), sys.executable, __file__, "--child",
-                        str(path), "--spacing", repr(spacing), "--steps", str(steps)],
+                        str(path), "--spacing", repr(spacing), "--steps", str(steps)]
+                       + ([] if reproducible else ["--parallel-factor"]),
                        check=True, env=dict(os.environ, OMP_NUM_THREADS="1"))
         return json.loads(path.read_text())
 
@@ -86,14 +87,17 @@ def main():
     p.add_argument("--quick", action="store_true", help="25632 particles, 4 steps")
     p.add_argument("--repeat", type=int, default=1,
                    help="pairs of runs (1 rank, 2 ranks, alternately); medians are reported")
+    p.add_argument("--parallel-factor", action="store_true",
+                   help="Simulation(reproducible=False): MUMPS factorises on all ranks")
     p.add_argument("--spacing", type=float, default=None, help=argparse.SUPPRESS)
     p.add_argument("--child", default=None, help=argparse.SUPPRESS)
     a = p.parse_args()
     spacing = a.spacing or (QUICK_SPACING if a.quick else SPACING)
     steps = 4 if a.quick else a.steps
     if a.child:
-        return child(spacing, steps, a.child)
-    pairs = [(run(1, spacing, steps), run(2, spacing, steps)) for _ in range(a.repeat)]
+        return child(spacing, steps, a.child, not a.parallel_factor)
+    pairs = [(run(1, spacing, steps, not a.parallel_factor),
+              run(2, spacing, steps, not a.parallel_factor)) for _ in range(a.repeat)]
     one, two = (median_run([pair[i] for pair in pairs]) for i in (0, 1))
     serial = sum(two["stage_ms"][s] for s in SERIAL_STAGES) / (1e3 * two["steady_step_s"])
     keys = (("set-up s", "setup_s"), ("first step s", "first_step_s"),
@@ -107,10 +111,13 @@ def main():
             f"then 2, alternately); serial share (Step I triangulation stage) "
             f"{100 * serial:.0f} % of the 2-rank steady step; Newton {one['newton_per_step']:.2f}"
             f" / {two['newton_per_step']:.2f} iterations per step; load average at end "
-            f"{os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+            f"{os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; "
+            + ("MUMPS on all ranks (reproducible=False)" if a.parallel_factor else
+               "the factorisation on rank 0 (reproducible=True, the default)"))
     print(md + "\n\n" + info)
     stem = ("rank_speedup" + ("_quick" if a.quick else "")
-            + (f"_{steps}_steps" if not a.quick and steps != 8 else ""))
+            + (f"_{steps}_steps" if not a.quick and steps != 8 else "")
+            + ("_parallel_factor" if a.parallel_factor else ""))
     out = HERE / "results"
     out.mkdir(exist_ok=True)
     (out / f"{stem}.json").write_text(json.dumps(dict(one_rank=one, two_ranks=two,
