@@ -282,6 +282,11 @@ def main(argv=None):
         plastic_work_lower_bound=STEEL["yield_stress"] * strain_area,
         newton_median=float(np.median(h["newton"])), newton_max=int(h["newton"].max()),
         retries=int(h["retries"].sum()), eps_p_max=float(sim.particles.eps_p[:n_work].max()),
+        # the workpiece's meshed mass int rho dA since the first step (what remeshing
+        # added or dropped) and its meshed area then and now (mm^2)
+        mass_change=sim.mass_balance("workpiece"),
+        area_first=float(sim.history[0].body_area[0]),
+        area_final=float(sim.history[-1].body_area[0]),
         history=h)
 
     write_history_csv(out / "history.csv", sim.history, comm)
@@ -312,6 +317,8 @@ def main(argv=None):
               f"from the rake face\n"
               f"  work of the tool {s['tool_work']:.2f} N (per mm width) >= sigma_y int eps_p dA = "
               f"{s['plastic_work_lower_bound']:.2f} N (the least plastic work)\n"
+              f"  workpiece meshed mass {100 * s['mass_change']:+.2f} % (area "
+              f"{s['area_first']:.4f} -> {s['area_final']:.4f} mm^2)\n"
               f"  eps_p max {s['eps_p_max']:.2f}; {s['free_particles']} particle(s) cut "
               f"loose; |F + reaction| / max F = {s['action_reaction']:.1e}\n"
               f"  Newton iterations per step median {s['newton_median']:.0f} (max "
