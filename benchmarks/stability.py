@@ -1129,7 +1129,7 @@ def findings(rows, meta):
              f"platens, block alone {rigid['metrics'].get('area_ratio', 0):.3f} m^2); the README "
              "says only 'area of the current mesh'. And with quasi_static=True, "
              "`StepRecord.kinetic_energy` is 1/2 m (du/dt)^2 of pseudo-velocities "
-             "(`StepProblem.commit_fields` sets v = du/dt), which `total_energy` adds in "
+             "(`clock.Newmark.rates` sets v = du/dt), which `total_energy` adds in "
              "(this benchmark leaves K out for quasi-static runs).")
     long = _rows(rows, 1)
     if long and (long[0]["metrics"].get("energy_drift") or 0) > 1e-2:

@@ -832,7 +832,7 @@ class Simulation:
         pid, du = gathered[:2]
         x_end = self.particles.x.copy()
         x_end[pid] += du
-        # the stress components are fitted; eps_p takes the lumped projection (_commit)
+        # the stress components are fitted; eps_p takes the lumped projection
         return patch_recovered_increments(self.comm, cell_particles, increments, areas,
                                           x_end, self.particles.h, n,
                                           cache=self._problem.transfer_cache, fitted=4)

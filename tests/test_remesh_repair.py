@@ -130,7 +130,7 @@ def test_the_bending_cantilever_remeshes_to_the_same_cells_with_and_without_flip
     flips diagonals (twice), with the repair and with Qhull instead (measured at 25632
     particles too: the same cells in all 40 steps, positions equal to 9e-16 m). On more
     than one rank the first run also tests the kept shape on all ranks, each its share
-    (Simulation._kept_shapes), the second on rank 0 alone."""
+    (Remesher.kept_shapes), the second on rank 0 alone."""
     from mpi4py import MPI
 
     import pfem_dolfinx as pfem

@@ -16,7 +16,7 @@ def grid(nx=20, ny=6):
 
 
 def full_pipeline_cells(points, previous):
-    """What Simulation._triangulate computes without the reuse shortcut."""
+    """What Remesher.triangulate computes without the reuse shortcut."""
     tri = alpha_shape_triangles(points, H, ALPHA)
     return keep_previous_diagonals(points, tri.cells, previous.cells, TOLERANCE)
 
