@@ -445,8 +445,8 @@ class Simulation:
 
     # -- particle insertion and removal (remesh/insertion.py) ---------------------------
     def _deformable(self) -> np.ndarray:
-        """(bodies,) bool: not rigid."""
-        return np.array([not is_rigid(m) for m in self._materials])
+        """(bodies,) bool: not rigid (the Remesher's rigid mask, negated)."""
+        return ~self.remesher.rigid
 
     def _find_coincident_pairs(self):
         """Collective, on more than one rank: each deformable body's close pairs for the
