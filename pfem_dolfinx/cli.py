@@ -12,11 +12,11 @@ def demo_parser(description: str, **defaults) -> argparse.ArgumentParser:
     """The options every demo takes (--out, --quick, --quiet, --output-every)."""
     parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--out", default=defaults.get("out", "results/demo"),
-                        help="output folder (ParaView series, PNG, CSV)")
+                        help="output folder (pfem.pvd time series, PNG, CSV)")
     parser.add_argument("--quick", action="store_true", help="short run (used by the tests)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--output-every", type=int, default=defaults.get("output_every", 5),
-                        help="write the ParaView series every N steps (0: never)")
+                        help="a frame of pfem.pvd every N steps, and at the start and end (0: none)")
     parser.add_argument("--log-level", default="WARNING", help="Python logging level")
     parser.add_argument("--checkpoint-every", type=int, default=0,
                         help="write a restartable checkpoint into --out every N steps (0: never)")
@@ -72,31 +72,29 @@ def run_demo(main, argv=None):
 
 def run_with_output(sim, t_end, record, out, output_every, comm=MPI.COMM_WORLD):
     """Run `sim` to t_end (s), calling record(sim, step) after every step, and write the
-    ParaView series (output.ParaViewSeries) into `out` every `output_every` steps and
-    once more at the end (so the series ends with the final state); output_every 0:
-    no series. A StepFailed closes the series (readable up to the last good step) and
-    is raised on. Returns the run's wall time (s, the slowest rank's)."""
-    from .output import ParaViewSeries
-    from .simulation import StepFailed
-    series = ParaViewSeries(out, comm) if output_every else None
+    time series out/pfem.pvd (output.Output): the starting state (t = 0 for a new run),
+    every `output_every`-th step and the final state; output_every 0: no series. A
+    StepFailed leaves the series readable up to its last frame and is raised on.
+    Returns the run's wall time (s, the slowest rank's)."""
+    from .output import Output
+    series = Output(out, every=output_every, comm=comm) if output_every else None
+    if series is not None:
+        series.write(sim)
 
     def after_step(sim, step):
         record(sim, step)
-        if series and sim.step_index % output_every == 0:
-            series.write(sim)
+        if series is not None:
+            series(sim, step)
 
     wall = time.perf_counter()
     try:
         sim.run(t_end, callback=after_step)
-    except StepFailed:      # raised on every rank alike: the series up to it stays readable
-        if series:
+        wall = comm.allreduce(time.perf_counter() - wall, op=MPI.MAX)
+        if series is not None:
+            series.write(sim)       # the final state (skipped if just written)
+    finally:
+        if series is not None:
             series.close()
-        raise
-    wall = comm.allreduce(time.perf_counter() - wall, op=MPI.MAX)
-    if series:
-        if sim.step_index % output_every:
-            series.write(sim)
-        series.close()
     return wall
 
 
