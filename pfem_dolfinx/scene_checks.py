@@ -1,4 +1,9 @@
-"""Checks on a scene's initial state: bodies may touch, their interiors may not overlap."""
+"""Checks on a scene's initial state: bodies may touch, their interiors may not overlap;
+every rank holds the same scene; every boundary load acts on a boundary segment. The
+scene's fingerprint (which also ties a checkpoint to its scene) is here."""
+import dataclasses
+import hashlib
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -54,3 +59,107 @@ def overlapping_bodies(points, body, triangulations, names):
             b = int(body[others[np.flatnonzero(inside)[0]]])
             return names[a], names[b], int(inside.sum())
     return None
+
+
+def _digest(*parts) -> str:
+    """sha256 (hex) of values: arrays by dtype, shape and bytes (a repr would elide the
+    middle of a long one), tuples and lists item by item, anything else by its repr."""
+    sha = hashlib.sha256()
+    _update(sha, parts)
+    return sha.hexdigest()
+
+
+def _update(sha, part):
+    if isinstance(part, np.ndarray):
+        sha.update(f"array{part.dtype.str}{part.shape}".encode())
+        sha.update(np.ascontiguousarray(part).tobytes())
+    elif isinstance(part, (tuple, list)):
+        sha.update(f"{type(part).__name__}{len(part)}(".encode())
+        for item in part:
+            _update(sha, item)
+        sha.update(b")")
+    else:
+        sha.update(repr(part).encode())
+
+
+def _parameters(material) -> tuple:
+    """A material's type and parameters (exact float reprs), independent of its address."""
+    if dataclasses.is_dataclass(material):
+        values = dataclasses.astuple(material)
+    else:
+        values = sorted((k, repr(v)) for k, v in vars(material).items())
+    return type(material).__qualname__, values
+
+
+def scene_fingerprint(scene) -> dict[str, str]:
+    """Digest per part of a scene: the body names in order, and per body its initial
+    particles and spacing, its material, its supports (particles, components, fixed or
+    moving) and its loads (kind, selected particles). Prescribed velocities and load
+    values are functions of time and not part of it."""
+    parts = {"body names": _digest([b.name for b in scene.bodies])}
+    for b in scene.bodies:
+        parts[f"body {b.name!r}: particles"] = _digest(np.asarray(b.points, np.float64),
+                                                       np.asarray(b.spacing, np.float64))
+        parts[f"body {b.name!r}: material"] = _digest(_parameters(b.material))
+        parts[f"body {b.name!r}: supports"] = _digest(*[
+            (np.asarray(s.particles, np.int64), tuple(s.components), s.velocity is None)
+            for s in b.supports])
+        parts[f"body {b.name!r}: loads"] = _digest(*[
+            (load.kind, np.asarray(load.selected, bool)) for load in b.loads])
+    return parts
+
+
+def differing_parts(mine: dict, theirs: dict) -> list[str]:
+    """Names of the parts of two fingerprints that differ (or that only one has)."""
+    return [k for k in {**mine, **theirs} if mine.get(k) != theirs.get(k)]
+
+
+def rank_fingerprint(scene, particles) -> dict[str, str]:
+    """scene_fingerprint plus the gravity, the contact laws and every particle array: what
+    every rank must hold identically at the start of a run."""
+    parts = scene_fingerprint(scene)
+    parts["gravity"] = _digest(tuple(scene.gravity))
+    parts["contact laws"] = _digest(scene.contact, sorted(scene.pair_contacts.items()))
+    for name, value in vars(particles).items():
+        parts[f"particles: {name}"] = _digest(None if value is None else np.asarray(value))
+    return parts
+
+
+def check_identical_on_ranks(comm, scene, particles):
+    """Collective: raise the same ValueError on every rank if any rank's scene or initial
+    particle state (rank_fingerprint) differs from rank 0's, naming the parts and ranks."""
+    prints = comm.allgather(rank_fingerprint(scene, particles))
+    differ = {r: differing_parts(prints[0], p) for r, p in enumerate(prints) if p != prints[0]}
+    if differ:
+        ranks = sorted(differ)
+        parts = sorted({k for r in ranks for k in differ[r]})
+        raise ValueError(
+            f"the scene differs between MPI ranks: rank(s) {ranks} differ from rank 0 in "
+            f"{', '.join(parts)}; build it identically on every rank (seed random numbers, or "
+            "make the cloud on rank 0 and broadcast it: pfem.on_rank0)")
+
+
+def loads_off_the_boundary(scene, triangulations) -> list[tuple[str, int, str]]:
+    """(body name, load index in body.loads, kind) of each boundary load whose selected
+    particles hold no whole boundary edge of the body's alpha shape (such a load would
+    act on nothing). triangulations: per body (Triangulation, offset), as for
+    overlapping_bodies, of the bodies' initial particles."""
+    found = []
+    for body, (tri, _) in zip(scene.bodies, triangulations):
+        edges = np.asarray(tri.boundary_edges, np.int64).reshape(-1, 2)
+        for k, load in enumerate(body.loads):
+            selected = np.asarray(load.selected, bool)
+            if not (selected[edges[:, 0]] & selected[edges[:, 1]]).any():
+                found.append((body.name, k, load.kind))
+    return found
+
+
+def check_loads_on_boundary(scene, triangulations):
+    """Raise a ValueError naming the first load that touches no boundary segment."""
+    found = loads_off_the_boundary(scene, triangulations)
+    if found:
+        name, k, kind = found[0]
+        raise ValueError(
+            f"body {name!r}: the {kind} (load {k} of the body) selects no boundary segment of "
+            "the initial alpha shape (both particles of a boundary edge): it would act on "
+            "nothing; select the particles along the loaded edge")
