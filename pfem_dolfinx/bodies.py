@@ -44,7 +44,10 @@ def particle_mask(name: str, mask_fn: MaskFn, x: np.ndarray, what: str) -> np.nd
     if mask.shape != (len(x),):
         raise ValueError(f"body {name!r}: the mask for {what} must return one boolean per "
                          f"particle, shape ({len(x)},), got {mask.shape}")
-    mask = mask.astype(bool)
+    # a float (a coordinate) would select every particle where it is not 0
+    if mask.dtype != bool:
+        raise ValueError(f"body {name!r}: the mask for {what} must return booleans (a "
+                         f"comparison such as x[:, 0] < 1e-9), got {mask.dtype} values")
     if not mask.any():
         raise ValueError(f"body {name!r}: the mask for {what} selects no particle; "
                          "check it against the initial positions (body.points)")
@@ -117,10 +120,7 @@ class Body:
 
     def fix(self, mask_fn: MaskFn, components=None):
         """Fix the selected particles: components None = all, (0,) = x only, (1,) = y."""
-        components = (0, 1) if components is None else tuple(int(c) for c in components)
-        if not components or any(c not in (0, 1) for c in components):
-            raise ValueError(f"body {self.name!r}: components must be None or a subset of (0, 1), "
-                             f"got {components!r}")
+        components = _components(self.name, components)
         particles = np.flatnonzero(self.select(mask_fn, "fix"))
         self.supports.append(Support(particles, components))
         return self
@@ -138,15 +138,41 @@ class Body:
 
     def traction(self, mask_fn: MaskFn, value):
         """Traction value(t) = (tx, ty) (N/m^2 per current length) on selected segments."""
-        self.loads.append(BoundaryLoad("traction", self.select(mask_fn, "traction"),
+        self.loads.append(BoundaryLoad("traction", self._segments(mask_fn, "traction"),
                                        _as_callable(value)))
         return self
 
     def pressure(self, mask_fn: MaskFn, value):
         """Follower pressure value(t) = p (Pa, positive pushes inward) on selected segments."""
-        self.loads.append(BoundaryLoad("pressure", self.select(mask_fn, "pressure"),
+        self.loads.append(BoundaryLoad("pressure", self._segments(mask_fn, "pressure"),
                                        _as_callable(value)))
         return self
+
+    def _segments(self, mask_fn: MaskFn, what: str) -> np.ndarray:
+        """The mask of a boundary load: at least the two ends of one segment (whether
+        they are the ends of a boundary edge is known only with the first alpha shape:
+        scene_checks.check_loads_on_boundary)."""
+        mask = self.select(mask_fn, what)
+        if mask.sum() < 2:
+            raise ValueError(f"body {self.name!r}: the mask for {what} selects one particle; a "
+                             "load acts on boundary segments, whose two particles must both "
+                             "be selected")
+        return mask
+
+
+def _components(name, components) -> tuple[int, ...]:
+    """Support components: None -> (0, 1); 0 or 1; or distinct ones of 0 (x) and 1 (y)."""
+    if components is None:
+        return (0, 1)
+    items = (components,) if np.ndim(components) == 0 and not isinstance(components, str) \
+        else components
+    valid = not isinstance(components, str) and all(
+        isinstance(c, (int, np.integer)) and not isinstance(c, bool) and c in (0, 1)
+        for c in items)
+    if not valid or not len(items) or len(set(items)) != len(items):
+        raise ValueError(f"body {name!r}: components must be None (both), (0,) for x, (1,) "
+                         f"for y or (0, 1), got {components!r}")
+    return tuple(int(c) for c in items)
 
 
 def _as_callable(value):

@@ -73,6 +73,15 @@ class J2Plastic:
                            positive_number("yield_stress", self.yield_stress, "Pa"))
         if (self.saturation_stress is None) != (self.saturation_rate is None):
             raise ValueError("give both saturation_stress and saturation_rate (Voce), or neither")
+        if self.saturation_stress is not None:
+            # the return mapping's own checks, here so that every rank refuses alike
+            saturation = finite_number("saturation_stress", self.saturation_stress)
+            if saturation < self.yield_stress:
+                raise ValueError(f"saturation_stress must be >= yield_stress (no softening), "
+                                 f"got {saturation!r} Pa < {self.yield_stress!r} Pa")
+            object.__setattr__(self, "saturation_stress", saturation)
+            object.__setattr__(self, "saturation_rate",
+                               positive_number("saturation_rate", self.saturation_rate))
 
     lame = LinearElastic.lame
     dilatational_wave_speed = LinearElastic.dilatational_wave_speed
@@ -120,6 +129,9 @@ class DruckerPrager:
                              f"friction_angle={phi}, dilatancy_angle={psi}")
         object.__setattr__(self, "friction_angle", phi)
         object.__setattr__(self, "dilatancy_angle", psi)
+        if self.cohesion == 0.0 and phi == 0.0:
+            raise ValueError("a Drucker-Prager material with cohesion = 0 and friction_angle = 0 "
+                             "has no strength: give a cohesion or a friction angle")
 
     lame = LinearElastic.lame
     dilatational_wave_speed = LinearElastic.dilatational_wave_speed
@@ -145,6 +157,12 @@ class Rigid:
     rho: float = 0.0
     E: float = 0.0
     nu: float = 0.0
+
+    def __post_init__(self):
+        # unused by the solve, but a NaN would reach the particles' density and the output
+        for name in ("rho", "E", "nu"):
+            object.__setattr__(self, name, finite_number(f"Rigid {name}", getattr(self, name)))
+        non_negative_number("Rigid rho", self.rho)
 
     @property
     def lame(self) -> tuple[float, float]:
