@@ -110,3 +110,90 @@ def test_halved_step_recovers():
     assert np.all(sim.problem.end_of_step_cell_areas(np.zeros_like(sim.problem.du())) > 0)
     sim.run(0.6)
     assert abs(sim.time - 0.6) < 1e-12
+
+
+J2 = dict(E=2e11, nu=0.3, rho=7800.0, yield_stress=2.5e8)
+DP = dict(E=1e6, nu=0.3, rho=1500.0, cohesion=1e3, friction_angle=30.0)
+
+
+@pytest.mark.parametrize("cls, base, change, word", [
+    (pfem.J2Plastic, J2, dict(saturation_stress=3e8, saturation_rate=-1.0), "saturation_rate"),
+    (pfem.J2Plastic, J2, dict(saturation_stress=3e8, saturation_rate=0.0), "saturation_rate"),
+    (pfem.J2Plastic, J2, dict(saturation_stress=2e8, saturation_rate=10.0),
+     "saturation_stress must be >= yield_stress"),
+    (pfem.J2Plastic, J2, dict(saturation_stress=np.nan, saturation_rate=10.0),
+     "saturation_stress must be finite"),
+    (pfem.J2Plastic, J2, dict(saturation_stress=3e8, saturation_rate=np.nan),
+     "saturation_rate must be finite"),
+    (pfem.J2Plastic, J2, dict(saturation_stress=np.nan), "give both"),
+    (pfem.J2Plastic, J2, dict(yield_stress=np.nan), "yield_stress must be finite"),
+    (pfem.J2Plastic, J2, dict(hardening=np.nan), "hardening must be finite"),
+    (pfem.J2Plastic, J2, dict(hardening=-1.0), "hardening must be >= 0"),
+    (pfem.J2Plastic, J2, dict(viscosity=np.nan), "viscosity must be finite"),
+    (pfem.J2Plastic, J2, dict(viscosity=1e-3, rate_exponent=0.0), "rate_exponent"),
+    (pfem.J2Plastic, J2, dict(nu=np.nan), "nu .* must be finite"),
+    (pfem.DruckerPrager, DP, dict(cohesion=np.nan), "cohesion must be finite"),
+    (pfem.DruckerPrager, DP, dict(friction_angle=np.nan), "friction_angle must be finite"),
+    (pfem.DruckerPrager, DP, dict(dilatancy_angle=40.0), "dilatancy_angle <= friction_angle"),
+    (pfem.DruckerPrager, DP, dict(cohesion=0.0, friction_angle=0.0), "no strength"),
+    (pfem.DruckerPrager, DP, dict(hardening=-1.0), "hardening must be >= 0"),
+    (pfem.Rigid, {}, dict(rho=np.nan), "Rigid rho must be finite"),
+    (pfem.Rigid, {}, dict(rho=-1.0), "Rigid rho must be >= 0"),
+    (pfem.Rigid, {}, dict(E=np.inf), "Rigid E must be finite"),
+])
+def test_plastic_and_rigid_parameters(cls, base, change, word):
+    """Refused in the constructor, on every rank alike, not in a kernel on the ranks
+    that hold plastic cells."""
+    with pytest.raises(ValueError, match=word):
+        cls(**{**base, **change})
+
+
+def test_valid_saturation_is_kept():
+    voce = pfem.J2Plastic(**J2, saturation_stress=3e8, saturation_rate=20)
+    assert (voce.saturation_stress, voce.saturation_rate) == (3e8, 20.0)
+    assert isinstance(voce.saturation_rate, float)
+    assert pfem.J2Plastic(**J2, saturation_stress=2.5e8, saturation_rate=1.0)   # = yield
+    assert pfem.DruckerPrager(**{**DP, "friction_angle": 0.0}).friction_angle == 0.0
+
+
+def test_masks_must_be_boolean():
+    beam = cantilever_body()
+    with pytest.raises(ValueError, match="must return booleans .* got float64"):
+        beam.fix(lambda x: x[:, 0])
+    with pytest.raises(ValueError, match="must return booleans .* got int64"):
+        beam.fix(lambda x: (x[:, 0] < 1e-9).astype(np.int64))
+    with pytest.raises(ValueError, match="must return booleans"):
+        beam.pressure(lambda x: np.where(x[:, 0] > 4.99, 1.0, 0.0), 1.0)
+
+
+@pytest.mark.parametrize("components", ["x", "xy", 2, (0, 0), (0.5,), (True,), (), (0, 2)])
+def test_support_components(components):
+    with pytest.raises(ValueError, match=r"components must be None \(both\), \(0,\) for x"):
+        cantilever_body().fix(lambda x: x[:, 0] < 1e-9, components=components)
+
+
+def test_support_components_accepted():
+    beam = cantilever_body()
+    for given, kept in [(None, (0, 1)), ((0,), (0,)), ([1], (1,)), (1, (1,)),
+                        (np.array([1, 0]), (1, 0))]:
+        beam.fix(lambda x: x[:, 0] < 1e-9, components=given)
+        assert beam.supports[-1].components == kept
+
+
+def test_a_load_needs_a_boundary_segment():
+    """A load on one particle, or on particles holding no boundary edge of the first alpha
+    shape (a line across the body), would act on nothing."""
+    from pfem_dolfinx.remesh.alpha_shape import alpha_shape_triangles
+    from pfem_dolfinx.scene_checks import check_loads_on_boundary
+
+    beam = cantilever_body()
+    with pytest.raises(ValueError, match="selects one particle"):
+        beam.traction(lambda x: (x[:, 0] > 5.0 - 1e-9) & (x[:, 1] > 1.0 - 1e-9), (0.0, -1.0))
+    beam.traction(lambda x: x[:, 0] > 5.0 - 1e-9, (0.0, -1.0))      # the free end: fine
+    scene = pfem.Scene([beam])
+    shapes = [(alpha_shape_triangles(beam.points, np.full(len(beam.points), 0.1), 1.3), 0)]
+    check_loads_on_boundary(scene, shapes)
+    beam.pressure(lambda x: np.abs(x[:, 0] - 2.5) < 1e-9, 1e3)        # across the beam
+    with pytest.raises(ValueError, match=r"body 'beam': the pressure \(load 1 of the body\) "
+                                         "selects no boundary segment"):
+        check_loads_on_boundary(scene, shapes)
