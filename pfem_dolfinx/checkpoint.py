@@ -15,7 +15,7 @@ Checkpoints of formats 1-3 (a bare pickle, no checksum, no fingerprint) are refu
 cannot be verified.
 
 Rank 0 writes and reads the file; every outcome, success or failure, is agreed by all
-ranks (parallel.on_rank0, parallel.agree), so a failure is raised on every rank with
+ranks (parallel.on_rank0, parallel.on_every_rank), so a failure is raised on every rank with
 its message. A write goes to a temporary file that is fsynced and renamed over the
 previous checkpoint, and removed if anything fails: the previous checkpoint stays whole.
 """
@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .parallel import agree, on_rank0
+from .parallel import on_every_rank, on_rank0
 from .scene_checks import differing_parts, scene_fingerprint
 
 FORMAT = 4        # the file layout and the pickled state's; other formats are refused
@@ -154,22 +154,22 @@ def read(sim, path) -> dict:
             raise ValueError(f"cannot read checkpoint {file}: {exc}") from None
         return file, decode(data, sim.scene, file)
 
-    file, payload = on_rank0(sim.comm, verified)
-    state, error = None, None
+    # a rank that fails to receive the payload (memory) is heard too
+    file, payload = on_every_rank(sim.comm, lambda: on_rank0(sim.comm, verified))
+    return on_every_rank(sim.comm, lambda: _unpickled(payload, file))
+
+
+def _unpickled(payload: bytes, file) -> dict:
+    """The state in a verified payload; any failure (a class renamed since, memory, ...)
+    as a ValueError naming the file."""
     try:
-        state = _checked(pickle.loads(payload), file)
-    except Exception as exc:    # a class renamed since, memory, ...: on whichever rank
-        error = ValueError(f"cannot unpickle checkpoint {file} (written by another version "
-                           f"of pfem_dolfinx?): {type(exc).__name__}: {exc}")
-    agree(sim.comm, error)
-    return state
-
-
-def _checked(state, file) -> dict:
-    """The unpickled state, if it has the layout of this FORMAT."""
-    if not isinstance(state, dict) or state.get("format") != FORMAT:
-        raise ValueError(f"its state is not a format {FORMAT} dict")
-    if len(state["particles"].x) != state["particle_count"]:
-        raise ValueError(f"it has {len(state['particles'].x)} particles but records "
-                         f"{state['particle_count']}")
+        state = pickle.loads(payload)
+        if not isinstance(state, dict) or state.get("format") != FORMAT:
+            raise ValueError(f"its state is not a format {FORMAT} dict")
+        if len(state["particles"].x) != state["particle_count"]:
+            raise ValueError(f"it has {len(state['particles'].x)} particles but records "
+                             f"{state['particle_count']}")
+    except Exception as exc:
+        raise ValueError(f"cannot unpickle checkpoint {file} (written by another version of "
+                         f"pfem_dolfinx?): {type(exc).__name__}: {exc}") from None
     return state

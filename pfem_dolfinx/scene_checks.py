@@ -87,7 +87,7 @@ def _parameters(material) -> tuple:
     if dataclasses.is_dataclass(material):
         values = dataclasses.astuple(material)
     else:
-        values = sorted((k, repr(v)) for k, v in vars(material).items())
+        values = sorted((k, repr(v)) for k, v in getattr(material, "__dict__", {}).items())
     return type(material).__qualname__, values
 
 
@@ -114,20 +114,21 @@ def differing_parts(mine: dict, theirs: dict) -> list[str]:
     return [k for k in {**mine, **theirs} if mine.get(k) != theirs.get(k)]
 
 
-def rank_fingerprint(scene, particles) -> dict[str, str]:
-    """scene_fingerprint plus the gravity, the contact laws and every particle array: what
-    every rank must hold identically at the start of a run."""
+def rank_fingerprint(scene, particles=None) -> dict[str, str]:
+    """scene_fingerprint plus the gravity, the contact laws and, if given, every array of
+    a ParticleState: what every rank must hold identically at the start of a run."""
     parts = scene_fingerprint(scene)
     parts["gravity"] = _digest(tuple(scene.gravity))
     parts["contact laws"] = _digest(scene.contact, sorted(scene.pair_contacts.items()))
-    for name, value in vars(particles).items():
+    for name, value in (vars(particles) if particles is not None else {}).items():
         parts[f"particles: {name}"] = _digest(None if value is None else np.asarray(value))
     return parts
 
 
-def check_identical_on_ranks(comm, scene, particles):
-    """Collective: raise the same ValueError on every rank if any rank's scene or initial
-    particle state (rank_fingerprint) differs from rank 0's, naming the parts and ranks."""
+def check_identical_on_ranks(comm, scene, particles=None):
+    """Collective: raise the same ValueError on every rank if any rank's scene (or initial
+    particle state, if given) differs from rank 0's (rank_fingerprint), naming the parts
+    and the ranks. Before any other collective: a scene that differs may make them differ."""
     prints = comm.allgather(rank_fingerprint(scene, particles))
     differ = {r: differing_parts(prints[0], p) for r, p in enumerate(prints) if p != prints[0]}
     if differ:

@@ -11,6 +11,7 @@ import re
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -213,20 +214,28 @@ def test_checkpoint_whose_class_is_gone(previous, shared_tmp, monkeypatch):
     assert "cannot unpickle" in message and "Vanishing" in message
 
 
-def test_unpickling_fails_on_the_last_rank_only(previous, monkeypatch):
-    """Memory runs out on one rank while the state is unpickled: every rank raises."""
+@pytest.mark.parametrize("stage", ["receive", "unpickle"])
+def test_memory_runs_out_on_the_last_rank_only(previous, monkeypatch, stage):
+    """Memory runs out on one rank while it receives the payload from rank 0 or unpickles
+    the state: every rank raises that rank's error."""
     _, good = previous
-    loads = pickle.loads
+    on_rank0_, loads = checkpoint.on_rank0, pickle.loads
 
-    def short_of_memory(data):
+    def short_of_memory(fn, *args):
+        result = fn(*args)
         if COMM.rank == COMM.size - 1:
-            raise MemoryError("simulated")
-        return loads(data)
+            raise MemoryError(f"simulated, {stage}")
+        return result
 
-    monkeypatch.setattr(checkpoint.pickle, "loads", short_of_memory)
+    if stage == "receive":
+        monkeypatch.setattr(checkpoint, "on_rank0", lambda *a: short_of_memory(on_rank0_, *a))
+    else:
+        monkeypatch.setattr(checkpoint, "pickle", SimpleNamespace(
+            loads=lambda *a: short_of_memory(loads, *a), dumps=pickle.dumps,
+            HIGHEST_PROTOCOL=pickle.HIGHEST_PROTOCOL))
     message = raised_everywhere(lambda: simulation().restart(good))
     monkeypatch.undo()
-    assert "MemoryError: simulated" in message
+    assert f"MemoryError: simulated, {stage}" in message
 
 
 @pytest.mark.parametrize("other, part", [
