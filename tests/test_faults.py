@@ -312,7 +312,6 @@ def test_a_scene_that_differs_on_another_rank_is_refused():
 def test_an_unseeded_jitter_is_refused_on_every_rank():
     body = beam()
     body.points = body.points + 0.01 * np.random.default_rng(COMM.rank).random(body.points.shape)
-    sim = pfem.Simulation(pfem.Scene([body]), dt=0.01, progress=False)
-    message = raised_everywhere(
-        lambda: scene_checks.check_identical_on_ranks(COMM, sim.scene, sim.particles))
+    scene = pfem.Scene([body])
+    message = raised_everywhere(lambda: scene_checks.check_identical_on_ranks(COMM, scene))
     assert "differ from rank 0 in body 'beam': particles" in message
