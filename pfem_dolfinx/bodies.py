@@ -119,7 +119,8 @@ class Body:
         return particle_mask(self.name, mask_fn, self.points, what)
 
     def fix(self, mask_fn: MaskFn, components=None):
-        """Fix the selected particles: components None = all, (0,) = x only, (1,) = y."""
+        """Fix the selected particles: components None = both, (0,) or 0 = x only, (1,) or
+        1 = y only."""
         components = _components(self.name, components)
         particles = np.flatnonzero(self.select(mask_fn, "fix"))
         self.supports.append(Support(particles, components))
