@@ -156,10 +156,10 @@ class Output:
         """The collection file, folder/pfem.pvd."""
         return self.folder / SERIES
 
-    def __call__(self, sim, record=None):
-        """`sim.run` callback: a frame when the step index is a multiple of `every`."""
-        if sim.step_index % self.every == 0:
-            self.write(sim)
+    def __call__(self, sim, record=None) -> bool:
+        """`sim.run` callback: a frame when the step index is a multiple of `every` (step
+        0 included). Returns whether a frame was written."""
+        return sim.step_index % self.every == 0 and self.write(sim)
 
     def write(self, sim) -> bool:
         """Add a frame of `sim` at sim.time (collective). Returns False (on every rank)
