@@ -93,13 +93,13 @@ def _parameters(material) -> tuple:
 
 def scene_fingerprint(scene) -> dict[str, str]:
     """Digest per part of a scene: the body names in order, and per body its initial
-    particles and spacing, its material, its supports (particles, components, fixed or
+    particles, its spacing, its material, its supports (particles, components, fixed or
     moving) and its loads (kind, selected particles). Prescribed velocities and load
     values are functions of time and not part of it."""
     parts = {"body names": _digest([b.name for b in scene.bodies])}
     for b in scene.bodies:
-        parts[f"body {b.name!r}: particles"] = _digest(np.asarray(b.points, np.float64),
-                                                       np.asarray(b.spacing, np.float64))
+        parts[f"body {b.name!r}: particles"] = _digest(np.asarray(b.points, np.float64))
+        parts[f"body {b.name!r}: spacing"] = _digest(np.asarray(b.spacing, np.float64))
         parts[f"body {b.name!r}: material"] = _digest(_parameters(b.material))
         parts[f"body {b.name!r}: supports"] = _digest(*[
             (np.asarray(s.particles, np.int64), tuple(s.components), s.velocity is None)
