@@ -42,8 +42,8 @@ face can get no interface element and sink into the platen.
 Measured forces against the slab method, the penalty table and the shifted grids:
 docs/demo_notes.md, section "forging".
 
-Outputs in --out: pfem.pvd (ParaView series: displacement, velocity, von Mises,
-pressure, eps_p, stress; pfem_cells.pvd the body of each cell), eps_p.png (deformed
+Outputs in --out: pfem.pvd (pfem.Output series from t = 0: displacement, velocity,
+von Mises, pressure, eps_p, stress and the body of each particle and cell), eps_p.png (deformed
 billet coloured by equivalent plastic strain), force.png (platen force vs height
 reduction, with the slab estimate), forging.gif (animation), history.csv (per step:
 energies, Newton iterations, stage times), forging.csv (per step: reduction, top and

@@ -125,7 +125,8 @@ class Output:
     included: the t = 0 frame; a second write at the same step is skipped); the object
     is a `sim.run` callback that writes after every `every`-th step (step index a
     multiple of `every`). The folder is made (parents too) and a previous pfem.pvd in it
-    replaced by an empty series. Collective over `comm` (the simulation's communicator):
+    replaced by an empty series (an earlier run's VTU files that this one does not
+    overwrite stay, unlisted). Collective over `comm` (the simulation's communicator):
     rank 0 writes, and its errors are raised on every rank.
 
         out = pfem.Output("results/beam", every=5)
