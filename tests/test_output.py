@@ -6,6 +6,8 @@ the earlier frames readable. On 1 rank, and on 2 with --with-mpi."""
 import errno
 import faulthandler
 import os
+import shutil
+import subprocess
 import time
 import xml.etree.ElementTree as ET
 from types import SimpleNamespace
@@ -190,28 +192,41 @@ def test_folder_below_a_regular_file_raises_on_every_rank(shared_tmp):
     assert leftovers(shared_tmp) == []
 
 
+def writable(folder):
+    try:
+        (folder / "probe").write_text("")
+    except PermissionError:
+        return False
+    (folder / "probe").unlink()
+    return True
+
+
 def test_read_only_folder_raises_on_every_rank(shared_tmp):
+    """chmod 555; where that does not stop the writes (root), the immutable attribute."""
     folder = shared_tmp / "read_only"
 
     def lock():
         folder.mkdir()
         folder.chmod(0o555)
-        try:                      # root writes through the mode bits: nothing to test
-            (folder / "probe").write_text("")
-        except PermissionError:
-            return False
-        (folder / "probe").unlink()
-        return True
-    writable = pfem.on_rank0(MPI.COMM_WORLD, lock)
+        if not writable(folder):
+            return "chmod"
+        if shutil.which("chattr") and subprocess.run(["chattr", "+i", str(folder)],
+                                                     capture_output=True).returncode == 0:
+            return "chattr" if not writable(folder) else "neither"
+        return "neither"
+
+    def unlock():
+        if how == "chattr":
+            subprocess.run(["chattr", "-i", str(folder)], check=True)
+        folder.chmod(0o755)
+    how = pfem.on_rank0(MPI.COMM_WORLD, lock)
     try:
-        if writable:
-            pytest.skip("chmod 555 does not stop this user's writes (root)")
+        if how == "neither":
+            pytest.skip("neither chmod 555 nor chattr +i stops this user's writes")
         raised_everywhere(PermissionError, lambda: pfem.Output(folder))
         assert list(folder.iterdir()) == []
     finally:
-        MPI.COMM_WORLD.Barrier()
-        if MPI.COMM_WORLD.rank == 0:
-            folder.chmod(0o755)
+        pfem.on_rank0(MPI.COMM_WORLD, unlock)
 
 
 def disk_full(path, written=b"<?xml version"):
