@@ -16,7 +16,7 @@ def demo_parser(description: str, **defaults) -> argparse.ArgumentParser:
     parser.add_argument("--quick", action="store_true", help="short run (used by the tests)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--output-every", type=int, default=defaults.get("output_every", 5),
-                        help="a frame of pfem.pvd every N steps, and at the start and end (0: none)")
+                        help="a frame of pfem.pvd every N steps, at the start, at the end (0: none)")
     parser.add_argument("--log-level", default="WARNING", help="Python logging level")
     parser.add_argument("--checkpoint-every", type=int, default=0,
                         help="write a restartable checkpoint into --out every N steps (0: never)")

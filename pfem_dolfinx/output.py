@@ -174,6 +174,7 @@ class Output:
         if key == self._last:
             return False
         name = f"pfem_{sim.step_index:06d}.vtu"
+        listed = any(f[1] == name for f in self.frames)   # this step again (a restart)
         frames = [f for f in self.frames if f[1] != name] + [(sim.time, name)]
 
         def frame():
@@ -184,8 +185,9 @@ class Output:
             try:
                 write_collection(self.path, frames)
             except BaseException:   # a frame the collection does not list is not left behind
-                with contextlib.suppress(OSError):
-                    vtu.unlink()
+                if not listed:
+                    with contextlib.suppress(OSError):
+                        vtu.unlink()
                 raise
         on_rank0(self.comm, frame)
         self.frames, self._last = frames, key

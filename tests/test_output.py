@@ -75,7 +75,8 @@ def test_series_reads_back_with_t0_frame_fields_and_counts(shared_tmp):
     def write(sim, record=None):
         if out(sim, record):
             cells = sim.on_rank0(lambda: len(sim.current_cells()))
-            expected[sim.step_index] = (sim.time, len(sim.particles.x), cells, sim.particles.x.copy())
+            expected[sim.step_index] = (sim.time, len(sim.particles.x), cells,
+                                        sim.particles.x.copy())
 
     write(sim)                                   # before the first step: t = 0
     sim.run(4 * DT, callback=write)
