@@ -317,7 +317,7 @@ def main(argv=None):
               f"from the rake face\n"
               f"  work of the tool {s['tool_work']:.2f} N (per mm width) >= sigma_y int eps_p dA = "
               f"{s['plastic_work_lower_bound']:.2f} N (the least plastic work)\n"
-              f"  workpiece meshed mass {100 * s['mass_change']:+.2f} % (area "
+              f"  workpiece mass (its particles') {100 * s['mass_change']:+.2f} % (meshed area "
               f"{s['area_first']:.4f} -> {s['area_final']:.4f} mm^2)\n"
               f"  eps_p max {s['eps_p_max']:.2f}; {s['free_particles']} particle(s) cut "
               f"loose; |F + reaction| / max F = {s['action_reaction']:.1e}\n"

@@ -539,7 +539,7 @@ def main(argv=None):
               f"  fill ratio: {r['fill_at_strike_off']:.3f} when the back wall leaves the cavity, final "
               f"{r['fill_final']:.3f} (max {r['fill_max']:.3f}, largest drop below the "
               f"running max {r['fill_max_drop']:.4f})\n"
-              f"  powder mesh area change {100 * r['powder_area_change']:+.2f} %, meshed mass "
+              f"  powder mesh area change {100 * r['powder_area_change']:+.2f} %, mass (its particles') "
               f"{100 * r['powder_mass_change']:+.2f} %; free "
               f"particles at most {r['free_max']}; in contact inside the die at most "
               f"{r['inside_die_max']}, deepest {r['penetration_max'] * 1e3:.3f} mm (shoe "

@@ -247,6 +247,15 @@ def deposit_geometry(x, cells, grains, spacing, sides=(1,)):
             float(np.mean([(side * x[meshed & grains, 0]).max() for side in sides])))
 
 
+def free_mass_fraction(sim) -> float:
+    """The column's particles in no cell (free flight): their share of its particles'
+    mass (rank 0)."""
+    meshed = np.zeros(len(sim.positions("column")), bool)
+    meshed[column_cells(sim).ravel()] = True
+    mass = sim.field("column", "mass")
+    return float(mass[~meshed].sum() / mass.sum())
+
+
 def run_case(aspect, args, out, comm):
     """One collapse; returns its summary (same on all ranks)."""
     spacing = WIDTH / args.resolution
@@ -255,7 +264,7 @@ def run_case(aspect, args, out, comm):
     t_end = args.duration * tau
     symmetric = args.wall == "symmetric"
     sides = (1, -1) if symmetric else (1,)
-    scene, grains, floor_area = make_scene(aspect, spacing, args.floor, args.floor_friction,
+    scene, grains, _ = make_scene(aspect, spacing, args.floor, args.floor_friction,
                                            args.E, symmetric, args.refine)
     floor_top = -spacing if args.floor == "particles" else 0.0   # floor's surface y (m)
     new_base = spacing if args.floor == "particles" else 0.0      # base layer thickness (m)
@@ -307,6 +316,9 @@ def run_case(aspect, args, out, comm):
                          area=area, base_layer=base, meshed_reach=reach,
                          loose=loose, lowest=lowest, sunk=int(np.sum(x[grains, 1] < floor_top - 0.25 * spacing)),
                          floor_fx=floor_force[0], floor_fy=floor_force[1],
+                         mass=rec.body_mass[column], particle_mass=rec.body_particle_mass[column],
+                         density_low=rec.body_density_range[column, 0],
+                         density_high=rec.body_density_range[column, 1],
                          newton=rec.newton_iterations, retries=rec.retries,
                          particles=len(x)))
         if frame_times and sim.time >= frame_times[0] - 1e-9:
@@ -315,6 +327,7 @@ def run_case(aspect, args, out, comm):
                 frame_times.pop(0)
 
     x0 = sim.positions("column")
+    column = scene.body_index("column")
     area0 = [WIDTH * height]
     frames.append(dict(t=0.0, x=x0, eps_p=np.zeros(len(x0)), cells=None, floor_top=floor_top,
                        symmetric=symmetric))
@@ -343,23 +356,29 @@ def run_case(aspect, args, out, comm):
         loose=int(h["loose"][-1]), lowest=float(h["lowest"].min()), sunk=int(h["sunk"][-1]),
         floor_force_final=(float(h["floor_fx"][-1]), float(h["floor_fy"][-1])),
         weight=GRANULAR["rho"] * G * area0[0],
-        supported_weight=GRANULAR["rho"] * G * (h["area"][-1] + h["base_layer"][-1] + floor_area),
+        supported_weight=G * float(h["mass"][-1]),
         # floor force / weight of the mesh, median over the last 20 steps: a grain joining
         # or leaving the alpha shape at the tip kicks the floor force for one step; the
         # median passes over such kicks, not over a deposit the floor does not carry
-        floor_force_ratio=float(np.median(
-            h["floor_fy"][-20:] / (GRANULAR["rho"] * G * (h["area"][-20:] + h["base_layer"][-20:]
-                                                          + floor_area)))),
+        floor_force_ratio=float(np.median(h["floor_fy"][-20:] / (G * h["mass"][-20:]))),
         newton_median=float(np.median(h["newton"])), newton_max=int(h["newton"].max()),
         particles_start=len(x0), particles_final=int(h["particles"][-1]),
         particles_max=int(h["particles"].max()),
         retries=int(h["retries"].sum()), steps=sim.step_index, t_end=t_end, tau=tau,
         wall=wall, ranks=comm.size, history=h)
     summary["area_change"] = summary["area_gain"] - summary["base_bound"]
-    # the column body's meshed mass int rho dA (grains, base layer and floor rows) since
-    # the first step, over the grains' initial mass rho_0 L0 H0: what remeshing added
-    masses = np.array([r.body_mass[scene.body_index("column")] for r in sim.history])
-    summary["mass_gain"] = float((masses[-1] - masses[0]) / (GRANULAR["rho"] * area0[0]))
+    # the column body's mass (mass.py): the particles carry it, constant to round-off
+    # through insertion and removal; the mesh holds the meshed particles' share of it
+    summary.update(
+        particle_mass_drift=float(h["particle_mass"][-1] / h["particle_mass"][0] - 1.0),
+        # the meshed mass int rho dA since the first step, over the grains' initial
+        # mass rho_0 L0 H0: what remeshing added
+        mass_gain=float((h["mass"][-1] - h["mass"][0]) / (GRANULAR["rho"] * area0[0])),
+        mass_balance=sim.mass_balance("column"),
+        meshed_mass_fraction=sim.meshed_mass_fraction("column"),
+        free_mass_fraction=sim.on_rank0(lambda: free_mass_fraction(sim)),
+        density_range=(float(h["density_low"].min() / GRANULAR["rho"]),
+                       float(h["density_high"].max() / GRANULAR["rho"])))
 
     write_history_csv(out / "history.csv", sim.history, comm)
     if comm.rank == 0:
@@ -382,7 +401,9 @@ def run_case(aspect, args, out, comm):
               f"{s['base_layer0']:.3g} -> {s['base_layer']:.3g} m^2; the sum gains "
               f"{100 * s['area_gain']:+.2f} % of L0 H0, at most "
               f"{100 * s['base_bound']:.2f} % is base layer (h (farthest meshed grain - L0)); "
-              f"meshed mass {100 * s['mass_gain']:+.2f} % of rho_0 L0 H0\n"
+              f"meshed mass {100 * s['mass_gain']:+.2f} % of rho_0 L0 H0, the particles' "
+              f"{100 * s['mass_balance']:+.2f} % of their first; cell density "
+              f"{s['density_range'][0]:.3f}-{s['density_range'][1]:.3f} rho_0\n"
               f"  kinetic energy at t = {t_end:.3f} s ({args.duration:g} tau): "
               f"{s['kinetic_final']:.3e} J/m, peak {s['kinetic_peak']:.3e} J/m; "
               f"grains off the deposit {s['loose']}; lowest meshed grain y = {s['lowest']:.2e} m "

@@ -18,7 +18,10 @@ class ParticleState:
     x0: initial positions (m); x: current positions (m); v: velocities (m/s);
     a: accelerations (m/s^2); stress: Cauchy stress, Mandel [xx, yy, zz, sqrt2 xy] (Pa);
     body: body index of each particle; h: nominal spacing (m) for the alpha-shape test;
-    eps_p: equivalent plastic strain; rho: mass density (kg/m^3), Lagrangian;
+    eps_p: equivalent plastic strain; rho: the particle's mass density m / V on its last
+    mesh (kg/m^3; V its tributary area, pfem_dolfinx/mass.py); mass: the particle's mass
+    (kg per m of thickness), fixed from the first mesh on (None before it) and moved, not
+    interpolated, by insertion and removal;
     support_mask (N, S) bool: particle in the k-th support of the scene (bodies in order,
     each body's supports in order); load_mask (N, L) bool: particle selected by the k-th
     boundary load; offsets (n_bodies + 1,): each body's rows are offsets[i]:offsets[i+1].
@@ -33,6 +36,7 @@ class ParticleState:
     h: np.ndarray
     eps_p: np.ndarray = None
     rho: np.ndarray = None
+    mass: np.ndarray = None
     support_mask: np.ndarray = None
     load_mask: np.ndarray = None
     offsets: np.ndarray = field(default_factory=lambda: np.zeros(1, np.int64))
@@ -64,20 +68,27 @@ class ParticleState:
         """(N,) bool: supported or loaded (never removed by a refinement)."""
         return self.support_mask.any(axis=1) | self.load_mask.any(axis=1)
 
-    def refined(self, removed, edges, n_bodies):
+    def refined(self, removed, edges, n_bodies, shares, receivers):
         """(the state with the particles `removed` (global ids) dropped and one inserted
-        at the midpoint of each of `edges` (E, 2), every field its P1 interpolant;
-        old_to_new (N,) new id of each old particle, -1 if removed; the new ids of the
-        midpoints); remesh/insertion.py refined_arrays."""
-        from .remesh.insertion import refined_arrays
-        arrays = {k: v for k, v in self.__dict__.items() if k not in ("body", "offsets")}
+        at the midpoint of each of `edges` (E, 2), every field its P1 interpolant but the
+        masses, which are moved (shares (E, 2) of the ends' masses to the midpoints,
+        each removed particle's to its receiver (R,)); old_to_new (N,) new id of each old
+        particle, -1 if removed; the new ids of the midpoints); remesh/insertion.py
+        refined_arrays and refined_masses."""
+        from .remesh.insertion import refined_arrays, refined_masses
+        arrays = {k: v for k, v in self.__dict__.items()
+                  if k not in ("body", "offsets", "mass")}
         new, body, old_to_new, midpoints = refined_arrays(arrays, self.body, removed, edges)
+        if self.mass is not None:
+            new["mass"] = refined_masses(self.mass, edges, shares, removed, receivers,
+                                         old_to_new, midpoints)
         counts = np.bincount(body, minlength=n_bodies)
         state = ParticleState(**new, body=body, offsets=np.concatenate([[0], np.cumsum(counts)]))
         return state, old_to_new, midpoints
 
     def copy(self) -> "ParticleState":
-        return ParticleState(**{k: np.copy(v) for k, v in self.__dict__.items()})
+        return ParticleState(**{k: None if v is None else np.copy(v)
+                                for k, v in self.__dict__.items()})
 
 
 def _membership(bodies, counts, sets_of):

@@ -25,13 +25,16 @@ from .materials import is_rigid
 from .compiled_forms import CompiledForms
 from .particles import ParticleState
 from .remesh.remesher import RemeshShortcuts, Remesher
-from .remesh.insertion import (Refinement, close_pairs, coincident_removals, refinement_plan,
-                               remap_keys, renumbered_cell_state)
-from .scene_checks import overlapping_bodies
+from .remesh.insertion import (Refinement, close_pairs, coincident_removals, mass_receivers,
+                               refinement_plan, remap_keys, renumbered_cell_state)
+from .scene_checks import check_identical_on_ranks, check_loads_on_boundary, overlapping_bodies
 from .solver import (DEFAULT_PETSC_OPTIONS, SMALL_PROBLEM_LU, SMALL_PROBLEM_UNKNOWNS,
                      SMOOTH_DISPLACEMENT_MUMPS, SMOOTH_PROBLEM_OPTIONS, StepProblem)
 from .keys import cell_keys, key_digits
-from .transfer import (carried_over_values,
+from .mass import (densities_from_masses, initial_masses, lumped_masses, particle_densities,
+                   tributary_areas)
+from .remesh.alpha_shape import triangle_areas
+from .transfer import (carried_over_values, gauss_values_from_particles,
                        patch_recovered_increments, smoothed_increments)
 from .validation import finite_number, finite_vector, positive_number
 from .forms import mandel
@@ -105,6 +108,9 @@ class StepRecord:
     momentum: np.ndarray = None           # total linear momentum int rho v (N s/m)
     body_area: np.ndarray = None          # per body: area of its cells at the step's end (m^2/m)
     body_mass: np.ndarray = None          # per body: int rho dA over its cells (kg/m)
+    # per body: the mass its particles carry, meshed or in free flight (kg/m; mass.py)
+    body_particle_mass: np.ndarray = None
+    body_density_range: np.ndarray = None  # per body: (lowest, highest) cell rho (kg/m^3)
     # per body name, where this step's alpha shape came from: "kept" (the previous shape,
     # remesh/reuse.py; "kept, split test" when every rank tested its share), "flipped"
     # (remesh/repair.py) or "delaunay" (a fresh Delaunay + alpha shape); None: no Step I
@@ -119,13 +125,20 @@ class StepRecord:
 
 
 def _body_totals(prob, end, n_bodies, comm):
-    """Per body, over all ranks: (area (m^2/m), mass int rho dA (kg/m)) of its cells at
-    the end of the step `end` (an EndOfStep)."""
+    """Per body, over all ranks: (area (m^2/m), mass int rho dA (kg/m), (lowest, highest)
+    density (kg/m^3; nan for a body without cells)) of its cells at the end of the step
+    `end` (an EndOfStep)."""
     own = prob.owned_body_cells
     body = prob.particle_body[prob.pmesh.cell_particles[own, 0]]
     area = np.bincount(body, weights=end.areas[own], minlength=n_bodies)
     mass = np.bincount(body, weights=end.density[own] * end.areas[own], minlength=n_bodies)
-    return comm.allreduce(area), comm.allreduce(mass)
+    low, high = np.full(n_bodies, np.inf), np.full(n_bodies, -np.inf)
+    np.minimum.at(low, body, end.density[own])
+    np.maximum.at(high, body, end.density[own])
+    comm.Allreduce(MPI.IN_PLACE, low, op=MPI.MIN)
+    comm.Allreduce(MPI.IN_PLACE, high, op=MPI.MAX)
+    density_range = np.where(np.isfinite(low), [low, high], np.nan).T
+    return comm.allreduce(area), comm.allreduce(mass), density_range
 
 
 class StepFailed(RuntimeError):
@@ -173,15 +186,23 @@ class Simulation:
     particles every time it is repeated on the same rank count; MUMPS spread over the
     ranks (False) is faster on large meshes, but its result varies at round-off from run
     to run, which a flow that branches (granular, contact) amplifies.
+    conserve_mass (default False): the particles carry the mass (pfem_dolfinx/mass.py)
+    and, with True, every new mesh takes its cells' masses from them, so that remeshing
+    conserves each body's mass to round-off and what the alpha shape adds is area at a
+    lower density; with False the cells a remesh creates take the particles' density
+    rho_0 exp(-p / K), so what the alpha shape adds in area it adds in mass
+    (`mass_balance` reports it). Not yet the default: on the coarse granular collapse
+    it changes the flow (docs/method.md, section 5.1).
     """
 
     def __init__(self, scene: Scene, dt: float, *, beta=0.25, gamma=0.5, alpha=1.3,
                  remesh="auto", remesh_interval=10, quasi_static=False, petsc_options=None,
                  transfer="persist", smoothing="patch", formulation="auto", max_retries=4,
                  min_dt=None, checkpoint_every=0, checkpoint_dir=None, progress=True,
-                 refine=None, coincident_distance=0.05, reproducible=True,
+                 refine=None, coincident_distance=0.05, reproducible=True, conserve_mass=False,
                  shortcuts=RemeshShortcuts(), comm=MPI.COMM_WORLD):
         self.scene, self.comm = scene, comm
+        check_identical_on_ranks(comm, scene)   # before any other collective
         dt = positive_number("dt", dt, "s")
         self.integrator = Newmark(finite_number("beta", beta), finite_number("gamma", gamma),
                                   bool(quasi_static))
@@ -206,6 +227,7 @@ class Simulation:
                              f"{coincident_distance!r}")
         self.progress = bool(progress)
         self.reproducible = bool(reproducible)
+        self.conserve_mass = bool(conserve_mass)
         self.checkpoint_every = int(checkpoint_every)
         if self.checkpoint_every < 0 or (self.checkpoint_every and checkpoint_dir is None):
             raise ValueError("checkpoint_every must be >= 0, and > 0 needs a checkpoint_dir")
@@ -342,6 +364,7 @@ class Simulation:
                 raise ValueError(f"bodies {hit[0]!r} and {hit[1]!r} overlap at the start: "
                                  f"{hit[2]} particle(s) of {hit[1]!r} lie inside {hit[0]!r}; "
                                  "move them apart (touching is allowed)")
+            check_loads_on_boundary(self.scene, tris)
         self.on_rank0(check)
 
     # -- Step I: mesh ---------------------------------------------------------------
@@ -387,6 +410,7 @@ class Simulation:
             return
         t0 = time.perf_counter()
         old_gauss = self.cell_history()
+        refined = self._index_map is not None
         self._restart_gauss = None
         self._index_map, self._split_edges = None, None
         if self._problem is not None:
@@ -404,9 +428,40 @@ class Simulation:
                                     factor_on_rank0=self.reproducible)
         carried = (None if old_gauss is None else carried_over_values(
             self.comm, *old_gauss, cell_keys(mesh.cell_particles, len(self.particles.x))))
+        density = self._cell_densities(carried, 0 if old_gauss is None else len(old_gauss[0]),
+                                       refined)
         # a transferred state returns to the yield surface with the next step's dt
-        self._problem.start_from(self.particles, carried, self.clock.dt_next)
+        self._problem.start_from(self.particles, carried, self.clock.dt_next, density)
         times["form_creation"] = time.perf_counter() - t0
+
+    def _cell_densities(self, carried, n_old, refined):
+        """rho per local cell of the new mesh (kg/m^3), or None: each body cell keeps its
+        carried rho (found in `carried`) and the others take the particles' density
+        (conserve_mass=False), or, with conserve_mass, every cell takes its mass from the
+        particles' masses (mass.py) unless the body cells are exactly the last mesh's
+        (carried: all found, none dropped of the n_old this rank held) and no refinement
+        (`refined`) moved masses (None: each keeps its rho, as on a step that keeps the
+        mesh). The particles' masses are set here on the first mesh."""
+        prob, p = self._problem, self.particles
+        body = prob.body_cell
+        cells = prob.pmesh.cell_particles
+        own = cells[prob.owned_body_cells]
+        tributary = tributary_areas(self.comm, own, triangle_areas(p.x, own), len(p.x))
+        if p.mass is None:
+            p.mass = initial_masses(p.rho, tributary, p.body, p.h)
+        if not self.conserve_mass:
+            density = gauss_values_from_particles(cells, p.rho)
+            if carried is not None:
+                density[carried[1]] = carried[0][carried[1], 5]
+            return np.where(body, density, 0.0)
+        if carried is not None and not refined:
+            counts = self.comm.allreduce(np.array([
+                n_old, np.count_nonzero(carried[1][prob.owned_body_cells]), len(own)]))
+            if counts[0] == counts[1] == counts[2]:
+                return None
+        density = np.zeros(len(cells))
+        density[body] = densities_from_masses(cells[body], p.mass, tributary)
+        return density
 
     def _interface_elements(self) -> InterfaceData:
         """Rank 0: the interface elements of this step (contact/setup.py)."""
@@ -415,11 +470,11 @@ class Simulation:
                               self.scene, self._materials, self._friction_history)
 
     def cell_history(self):
-        """(keys, state) of this rank's owned cells of the current mesh, over the current
-        particle ids (keys.cell_keys; state per cell: sigma_n (4, Mandel, Pa), eps_p_n,
-        rho_n (kg/m^3)): the history a remesh carries over cell by cell, and that a
-        checkpoint stores (after a restart, until the first mesh: the checkpoint's, on
-        rank 0). None with transfer="particles"."""
+        """(keys, state) of this rank's owned body cells of the current mesh, over the
+        current particle ids (keys.cell_keys; state per cell: sigma_n (4, Mandel, Pa),
+        eps_p_n, rho_n (kg/m^3)): the history a remesh carries over cell by cell, and
+        that a checkpoint stores (after a restart, until the first mesh: the
+        checkpoint's, on rank 0). None with transfer="particles"."""
         prob = self._problem
         if prob is None and self._restart_gauss is not None:
             keys, values = self._restart_gauss
@@ -429,18 +484,17 @@ class Simulation:
                 return keys, values
             # the first step after the restart refined (no interface element has a split
             # edge: split edges are interior)
-            cells, values = key_digits(keys, len(self._index_map)), values
+            cells = key_digits(keys, len(self._index_map))
             body_cell = np.ones(len(cells), bool)
         elif prob is None or self.transfer != "persist":
             return None
         else:
             cells, values = prob.cell_history()
-            body_cell = prob.body_cell[:len(cells)]
-            if self._index_map is None:
-                return cell_keys(cells, len(self.particles.x)), values
-        # particles inserted or removed since this mesh: the cells over the new ids
-        cells, values = renumbered_cell_state(cells, values, body_cell, self._index_map,
-                                              *self._split_edges)
+            body_cell = np.ones(len(cells), bool)
+        if self._index_map is not None:
+            # particles inserted or removed since this mesh: the cells over the new ids
+            cells, values = renumbered_cell_state(cells, values, body_cell, self._index_map,
+                                                  *self._split_edges)
         return cell_keys(cells, len(self.particles.x)), values
 
     # -- particle insertion and removal (remesh/insertion.py) ---------------------------
@@ -481,7 +535,9 @@ class Simulation:
                 if len(coincident) == 0:
                     return None
                 self.remesher.pending = None      # the cloud changes
-                return np.zeros((0, 2), np.int64), coincident, len(coincident)
+                return (np.zeros((0, 2), np.int64), coincident, np.zeros((0, 2)),
+                        mass_receivers(self.particles.x, self.particles.body, coincident),
+                        len(coincident))
             # the initial overlap check's, on the first step (the cloud has not moved)
             triangulation = self.remesher.pending or self.remesher.triangulate(
                 self.particles, step=self.step_index + 1)
@@ -489,17 +545,21 @@ class Simulation:
                                     self.refine, coincident)
             # nothing to do: Step I takes this triangulation rather than redo it
             self.remesher.pending = triangulation if found is None else None
-            return None if found is None else (*found, len(coincident))
+            if found is None:
+                return None
+            receivers = mass_receivers(self.particles.x, self.particles.body, found[1])
+            return (*found, receivers, len(coincident))
 
         found = self.on_rank0(plan)
         if found is None:
             return
-        edges, removed, n_coincident = found
+        edges, removed, shares, receivers, n_coincident = found
         if n_coincident:
             log.info("step %d: %d near-coincident particle(s) removed (closer than %g h)",
                      self.step_index + 1, n_coincident, self.coincident_distance)
         p, n_old = self.particles, len(self.particles.x)
-        self.particles, old_to_new, midpoints = p.refined(removed, edges, len(self.scene.bodies))
+        self.particles, old_to_new, midpoints = p.refined(removed, edges, len(self.scene.bodies),
+                                                          shares, receivers)
         if self.refine is not None:
             log.info("step %d: %d particle(s) inserted, %d removed (now %d)",
                      self.step_index + 1, len(edges), len(removed), len(self.particles.x))
@@ -725,7 +785,7 @@ class Simulation:
         t_smooth = time.perf_counter()
         self._smooth_to_particles(end, gathered)
         times["smoothing"] = time.perf_counter() - t_smooth     # Step II alone
-        self._update_particle_density(gathered[0])
+        self._update_particle_mass(prob, end)
         contact_energy = self._keep_contact_state(prob)
         self._update_particles(gathered, dt)                     # Step III
         prob.advance(end)
@@ -752,15 +812,22 @@ class Simulation:
         # projection (a positive average), as the linear patch fit can undershoot zero
         p.eps_p += lumped[:, 4]
 
-    def _update_particle_density(self, meshed_ids):
-        """rho_I = rho_0 exp(-p_I / K) on the meshed particles of deformable bodies: the
-        density of the particle's elastic state, which seeds the cells a remesh creates
-        (docs/method.md, section 5: not a projection of the cells' densities, whose
-        dilation in an opening powder is void, not looser material). Particles in no
-        cell keep theirs."""
+    def _update_particle_mass(self, prob, end):
+        """The meshed particles' masses m_I and densities m_I / V_I: their lumped shares
+        of the end-of-step cell masses and areas (mass.py); particles in no cell keep
+        theirs."""
         p = self.particles
-        meshed = np.zeros(len(p.x), bool)
-        meshed[meshed_ids] = True
+        own = prob.owned_body_cells
+        cells = prob.pmesh.cell_particles[own]
+        sums = lumped_masses(self.comm, cells, np.column_stack(
+            [end.density[own] * end.areas[own], end.areas[own]]), len(p.x))
+        meshed = sums[:, 1] > 0.0
+        p.mass = np.where(meshed, sums[:, 0], p.mass)
+        if self.conserve_mass:
+            p.rho = particle_densities(p.mass, sums[:, 1], p.rho)
+            return
+        # the density of the particle's elastic state, rho_0 exp(-p / K), seeds the cells
+        # a remesh creates (docs/method.md, section 5)
         rho_0, bulk = self._particle_density_constants
         deformable = meshed & (bulk > 0.0)
         p.rho[deformable] = rho_0[deformable] * np.exp(
@@ -801,26 +868,41 @@ class Simulation:
             * end.areas[own])))
         kinetic = prob.kinetic_energy()
         momentum = prob.linear_momentum()
-        body_area, body_mass = _body_totals(prob, end, len(self.scene.bodies), self.comm)
+        n_bodies = len(self.scene.bodies)
+        body_area, body_mass, density_range = _body_totals(prob, end, n_bodies, self.comm)
+        particle_mass = np.bincount(self.particles.body, weights=self.particles.mass,
+                                    minlength=n_bodies)
         return StepRecord(self.step_index, self.time, dt, kinetic, strain_energy,
                           self._external_work, int(iterations), remeshed, retries, times,
                           prob.residual_norms.copy(), contact_energy, momentum,
-                          body_area, body_mass, self.remesher.sources)
+                          body_area, body_mass, particle_mass, density_range,
+                          self.remesher.sources)
 
     def mixed_formulation(self, name) -> bool:
         """Whether the body is solved in the u-theta (mixed) formulation."""
         return bool(self._mixed_bodies[self.scene.body_index(name)])
 
     def mass_balance(self, name) -> float:
-        """Relative change of the body's meshed mass int rho dA (kg/m) since the first
-        step: rho A is kept on every cell from one step to the next, so only cells the
-        alpha shape creates or drops at a remesh (gaps filled, surfaces closing, parts cut
-        loose) change it; 0.0 before the first step."""
+        """Relative change of the mass the body's particles carry (kg/m; meshed and in
+        free flight, pfem_dolfinx/mass.py) since the first step: round-off with
+        conserve_mass=True; otherwise what the cells a remesh creates (gaps filled,
+        surfaces closing) added at the particles' density, less what dropped cells held;
+        0.0 before the first step."""
         if not self.history:
             return 0.0
         i = self.scene.body_index(name)
-        first = self.history[0].body_mass[i]
-        return float(self.history[-1].body_mass[i] / first - 1.0) if first > 0.0 else 0.0
+        first = self.history[0].body_particle_mass[i]
+        return float(self.history[-1].body_particle_mass[i] / first - 1.0) if first > 0.0 else 0.0
+
+    def meshed_mass_fraction(self, name) -> float:
+        """The body's meshed mass int rho dA over the mass its particles carry, at the
+        last step: 1 but for the particles in free flight (1.0 before the first step)."""
+        if not self.history:
+            return 1.0
+        i = self.scene.body_index(name)
+        last = self.history[-1]
+        total = last.body_particle_mass[i]
+        return float(last.body_mass[i] / total) if total > 0.0 else 1.0
 
     def _smooth(self, cell_particles, increments, areas, gathered):
         """Gauss-point increments -> particles (Step II): (smoothed, lumped), where
@@ -926,22 +1008,34 @@ class Simulation:
         """(N, 4) particle Cauchy stress, Mandel [xx, yy, zz, sqrt2 xy] (Pa)."""
         return self.particles.stress[self._body_rows(name)].copy()
 
-    FIELDS = ("stress", "von_mises", "pressure", "eps_p", "displacement", "velocity")
+    FIELDS = ("stress", "von_mises", "pressure", "eps_p", "displacement", "velocity",
+              "density", "mass")
 
     def field(self, name, field) -> np.ndarray:
         """Per-particle values of a body: "stress" (N, 4) Mandel (Pa), "von_mises" (Pa),
         "pressure" (-tr sigma / 3, Pa, positive in compression), "eps_p" (equivalent
-        plastic strain), "displacement" (m), "velocity" (m/s)."""
+        plastic strain), "displacement" (m), "velocity" (m/s), "mass" (the mass the
+        particle carries, kg per m of thickness; pfem_dolfinx/mass.py), "density" (that
+        mass over the particle's tributary area on the last mesh, kg/m^3). Before the
+        first step "mass" is not yet set (the first mesh sets it)."""
         rows = self._body_rows(name)
         stress = self.particles.stress[rows]
         values = {"stress": lambda: stress.copy(), "von_mises": lambda: mandel.von_mises(stress),
                   "pressure": lambda: -mandel.pressure(stress),
                   "eps_p": lambda: self.particles.eps_p[rows].copy(),
                   "displacement": lambda: self.displacements(name),
-                  "velocity": lambda: self.velocities(name)}
+                  "velocity": lambda: self.velocities(name),
+                  "density": lambda: self.particles.rho[rows].copy(),
+                  "mass": lambda: self._particle_masses(rows)}
         if field not in values:
             raise ValueError(f"unknown field {field!r}; available: {self.FIELDS}")
         return values[field]()
+
+    def _particle_masses(self, rows):
+        if self.particles.mass is None:
+            raise ValueError('field "mass": the particles\' masses are set by the first '
+                             'mesh; call step() or run() first')
+        return self.particles.mass[rows].copy()
 
     def reaction(self, name, where=None) -> np.ndarray:
         """Total force (N/m) the supports exert on the body's supported particles at the

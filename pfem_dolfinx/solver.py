@@ -505,20 +505,20 @@ class StepProblem:
     # -- the step's start ----------------------------------------------------------
     def cell_history(self):
         """(cells (owned, 3) over particle ids, state (owned, 6): sigma_n (Mandel, Pa),
-        eps_p_n, rho_n (kg/m^3)) of this rank's owned cells."""
-        n_own = self.pmesh.n_owned_cells
-        state = np.column_stack([self.fields.sigma_n.x.array.reshape(-1, 4)[:n_own],
-                                 self.eps_p_n[:n_own],
-                                 self.fields.rho.x.array[self.dg0_dofs][:n_own]])
-        return self.pmesh.cell_particles[:n_own], state
+        eps_p_n, rho_n (kg/m^3)) of this rank's owned body cells."""
+        own = self.owned_body_cells
+        state = np.column_stack([self.fields.sigma_n.x.array.reshape(-1, 4)[own],
+                                 self.eps_p_n[own], self.fields.rho.x.array[self.dg0_dofs][own]])
+        return self.pmesh.cell_particles[own], state
 
-    def start_from(self, particles, carried=None, dt=None):
+    def start_from(self, particles, carried=None, dt=None, density=None):
         """The step-start fields of this new mesh: v, a from the particles at the dofs;
-        per body cell sigma, eps_p, rho carried over where `carried` (values (cells, 6)
-        as cell_history's, found (cells,)) has the cell, else the P1 interpolant of the
-        particles' values at the centroid. Interpolated stresses can leave the yield
-        surface: on plastic cells they are returned (a zero strain increment over dt,
-        s) before the step."""
+        per body cell sigma, eps_p carried over where `carried` (values (cells, 6) as
+        cell_history's, found (cells,)) has the cell, else the P1 interpolant of the
+        particles' values at the centroid; rho (kg/m^3) from `density` (per local cell)
+        or, if None, carried (every body cell must then be found). Interpolated stresses
+        can leave the yield surface: on plastic cells they are returned (a zero strain
+        increment over dt, s) before the step."""
         p = particles
         self.fields.v_n.x.array.reshape(-1, 2)[:] = p.v[self.block_particle]
         self.fields.a_n.x.array.reshape(-1, 2)[:] = p.a[self.block_particle]
@@ -535,7 +535,10 @@ class StepProblem:
         new = np.flatnonzero(~found)     # only these take the particles' values
         sigma[new] = gauss_values_from_particles(cells[new], p.stress)
         self.eps_p_n[new] = gauss_values_from_particles(cells[new], p.eps_p)
-        rho[new] = gauss_values_from_particles(cells[new], p.rho)
+        if density is not None:
+            rho = density
+        elif not found[self.body_cell].all():
+            raise ValueError("start_from: density=None needs every body cell carried")
         self.fields.rho.x.array[self.dg0_dofs] = np.where(self.body_cell, rho, 0.0)
         for group in self.plastic_groups:
             c = group.cells[~found[group.cells]]

@@ -33,14 +33,17 @@ inherited when both ends have them: the inserted particle lies on the segment be
 two constrained particles (a supported wall, a loaded boundary), where the boundary
 condition of the segment holds.
 
-A removed particle is dropped, not merged: the mass of the mesh is not carried by
-particles but by the cells (rho A, rho a cell's Gauss value), and an interior particle's
-removal leaves the union of the cells, hence the area and, to the variation of rho, the
-mass, as they were; only the P1 velocity over its cavity changes, by the difference
-between its own velocity and its neighbours' interpolant (second order in h for a
-smooth flow, like the edge flips of any remesh). Boundary particles, which carry the
-shape, are never removed by the min_distance rule; only the coincidence rule removes
-them (its docstring: the area changes by at most d l / 2 for a pair distance d).
+The particles' masses m_I (pfem_dolfinx/mass.py) are extensive and are moved, not
+interpolated, so that their sum is unchanged to round-off: an inserted particle takes
+from each end of its edge the part of that end's tributary area the split gives it
+(A_c / 6 of each cell c on the edge, mass_shares), and a removed particle's mass goes to
+the nearest particle of its body that stays (mass_receivers). An interior particle's
+removal leaves the union of the cells, hence the area, as it was; only the P1 velocity
+over its cavity changes, by the difference between its own velocity and its neighbours'
+interpolant (second order in h for a smooth flow, like the edge flips of any remesh).
+Boundary particles, which carry the shape, are never removed by the min_distance rule;
+only the coincidence rule removes them (its docstring: the area changes by at most
+d l / 2 for a pair distance d).
 
 Pure numpy / scipy; no DOLFINx here.
 """
@@ -50,10 +53,12 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from pfem_dolfinx.keys import key_digits, lookup, pair_keys
+from pfem_dolfinx.remesh.alpha_shape import triangle_areas
 
 __all__ = ["Refinement", "close_pairs", "coincident_particles", "coincident_removals",
            "crowded_particles", "insertion_edges", "refinement_plan", "renumbered_cell_state",
-           "interior_edges", "interpolate_on_edges", "long_edges", "refined_arrays",
+           "interior_edges", "interpolate_on_edges", "long_edges", "mass_receivers",
+           "mass_shares", "refined_arrays", "refined_masses",
            "remap_keys", "split_cells"]
 
 
@@ -304,6 +309,63 @@ def refined_arrays(arrays, body, removed, edges):
     return out, key_body[order], old_to_new, position[kept.sum():]
 
 
+def mass_shares(points, cells, edges) -> np.ndarray:
+    """(E, 2) the fraction of the mass of each end of `edges` (E, 2) that the edge's
+    midpoint takes: sum over the cells (M, 3) on the edge of A_c / 6 (the bisection of c
+    leaves each end A_c / 6 of its A_c / 3), over the end's tributary area sum A_c / 3.
+    A particle gives at most half of its mass, whatever number of its edges are split
+    (the shares of an end are scaled down together). points (N, 2) m; ids into them."""
+    edges = np.asarray(edges, np.int64).reshape(-1, 2)
+    cells = np.asarray(cells, np.int64).reshape(-1, 3)
+    if len(edges) == 0:
+        return np.zeros((0, 2))
+    n = np.int64(len(points))
+    areas = triangle_areas(points, cells)
+    tributary = np.bincount(cells.ravel(), weights=np.repeat(areas / 3.0, 3), minlength=n)
+    keys = pair_keys(edges[:, 0], edges[:, 1], n)
+    order = np.argsort(keys)
+    pos, hit = lookup(keys[order], pair_keys(cells, np.roll(cells, -1, axis=1), n))
+    on_edge = np.zeros(len(edges))
+    np.add.at(on_edge, order[pos[hit]], np.repeat(areas / 6.0, 3).reshape(-1, 3)[hit])
+    share = on_edge[:, None] / tributary[edges]
+    given = np.bincount(edges.ravel(), weights=share.ravel(), minlength=n)
+    scale = np.minimum(1.0, 0.5 / np.maximum(given, 1e-300))
+    return share * scale[edges]
+
+
+def mass_receivers(points, body, removed) -> np.ndarray:
+    """(R,) for each particle of `removed` (R,) the nearest particle of the same body
+    (body (N,)) that is not removed: the one that takes its mass."""
+    removed = np.asarray(removed, np.int64)
+    receivers = np.empty(len(removed), np.int64)
+    gone = np.zeros(len(points), bool)
+    gone[removed] = True
+    for i in np.unique(body[removed]):
+        stay = np.flatnonzero((body == i) & ~gone)
+        if len(stay) == 0:
+            raise ValueError(f"a refinement would remove every particle of body {i}")
+        rows = np.flatnonzero(body[removed] == i)
+        receivers[rows] = stay[cKDTree(points[stay]).query(points[removed[rows]])[1]]
+    return receivers
+
+
+def refined_masses(mass, edges, shares, removed, receivers, old_to_new, midpoints):
+    """(N_new,) particle masses after a refinement, their sum unchanged to round-off:
+    each midpoint takes shares (E, 2) of its edge's two ends' masses (mass_shares), then
+    each removed particle's mass goes to its receiver (mass_receivers); old_to_new (N,)
+    and midpoints (E,) as refined_arrays returns them. mass (N,) kg/m."""
+    edges = np.asarray(edges, np.int64).reshape(-1, 2)
+    m = np.asarray(mass, np.float64).copy()
+    given = shares * m[edges]
+    np.subtract.at(m, edges.ravel(), given.ravel())
+    np.add.at(m, np.asarray(receivers, np.int64), m[np.asarray(removed, np.int64)])
+    out = np.empty(len(midpoints) + int((old_to_new >= 0).sum()))
+    kept = old_to_new >= 0
+    out[old_to_new[kept]] = m[kept]
+    out[midpoints] = given.sum(axis=1)
+    return out
+
+
 def split_cells(cells, edges, old_to_new, midpoints):
     """The two halves of every triangle with exactly one edge in `edges` (the cells
     bisected by an inserted midpoint), over the new particle ids.
@@ -360,7 +422,8 @@ def coincident_removals(p, deformable, distance, pairs=None):
 
 
 def refinement_plan(p, shapes, deformable, rule, coincident):
-    """(edges to split (E, 2), particles to remove (R,)), global ids, of the rule (a
+    """(edges to split (E, 2), particles to remove (R,), global ids, and the mass
+    shares (E, 2) the midpoints take from the edges' ends (mass_shares)) of the rule (a
     Refinement) on the cells of `shapes` (per body (Triangulation, offset)) of the
     deformable bodies, or None if there is nothing to do. The min_distance rule never
     removes supported, loaded, boundary and free (unmeshed) particles: they carry the
@@ -370,7 +433,7 @@ def refinement_plan(p, shapes, deformable, rule, coincident):
     protected = p.protected()
     alive = np.ones(len(p.x), bool)
     alive[coincident] = False
-    edges, removed = [np.zeros((0, 2), np.int64)], [coincident]
+    edges, removed, shares = [np.zeros((0, 2), np.int64)], [coincident], [np.zeros((0, 2))]
     for i, (tri, offset) in enumerate(shapes):
         if not deformable[i]:
             continue
@@ -385,9 +448,10 @@ def refinement_plan(p, shapes, deformable, rule, coincident):
         gone = np.union1d(gone, np.flatnonzero(~alive[sl]))
         split = insertion_edges(x, tri.cells, h, rule.max_edge, rule.min_distance, gone)
         edges.append(split + sl.start)
+        shares.append(mass_shares(x, tri.cells, split))
         removed.append(gone[alive[sl][gone]] + sl.start)
     edges, removed = np.concatenate(edges), np.sort(np.concatenate(removed))
-    return (edges, removed) if len(edges) or len(removed) else None
+    return (edges, removed, np.concatenate(shares)) if len(edges) or len(removed) else None
 
 
 def renumbered_cell_state(cells, state, body_cell, old_to_new, edges, midpoints):
