@@ -1,7 +1,8 @@
 """Checkpoints: the whole state of a Simulation in one verified file, written atomically.
 
 Everything a run needs to go on exactly as if it had never stopped: the particles, the
-clock, the history, the friction history of the interface, and the Gauss-point state of
+clock, the ledger (history, work, reactions, contact forces and the friction history of
+the interface, ledger.py), the last alpha shapes, and the Gauss-point state of
 the current mesh's cells (keyed by their particles, so that the restarted run's first
 mesh takes it over cell by cell). The state is replicated, so a checkpoint written on
 one rank count restarts on any other.
@@ -42,8 +43,6 @@ def state_of(sim) -> dict:
     if gauss is not None:
         keys, values = (np.concatenate(parts) for parts in zip(*sim.comm.allgather(gauss)))
         gauss = (keys, values)
-    fields = ("clock", "_external_work", "history", "_reactions",
-              "_contact_forces", "_friction_history")
     # the last triangulation (rank 0) seeds the next one's kept diagonals (hysteresis.py)
     # bodies: the scene's initial particle counts (which scene); particle_count: the
     # current one, which insertion and removal change (Simulation(refine=...))
@@ -51,7 +50,7 @@ def state_of(sim) -> dict:
                 particle_count=len(sim.particles.x), particles=sim.particles.copy(), gauss=gauss,
                 triangulation=sim.remesher.shapes,
                 steps_since_remesh=sim.remesher.steps_since_remesh,
-                **{name: getattr(sim, name) for name in fields})
+                clock=sim.clock, ledger=sim.ledger)
 
 
 def _bodies(scene) -> list:

@@ -23,10 +23,11 @@ from .gather import allgather_rows
 from .parallel import on_rank0
 from .materials import is_rigid
 from .compiled_forms import CompiledForms
+from .ledger import Ledger
 from .particles import ParticleState
 from .remesh.remesher import RemeshShortcuts, Remesher
 from .remesh.insertion import (Refinement, close_pairs, coincident_removals, mass_receivers,
-                               refinement_plan, remap_keys, renumbered_cell_state)
+                               refinement_plan, renumbered_cell_state)
 from .scene_checks import check_identical_on_ranks, check_loads_on_boundary, overlapping_bodies
 from .solver import (DEFAULT_PETSC_OPTIONS, SMALL_PROBLEM_LU, SMALL_PROBLEM_UNKNOWNS,
                      SMOOTH_DISPLACEMENT_MUMPS, SMOOTH_PROBLEM_OPTIONS, StepProblem)
@@ -255,11 +256,8 @@ class Simulation:
                                    dynamic=not self.integrator.quasi_static)
         self.integrator.set_constants(self.forms.constants)
         self.forms.constants["gravity"].value[:] = self.scene.gravity
-        self.history: list[StepRecord] = []
-        self._external_work = 0.0
+        self.ledger = Ledger.empty(len(scene.bodies), len(self.particles.x))
         self._problem: StepProblem | None = None
-        self._reactions = np.zeros((len(scene.bodies), 2))
-        self._particle_reactions = np.zeros_like(self.particles.x)
         self._coincident_pairs = {}  # per body, during a remesh: close pairs found by all ranks
         self.remesher = Remesher(comm, [b.name for b in scene.bodies],
                                  [is_rigid(m) for m in self._materials], self._contact_pairs(),
@@ -268,8 +266,6 @@ class Simulation:
         self._index_map = None     # old -> new particle ids of the last refinement
         self._split_edges = None   # its (edges (old ids), midpoints (new ids))
         self._mesh_keys = None
-        self._friction_history = None
-        self._contact_forces = {}
         self._check_initial_overlap()
 
     # -- set-up ---------------------------------------------------------------------
@@ -467,7 +463,7 @@ class Simulation:
         """Rank 0: the interface elements of this step (contact/setup.py)."""
         p = self.particles
         return interface_data(p.x, p.body, p.h, self.remesher.shapes, self._contact_pairs(),
-                              self.scene, self._materials, self._friction_history)
+                              self.scene, self._materials, self.ledger.friction_history)
 
     def cell_history(self):
         """(keys, state) of this rank's owned body cells of the current mesh, over the
@@ -573,15 +569,7 @@ class Simulation:
         p, n_new = self.particles, len(self.particles.x)
         self._supports = self._global_supports()
         self._particle_density_constants = self._density_constants()
-        kept = old_to_new >= 0
-        reactions = np.zeros_like(p.x)
-        reactions[old_to_new[kept]] = self._particle_reactions[kept]
-        self._particle_reactions = reactions
-        if self._friction_history is not None:
-            keys, tractions = self._friction_history
-            keys, alive = remap_keys(keys, old_to_new, 3, n_old, n_new)
-            order = np.argsort(keys)
-            self._friction_history = (keys[order], tractions[alive][order])
+        self.ledger.renumber(old_to_new, n_old, n_new)
         self._index_map = old_to_new
         self._mesh_keys = None
         self.remesher.renumber(old_to_new, p.offsets, refined_bodies)
@@ -714,13 +702,13 @@ class Simulation:
         saved = state.pop("clock")
         self.clock = dataclasses.replace(self.clock, t=saved.t, step=saved.step,
                                          dt_next=saved.dt_next)
-        for name, value in state.items():
-            setattr(self, name, value)
+        self.ledger = state.pop("ledger")
+        if state:
+            raise ValueError(f"checkpoint {path}: unknown entries {sorted(state)}")
         # the particle count may differ from the scene's (refine): the per-particle
         # tables follow the checkpoint's particles
         self._supports = self._global_supports()
         self._particle_density_constants = self._density_constants()
-        self._particle_reactions = np.zeros_like(self.particles.x)
         self._index_map, self._split_edges = None, None
         if self._problem is not None:
             self._problem.destroy()
@@ -790,14 +778,14 @@ class Simulation:
         self._update_particles(gathered, dt)                     # Step III
         prob.advance(end)
         self._keep_reactions(end)
-        self._external_work += end.work
+        self.ledger.external_work += end.work
         self.clock.advance(dt)
         self.remesher.steps_since_remesh += 1
         record = self._step_record(prob, end, dt, iterations, remeshed, retries, times,
                                    contact_energy)
         times["transfer"] = time.perf_counter() - t0     # Steps II-III and the record
         self.remesher.sources = None
-        self.history.append(record)
+        self.ledger.history.append(record)
         return record
 
     def _smooth_to_particles(self, end, gathered):
@@ -837,26 +825,26 @@ class Simulation:
         """The step's contact forces per body pair and the friction history the next
         interface mesh starts from; returns the stored contact energy (J/m)."""
         if prob.contact is None:
-            self._contact_forces, self._friction_history = {}, None
+            self.ledger.contact_forces, self.ledger.friction_history = {}, None
             return 0.0
         contact_energy = prob.contact.energy(self.comm)
-        self._contact_forces = self._pair_forces(prob)
+        self.ledger.contact_forces = self._pair_forces(prob)
         elements, tractions = prob.contact.tangential_tractions(self.comm)
         keys = prob.contact.interface.face_keys(len(self.particles.x))[elements]
         order = np.argsort(keys)
-        self._friction_history = (keys[order], tractions[order])
+        self.ledger.friction_history = (keys[order], tractions[order])
         return contact_energy
 
     def _keep_reactions(self, end):
         """The support forces of the step, per body and per particle (all ranks)."""
         if end.support_force is None:
             return
-        self._reactions = end.support_force
+        self.ledger.reactions = end.support_force
         n = end.n_owned
         ids, forces = (allgather_rows(self.comm, part)
                        for part in (end.particles[:n], end.particle_support_force))
-        self._particle_reactions = np.zeros_like(self.particles.x)
-        self._particle_reactions[ids] = forces
+        self.ledger.particle_reactions = np.zeros_like(self.particles.x)
+        self.ledger.particle_reactions[ids] = forces
 
     def _step_record(self, prob, end, dt, iterations, remeshed, retries, times,
                      contact_energy) -> StepRecord:
@@ -873,7 +861,7 @@ class Simulation:
         particle_mass = np.bincount(self.particles.body, weights=self.particles.mass,
                                     minlength=n_bodies)
         return StepRecord(self.step_index, self.time, dt, kinetic, strain_energy,
-                          self._external_work, int(iterations), remeshed, retries, times,
+                          self.ledger.external_work, int(iterations), remeshed, retries, times,
                           prob.residual_norms.copy(), contact_energy, momentum,
                           body_area, body_mass, particle_mass, density_range,
                           self.remesher.sources)
@@ -983,6 +971,11 @@ class Simulation:
             bar.close()
         return self.history
 
+    @property
+    def history(self) -> list:
+        """The StepRecords of the committed steps (the ledger's)."""
+        return self.ledger.history
+
     def _body_rows(self, name):
         return self.particles.body_slice(self.scene.body_index(name))
 
@@ -1043,12 +1036,12 @@ class Simulation:
         only some of them (one platen of two, the punch but not the base)."""
         index = self.scene.body_index(name)
         if where is None:
-            return self._reactions[index].copy()
+            return self.ledger.reactions[index].copy()
         rows = self.particles.body_slice(index)
         # the material points' initial positions (the interpolated ones of inserted
         # particles): body.points itself while the particles are the initial ones
         mask = particle_mask(name, where, self.particles.x0[rows], "reaction")
-        return self._particle_reactions[rows][mask].sum(axis=0)
+        return self.ledger.particle_reactions[rows][mask].sum(axis=0)
 
     def supported(self, name) -> np.ndarray:
         """(N, 2) bool over the body's current particles: the component is prescribed
@@ -1088,7 +1081,7 @@ class Simulation:
     def contact_force(self, on: str, by: str) -> np.ndarray:
         """Total contact force (N/m) that body `by` exerts on body `on` in the last step."""
         i, j = self.scene.body_index(on), self.scene.body_index(by)
-        return self._contact_forces.get((i, j), np.zeros(2)).copy()
+        return self.ledger.contact_forces.get((i, j), np.zeros(2)).copy()
 
     def mesh_area(self) -> float:
         """Area of the current mesh (m^2), all bodies."""
