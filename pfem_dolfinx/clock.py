@@ -61,6 +61,11 @@ class Newmark:
             return np.zeros_like(a_n), du / dt
         return newmark_rates(du, v_n, a_n, dt, self.beta, self.gamma)
 
+    def set_step(self, constants: dict, dt: float):
+        """The forms' view of this step's dt (s): the one copy the residual and the
+        return mappings read (the Clock owns dt)."""
+        constants["dt"].value = dt
+
     def set_constants(self, constants: dict):
         """The forms' constants of the residual's Newmark and inertia terms."""
         constants["beta"].value = self.beta

@@ -717,7 +717,7 @@ class Simulation:
 
     def _try_step(self, dt):
         prob = self.problem
-        self.forms.constants["dt"].value = dt
+        self.integrator.set_step(self.forms.constants, dt)
         self._set_loads(self.time + dt)
         prob.set_prescribed_increments(self._prescribed_increments(self.time, dt))
         # Predictor du = dt v_n. (Adding dt^2 a_n / 2 is worse: trapezoidal Newmark keeps
@@ -725,7 +725,7 @@ class Simulation:
         # Newton count from 3 to 7 on the fine cantilever.)
         guess = dt * prob.fields.v_n.x.array.reshape(-1, 2)
         for exact_tangent in (False, True):
-            reason, iterations = prob.solve(guess, dt, self.absolute_tolerance(),
+            reason, iterations = prob.solve(guess, self.absolute_tolerance(),
                                             exact_tangent=exact_tangent)
             du = prob.du()
             ok = reason > 0 and np.isfinite(du).all() and not self._inverts_cells(prob, du)

@@ -118,6 +118,7 @@ class StepProblem:
                  cell_density: np.ndarray | None = None, factor_on_rank0: bool = False):
         self.pmesh, self.comm = pmesh, pmesh.mesh.comm
         self.mixed = forms.mixed
+        self._dt_constant = forms.constants["dt"]
         self.spaces = Spaces.on(pmesh.mesh, forms.mixed)
         self.fields = Fields.on(self.spaces)
         V = self.spaces.V
@@ -162,7 +163,6 @@ class StepProblem:
         n_cells = len(pmesh.cell_particles)
         self.eps_p_n = np.zeros(n_cells)          # equivalent plastic strain, step start
         self.eps_p_new = np.zeros(n_cells)
-        self.dt = 1.0
         self._area_n = None
         self._body_cell_nodes = self._orientation = None
         self.transfer_cache = {}     # Step II patches of this mesh (transfer.py)
@@ -408,12 +408,16 @@ class StepProblem:
         """Whether SNES reuses the tangent over several iterates (snes_lag_jacobian > 1)."""
         return self._tangent_lag > 1
 
-    def solve(self, initial_du: np.ndarray, dt: float, absolute_tolerance: float,
+    @property
+    def dt(self) -> float:
+        """This step's dt (s): the forms' constant (clock.Newmark.set_step)."""
+        return float(self._dt_constant.value)
+
+    def solve(self, initial_du: np.ndarray, absolute_tolerance: float,
               exact_tangent: bool = False):
         """Newton from the given du (all local blocks); exact_tangent: assemble the
         tangent at every iterate, whatever snes_lag_jacobian says. Returns (reason,
         iterations)."""
-        self.dt = dt
         snes = self.snes
         if exact_tangent and self.lags_tangent:
             if self.exact_snes is None:
