@@ -26,8 +26,8 @@ from .compiled_forms import CompiledForms
 from .ledger import Ledger
 from .particles import ParticleState
 from .remesh.remesher import RemeshShortcuts, Remesher
-from .remesh.insertion import (Refinement, close_pairs, coincident_removals, mass_receivers,
-                               refinement_plan, renumbered_cell_state)
+from .remesh.insertion import Refinement
+from .remesh.refiner import Refiner
 from .scene_checks import check_identical_on_ranks, check_loads_on_boundary, overlapping_bodies
 from .solver import (DEFAULT_PETSC_OPTIONS, SMALL_PROBLEM_LU, SMALL_PROBLEM_UNKNOWNS,
                      SMOOTH_DISPLACEMENT_MUMPS, SMOOTH_PROBLEM_OPTIONS, StepProblem)
@@ -219,9 +219,8 @@ class Simulation:
         if refine is not None and not isinstance(refine, Refinement):
             raise ValueError(f"refine must be None or a pfem.Refinement(max_edge=..., "
                              f"min_distance=...), got {refine!r}")
-        self.refine = refine
-        self.coincident_distance = finite_number("coincident_distance", coincident_distance)
-        if not 0.0 <= self.coincident_distance <= 0.25:
+        coincident_distance = finite_number("coincident_distance", coincident_distance)
+        if not 0.0 <= coincident_distance <= 0.25:
             raise ValueError(f"coincident_distance must be in [0, 0.25] spacings (0: off; a "
                              f"larger one removes particles of ordinary clouds: use "
                              f"refine=pfem.Refinement(min_distance=...) for that), got "
@@ -258,13 +257,11 @@ class Simulation:
         self.forms.constants["gravity"].value[:] = self.scene.gravity
         self.ledger = Ledger.empty(len(scene.bodies), len(self.particles.x))
         self._problem: StepProblem | None = None
-        self._coincident_pairs = {}  # per body, during a remesh: close pairs found by all ranks
         self.remesher = Remesher(comm, [b.name for b in scene.bodies],
                                  [is_rigid(m) for m in self._materials], self._contact_pairs(),
                                  self.alpha, scene.contact.alpha, transfer == "persist",
                                  shortcuts, remesh, remesh_interval)
-        self._index_map = None     # old -> new particle ids of the last refinement
-        self._split_edges = None   # its (edges (old ids), midpoints (new ids))
+        self.refiner = Refiner(comm, refine, coincident_distance, ~self.remesher.rigid)
         self._mesh_keys = None
         self._check_initial_overlap()
 
@@ -406,9 +403,8 @@ class Simulation:
             return
         t0 = time.perf_counter()
         old_gauss = self.cell_history()
-        refined = self._index_map is not None
+        refined = self.refiner.take() is not None
         self._restart_gauss = None
-        self._index_map, self._split_edges = None, None
         if self._problem is not None:
             self._problem.destroy()
         mesh = pmesh.create_particle_mesh(self.comm, pmesh.ufl_domain(), self.particles.x, cells)
@@ -476,92 +472,32 @@ class Simulation:
             keys, values = self._restart_gauss
             if self.comm.rank != 0:
                 keys, values = keys[:0], values[:0]
-            if self._index_map is None:
+            renumbering = self.refiner.renumbering
+            if renumbering is None:
                 return keys, values
             # the first step after the restart refined (no interface element has a split
             # edge: split edges are interior)
-            cells = key_digits(keys, len(self._index_map))
-            body_cell = np.ones(len(cells), bool)
+            cells = key_digits(keys, renumbering.n_old)
         elif prob is None or self.transfer != "persist":
             return None
         else:
             cells, values = prob.cell_history()
-            body_cell = np.ones(len(cells), bool)
-        if self._index_map is not None:
+        if self.refiner.renumbering is not None:
             # particles inserted or removed since this mesh: the cells over the new ids
-            cells, values = renumbered_cell_state(cells, values, body_cell, self._index_map,
-                                                  *self._split_edges)
+            cells, values = self.refiner.renumbering.cell_state(cells, values)
         return cell_keys(cells, len(self.particles.x)), values
 
     # -- particle insertion and removal (remesh/insertion.py) ---------------------------
-    def _deformable(self) -> np.ndarray:
-        """(bodies,) bool: not rigid (the Remesher's rigid mask, negated)."""
-        return ~self.remesher.rigid
-
-    def _find_coincident_pairs(self):
-        """Collective, on more than one rank: each deformable body's close pairs for the
-        coincidence rule, searched by all ranks (each its slab of the cloud; close_pairs)."""
-        p = self.particles
-        self._coincident_pairs = {
-            i: close_pairs(p.x[p.body_slice(i)], p.h[p.body_slice(i)],
-                           self.coincident_distance, self.comm)
-            for i in np.flatnonzero(self._deformable())}
-
     def _refine_particles(self):
-        """Collective, before Step I: the coincidence rule (coincident_distance > 0) and,
-        when refine is on, insertion and removal. Rank 0 plans (the refinement on the
-        alpha shape of the current cloud; the coincidence rule needs none), every rank
-        applies the same plan to its replicated state (inserted particles: the P1
-        interpolant of their host edge; insertion.py)."""
-        if self.refine is None and self.coincident_distance == 0.0:
-            return
-        if self.coincident_distance > 0.0 and self.comm.size > 1:
-            self._find_coincident_pairs()
-        try:
-            self._apply_refinement_plan()
-        finally:
-            self._coincident_pairs = {}
-
-    def _apply_refinement_plan(self):
-        """Collective: rank 0 plans the insertions and removals, every rank applies them."""
-        def plan():
-            coincident = coincident_removals(self.particles, self._deformable(),
-                                             self.coincident_distance, self._coincident_pairs)
-            if self.refine is None:
-                if len(coincident) == 0:
-                    return None
-                self.remesher.pending = None      # the cloud changes
-                return (np.zeros((0, 2), np.int64), coincident, np.zeros((0, 2)),
-                        mass_receivers(self.particles.x, self.particles.body, coincident),
-                        len(coincident))
-            # the initial overlap check's, on the first step (the cloud has not moved)
-            triangulation = self.remesher.pending or self.remesher.triangulate(
-                self.particles, step=self.step_index + 1)
-            found = refinement_plan(self.particles, triangulation, self._deformable(),
-                                    self.refine, coincident)
-            # nothing to do: Step I takes this triangulation rather than redo it
-            self.remesher.pending = triangulation if found is None else None
-            if found is None:
-                return None
-            receivers = mass_receivers(self.particles.x, self.particles.body, found[1])
-            return (*found, receivers, len(coincident))
-
-        found = self.on_rank0(plan)
-        if found is None:
-            return
-        edges, removed, shares, receivers, n_coincident = found
-        if n_coincident:
-            log.info("step %d: %d near-coincident particle(s) removed (closer than %g h)",
-                     self.step_index + 1, n_coincident, self.coincident_distance)
-        p, n_old = self.particles, len(self.particles.x)
-        self.particles, old_to_new, midpoints = p.refined(removed, edges, len(self.scene.bodies),
-                                                          shares, receivers)
-        if self.refine is not None:
-            log.info("step %d: %d particle(s) inserted, %d removed (now %d)",
-                     self.step_index + 1, len(edges), len(removed), len(self.particles.x))
-        self._renumber(old_to_new, n_old, np.unique(p.body[np.concatenate(
-            [edges.ravel(), removed])]))
-        self._split_edges = (edges, midpoints)
+        """Collective, before Step I: the coincidence rule and, when refine is on,
+        insertion and removal (remesh/refiner.py); what is keyed by particle ids
+        follows."""
+        p = self.particles
+        refined = self.refiner.refine(p, self.remesher, self.step_index + 1,
+                                      len(self.scene.bodies))
+        if refined is not None:
+            self.particles, bodies = refined
+            self._renumber(self.refiner.renumbering.old_to_new, len(p.x), bodies)
 
     def _renumber(self, old_to_new, n_old, refined_bodies):
         """Carry everything keyed by particle ids over a refinement (old_to_new: new id
@@ -570,18 +506,8 @@ class Simulation:
         self._supports = self._global_supports()
         self._particle_density_constants = self._density_constants()
         self.ledger.renumber(old_to_new, n_old, n_new)
-        self._index_map = old_to_new
         self._mesh_keys = None
         self.remesher.renumber(old_to_new, p.offsets, refined_bodies)
-
-    def _refinement_due(self) -> bool:
-        """Rank 0: whether the insertion and removal rule would change the cloud."""
-        if self.refine is None:
-            return False
-        coincident = coincident_removals(self.particles, self._deformable(),
-                                         self.coincident_distance)
-        return refinement_plan(self.particles, self.remesher.shapes, self._deformable(),
-                               self.refine, coincident) is not None
 
     @property
     def flip_tolerance(self) -> float:
@@ -625,7 +551,8 @@ class Simulation:
             self.clock.land_on(finite_number("t_max", t_max))
         times = {}
         remeshed = self.remesher.due(self.particles, self._problem is not None,
-                                     self._refinement_due)
+                                     lambda: self.refiner.due(self.particles,
+                                                              self.remesher.shapes))
         if remeshed:
             self._build_problem(times)                                   # Step I
         dt, iterations, retries, remeshed = self._solve(times, remeshed)
@@ -709,7 +636,7 @@ class Simulation:
         # tables follow the checkpoint's particles
         self._supports = self._global_supports()
         self._particle_density_constants = self._density_constants()
-        self._index_map, self._split_edges = None, None
+        self.refiner.renumbering = None
         if self._problem is not None:
             self._problem.destroy()
         self._problem, self._mesh_keys = None, None
