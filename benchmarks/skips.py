@@ -19,7 +19,7 @@ Skips measured (those that exist in the code):
     rigid floor plus a far-away elastic body, with the filter and with it disabled
     (monkeypatched to keep every pair), and the same scene without the far body
  5  no friction work at mu = 0: mu = 0 against mu = 1e-9 (forces the friction code)
- 6  no output work when no output is asked: ParaViewSeries written every step against none
+ 6  no output work when no output is asked: pfem.Output written every step against none
  7  forms compiled once: dolfinx.jit.ffcx_jit calls during 20 steps
  8  quasi-static scenes compile no inertia term: against the same forms with the term
     (times a zero constant), an elastic block under a growing traction
@@ -44,7 +44,6 @@ import pfem_dolfinx as pfem
 import pfem_dolfinx.contact.interface as contact_interface
 import pfem_dolfinx.contact.setup as contact_setup
 import pfem_dolfinx.simulation as simulation_module
-from pfem_dolfinx.output import ParaViewSeries
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "drivers"))
 import cantilever as cl  # noqa: E402  (the foundation cantilever, shared by the benchmarks)
@@ -69,7 +68,7 @@ def run_cantilever(steps, material=None, output=False, force_rebuild=False, flip
     series, tmp = None, None
     if output:
         tmp = tempfile.TemporaryDirectory()
-        series = ParaViewSeries(tmp.name, comm=MPI.COMM_SELF)
+        series = pfem.Output(tmp.name, comm=MPI.COMM_SELF)
     tip_y, newton, rebuilt = [], 0, 0
     t0 = time.perf_counter()
     for _ in range(steps):
@@ -315,7 +314,7 @@ def main():
         d = rel_diff(a["positions"], b["positions"], abs(a["first_peak"]))
         raw["6"] = dict(times=times, without={k: v for k, v in a.items() if k != "positions"},
                         with_={k: v for k, v in b.items() if k != "positions"})
-        add("no output work when none is asked (ParaViewSeries every step vs none)",
+        add("no output work when none is asked (pfem.Output every step vs none)",
             cantilever_scene, t0, t1, f"positions {d:.1e} of the first peak", "0 (identical)",
             d == 0.0)
 

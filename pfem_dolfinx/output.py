@@ -32,7 +32,6 @@ from pathlib import Path
 
 import meshio
 import numpy as np
-from dolfinx import fem, io
 from mpi4py import MPI
 
 from .forms import mandel
@@ -202,58 +201,6 @@ class Output:
 
     def __exit__(self, *exc):
         self.close()
-
-
-class ParaViewSeries:
-    """dolfinx's VTKFile series of the step's own dolfinx mesh (P1 point data in pfem.pvd,
-    the body index in pfem_cells.pvd; on several ranks each rank's part, ghost cells
-    included). `write(sim)` needs a step's mesh: not before the first step. Kept for the
-    benchmark that times dolfinx's writer; results for users: Output."""
-
-    def __init__(self, folder, comm=MPI.COMM_WORLD):
-        self.folder = Path(folder)
-        on_rank0(comm, lambda: self.folder.mkdir(parents=True, exist_ok=True))
-        self.file = io.VTKFile(comm, str(self.folder / "pfem.pvd"), "w")
-        self.cells_file = io.VTKFile(comm, str(self.folder / "pfem_cells.pvd"), "w")
-
-    def write(self, sim):
-        prob, p = sim.problem, sim.particles
-        msh = prob.spaces.V.mesh
-        ids = prob.block_particle
-        V = prob.spaces.V
-        S = fem.functionspace(msh, ("Lagrange", 1))
-        T = fem.functionspace(msh, ("Lagrange", 1, (2, 2)))
-        out = []
-        for name, values in (("displacement", p.x - p.x0), ("velocity", p.v)):
-            f = fem.Function(V, name=name)
-            f.x.array.reshape(-1, 2)[:] = values[ids]
-            out.append(f)
-        scalar_ids = _node_particles(S, prob)
-        for name, values in {**particle_fields(p.stress), "eps_p": p.eps_p}.items():
-            f = fem.Function(S, name=name)
-            f.x.array[:] = values[scalar_ids]
-            out.append(f)
-        stress = fem.Function(T, name="stress")
-        s = p.stress[_node_particles(T, prob)]
-        r2 = np.sqrt(0.5)
-        stress.x.array.reshape(-1, 4)[:] = np.column_stack([s[:, 0], r2 * s[:, 3], r2 * s[:, 3], s[:, 1]])
-        out.append(stress)
-        self.file.write_function(out, sim.time)
-        body = fem.Function(prob.spaces.DG0, name="body")    # cell data: body index
-        body.x.array[prob.dg0_dofs] = prob.cell_body
-        self.cells_file.write_function(body, sim.time)
-
-    def close(self):
-        self.file.close()
-        self.cells_file.close()
-
-
-def _node_particles(space, prob):
-    """Particle index of each dof block of a P1 space on the problem's mesh."""
-    msh = space.mesh
-    blocks = np.empty(space.dofmap.index_map.size_local + space.dofmap.index_map.num_ghosts, np.int64)
-    blocks[space.dofmap.list.ravel()] = prob.pmesh.node_particle[msh.geometry.dofmaps[0].ravel()]
-    return blocks
 
 
 HISTORY_FIELDS = ("step", "t", "dt", "kinetic_energy", "strain_energy", "contact_energy",
