@@ -231,7 +231,7 @@ def jacobian_check(sim, particles=None):
     (smallest singular value) on their displacement dofs. Uses the step problem's
     internals (one rank)."""
     prob = sim.problem
-    snes, x = prob.snes, prob.x.copy()
+    snes, x = prob.snes, prob.newton.x.copy()
     F = x.duplicate()
     snes.computeFunction(x, F)
     f0 = F.array.copy()

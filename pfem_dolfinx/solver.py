@@ -6,9 +6,7 @@ surfaces (numpy, vectorised per material), so the consistent tangent P_q = D_alg
 the Jacobian reads always belongs to the current iterate.
 """
 import logging
-from contextlib import contextmanager
 from dataclasses import dataclass
-from functools import partial
 
 import numpy as np
 from dolfinx import fem, la
@@ -22,6 +20,7 @@ from .compiled_forms import CompiledForms, Fields, Spaces
 from .forms.mandel import elastic_tangent
 from .contact.assembly import ContactAssembler, InterfaceData
 from .mesh import ParticleMesh, node_to_dof_block
+from .newton import Newton
 from .packing import PackedCoefficients
 from .keys import cell_keys, lookup
 from .transfer import gauss_values_from_particles
@@ -58,8 +57,6 @@ SMALL_PROBLEM_UNKNOWNS = 8000
 SMALL_PROBLEM_LU = {"pc_factor_mat_solver_type": "petsc", "pc_factor_mat_ordering_type": "qmd"}
 # Factorisation options: they go to the factor (and, on rank 0 alone, to the inner PC
 # of PCTELESCOPE), not to the outer PC.
-FACTOR_OPTION_PREFIXES = ("pc_factor_", "pc_precision", "mat_mumps_")
-SNES_CALLBACK_FAILED = -100   # our reason code: a constitutive update raised
 log = logging.getLogger("pfem_dolfinx")
 
 
@@ -151,15 +148,10 @@ class StepProblem:
         self.A = create_matrix(self.forms.jacobian)
         self._A_transpose = None     # A^T, for the symmetric part a Cholesky factor takes
         self.b = create_vector(self.spaces.U)
-        self.x = self.b.duplicate()
         self._owned_u_dofs = self.spaces.u_dofs[: 2 * self.n_owned_blocks]
         self._last_residual = None
-        self._factor_options = []   # (snes, key, value) MUMPS reads at its first factorisation
-        self._factor_on_rank0 = factor_on_rank0 and self.comm.size > 1
-        self.snes = self._create_snes(petsc_options, prefix)
-        self._tangent_lag = int(petsc_options.get("snes_lag_jacobian", 1))
-        self.exact_snes = None       # the same SNES without the lag, made when first needed
-        self._petsc_options, self._prefix = petsc_options, prefix
+        self.newton = Newton(self.comm, self._residual, self._jacobian, self.b, self.A,
+                             petsc_options, prefix, factor_on_rank0)
         n_cells = len(pmesh.cell_particles)
         self.eps_p_n = np.zeros(n_cells)          # equivalent plastic strain, step start
         self.eps_p_new = np.zeros(n_cells)
@@ -251,30 +243,6 @@ class StepProblem:
             dofs = u_dofs[2 * blocks_c + c].astype(np.int32)
             bcs.append(fem.dirichletbc(np.float64(0.0), dofs, component_space(c)))
         return bcs
-
-    def _create_snes(self, petsc_options, prefix):
-        snes = PETSc.SNES().create(self.comm)
-        snes.setOptionsPrefix(prefix)
-        # the symmetric part is what a Cholesky factor reads (decided from the options:
-        # the same on every rank, as the transpose is collective)
-        symmetric = petsc_options.get("pc_type") == "cholesky"
-        first_solve = {}
-        if self._factor_on_rank0 and _is_mumps_factor(petsc_options):
-            petsc_options, first_solve = factor_on_rank0_options(petsc_options, self.comm.size)
-        options = PETSc.Options()
-        for key, value in petsc_options.items():
-            options[prefix + key] = value
-        snes.setFunction(self._residual, self.b)
-        snes.setJacobian(partial(self._jacobian, symmetric=symmetric), self.A)
-        snes.setFromOptions()
-        snes.setConvergenceHistory(reset=True)   # one history per solve
-        for key in petsc_options:     # keep the global options table clean for other runs
-            options.delValue(prefix + key)
-        # PCTELESCOPE makes its inner solver at its first set-up, in the first solve
-        self._factor_options += [(snes, prefix + key, value) for key, value in first_solve.items()]
-        self._factor_options += [(snes, key, value) for key, value in
-                                 _set_mumps_controls(snes, self.A, petsc_options).items()]
-        return snes
 
     def _contact_assembler(self, interface, x_start, n_particles):
         """Match this rank's owned interface cells to the interface elements."""
@@ -406,7 +374,17 @@ class StepProblem:
     @property
     def lags_tangent(self) -> bool:
         """Whether SNES reuses the tangent over several iterates (snes_lag_jacobian > 1)."""
-        return self._tangent_lag > 1
+        return self.newton.lags_tangent
+
+    @property
+    def snes(self):
+        """The SNES of this mesh (newton.Newton)."""
+        return self.newton.snes
+
+    @property
+    def exact_snes(self):
+        """Its exact-tangent twin, None until first needed."""
+        return self.newton.exact_snes
 
     @property
     def dt(self) -> float:
@@ -418,61 +396,26 @@ class StepProblem:
         """Newton from the given du (all local blocks); exact_tangent: assemble the
         tangent at every iterate, whatever snes_lag_jacobian says. Returns (reason,
         iterations)."""
-        snes = self.snes
-        if exact_tangent and self.lags_tangent:
-            if self.exact_snes is None:
-                self.exact_snes = self._create_snes(
-                    {**self._petsc_options, "snes_lag_jacobian": 1, "pc_precision": "double",
-                     "pc_type": "lu"},
-                    self._prefix + "exact_")
-            snes = self.exact_snes
         unknown = self.fields.unknown
         unknown.x.array[:] = 0.0
         unknown.x.array[self.spaces.u_dofs] = initial_du.ravel()
         for bc in self.bcs:
             bc.set(unknown.x.array)
         self._bc_values = unknown.x.array[self._bc_dofs].copy()
-        unknown.x.petsc_vec.copy(self.x)
         # the step's fields: the first assembly of each form packs them all anew
         self._residual_coeffs.invalidate()
         self._tangent_coeffs.invalidate()
-        snes.setTolerances(atol=absolute_tolerance)
-        try:
-            with self._first_factor_options(snes):
-                snes.solve(None, self.x)
-            reason = snes.getConvergedReason()
-        except (PETSc.Error, RuntimeError, FloatingPointError) as exc:
-            log.info("SNES solve raised %s: %s", type(exc).__name__, exc)
-            reason = SNES_CALLBACK_FAILED
-            # an interrupted SNESSolve leaves its vectors locked: start the retry afresh
-            self.x.destroy()
-            self.x = self.b.duplicate()
-            unknown.x.petsc_vec.copy(self.x)
-        self._copy_to_unknown(self.x)
-        self.residual_norms = np.array(snes.getConvergenceHistory()[0])
-        return reason, snes.getIterationNumber()
-
-    @contextmanager
-    def _first_factor_options(self, snes):
-        """The options MUMPS reads from the table when it first factorises (for this
-        SNES: its first solve) are in the table during that solve only."""
-        pending = [(key, value) for s, key, value in self._factor_options if s is snes]
-        options = PETSc.Options()
-        for key, value in pending:
-            options[key] = value
-        try:
-            yield
-        finally:
-            for key, _ in pending:
-                options.delValue(key)
-            self._factor_options = [t for t in self._factor_options if t[0] is not snes]
+        reason, iterations, self.residual_norms = self.newton.solve(
+            unknown.x.petsc_vec, absolute_tolerance, exact_tangent)
+        self._copy_to_unknown(self.newton.x)
+        return reason, iterations
 
     def support_forces(self) -> np.ndarray:
         """Residual at the current unknown without Dirichlet rows, per owned V block
         (N/m): at supported dofs it is the force the supports exert on the body. Taken
         from the last SNES residual evaluation when that was at the current unknown."""
         if self._last_residual is not None and np.array_equal(self._last_residual[0],
-                                                              self.x.array_r):
+                                                              self.newton.x.array_r):
             return self._last_residual[1].reshape(-1, 2)
         r = create_vector(self.spaces.U)
         with r.localForm() as local:
@@ -635,63 +578,12 @@ class StepProblem:
                          for f in (self.forms.momentum_x, self.forms.momentum_y)])
 
     def renew_solver(self):
-        """Replace the SNES (and the exact-tangent one) by a fresh one, whose first
-        iterate factorises the tangent anew."""
-        for snes in (self.snes, self.exact_snes):
-            if snes is not None:
-                snes.destroy()
-        self.exact_snes, self._factor_options = None, []
-        self.snes = self._create_snes(self._petsc_options, self._prefix)
+        """A fresh SNES, whose first iterate factorises the tangent anew."""
+        self.newton.renew()
 
     def destroy(self):
-        for obj in (self.snes, self.exact_snes, self.A, self._A_transpose, self.b, self.x):
+        self.newton.destroy()
+        for obj in (self.A, self._A_transpose, self.b):
             if obj is None:
                 continue
             obj.destroy()
-
-
-def _is_mumps_factor(petsc_options) -> bool:
-    return (petsc_options.get("pc_type") in ("lu", "cholesky")
-            and petsc_options.get("pc_factor_mat_solver_type") == "mumps")
-
-
-def factor_on_rank0_options(petsc_options: dict, size: int) -> tuple[dict, dict]:
-    """(outer, inner) options that run the factorisation and the triangular solves of
-    `petsc_options` (a direct solve, ksp_type preonly) on rank 0 alone, by PCTELESCOPE
-    (the matrix and vectors gathered there, the solution scattered back). MUMPS on
-    several ranks assembles the contribution blocks of the other ranks in the order
-    their messages arrive: its solution varies at round-off from run to run, and a
-    chaotic flow amplifies that into a different result. On one rank it is
-    deterministic. `inner` goes under the SNES prefix into the options table for the
-    first solve, where PCTELESCOPE sets up its inner solver."""
-    outer = {k: v for k, v in petsc_options.items() if not k.startswith(FACTOR_OPTION_PREFIXES)}
-    outer.update(pc_type="telescope", pc_telescope_reduction_factor=size)
-    inner = {"telescope_" + k: v for k, v in petsc_options.items()
-             if k.startswith(FACTOR_OPTION_PREFIXES)}
-    inner.update(telescope_ksp_type="preonly", telescope_pc_type=petsc_options["pc_type"])
-    return outer, inner
-
-
-def _set_mumps_controls(snes, A, petsc_options) -> dict:
-    """Apply the mat_mumps_icntl_<i> options on the factor matrix itself: MUMPS reads
-    them from the options table only when the factor is first set up, after
-    _create_snes has removed them again. pc_precision ("single" or "double"), which
-    MUMPS also reads then, and only from the table, is returned as {key: value} under
-    the factor's prefix, for StepProblem.solve to put there for the first solve."""
-    controls = {int(key.rsplit("_", 1)[1]): int(value) for key, value in petsc_options.items()
-                if key.startswith("mat_mumps_icntl_")}
-    precision = petsc_options.get("pc_precision")
-    pc = snes.getKSP().getPC()
-    if ((not controls and precision is None) or pc.getType() not in ("lu", "cholesky")
-            or pc.getFactorSolverType() != "mumps"):
-        return {}
-    snes.getKSP().setOperators(A)
-    pc.setFactorSetUpSolverType()
-    factor = pc.getFactorMatrix()
-    for index, value in controls.items():
-        factor.setMumpsIcntl(index, value)
-    if precision is None:
-        return {}
-    return {(factor.getOptionsPrefix() or "") + "pc_precision": precision}
-
-

@@ -1,0 +1,168 @@
+"""The SNES solvers of one mesh: Newton with the configured options and, made when first
+needed, its exact-tangent twin, with the PETSc options MUMPS reads only at its first
+factorisation.
+
+The residual and the Jacobian are the problem's (solver.StepProblem); this module knows
+PETSc's SNES, KSP and factor options and nothing of the physics.
+"""
+import logging
+from contextlib import contextmanager
+from functools import partial
+
+import numpy as np
+from petsc4py import PETSc
+
+__all__ = ["FACTOR_OPTION_PREFIXES", "SNES_CALLBACK_FAILED", "Newton",
+           "factor_on_rank0_options", "is_mumps_factor"]
+
+log = logging.getLogger("pfem_dolfinx")
+
+FACTOR_OPTION_PREFIXES = ("pc_factor_", "pc_precision", "mat_mumps_")
+SNES_CALLBACK_FAILED = -100   # our reason code: a residual or Jacobian callback raised
+
+
+def is_mumps_factor(petsc_options) -> bool:
+    return (petsc_options.get("pc_type") in ("lu", "cholesky")
+            and petsc_options.get("pc_factor_mat_solver_type") == "mumps")
+
+
+def factor_on_rank0_options(petsc_options: dict, size: int) -> tuple[dict, dict]:
+    """(outer, inner) options that run the factorisation and the triangular solves of
+    `petsc_options` (a direct solve, ksp_type preonly) on rank 0 alone, by PCTELESCOPE
+    (the matrix and vectors gathered there, the solution scattered back). MUMPS on
+    several ranks assembles the contribution blocks of the other ranks in the order
+    their messages arrive: its solution varies at round-off from run to run, and a
+    chaotic flow amplifies that into a different result. On one rank it is
+    deterministic. `inner` goes under the SNES prefix into the options table for the
+    first solve, where PCTELESCOPE sets up its inner solver."""
+    outer = {k: v for k, v in petsc_options.items() if not k.startswith(FACTOR_OPTION_PREFIXES)}
+    outer.update(pc_type="telescope", pc_telescope_reduction_factor=size)
+    inner = {"telescope_" + k: v for k, v in petsc_options.items()
+             if k.startswith(FACTOR_OPTION_PREFIXES)}
+    inner.update(telescope_ksp_type="preonly", telescope_pc_type=petsc_options["pc_type"])
+    return outer, inner
+
+
+def _set_mumps_controls(snes, A, petsc_options) -> dict:
+    """Apply the mat_mumps_icntl_<i> options on the factor matrix itself: MUMPS reads
+    them from the options table only when the factor is first set up, after
+    Newton._create has removed them again. pc_precision ("single" or "double"), which
+    MUMPS also reads then, and only from the table, is returned as {key: value} under
+    the factor's prefix, for the first solve to put there."""
+    controls = {int(key.rsplit("_", 1)[1]): int(value) for key, value in petsc_options.items()
+                if key.startswith("mat_mumps_icntl_")}
+    precision = petsc_options.get("pc_precision")
+    pc = snes.getKSP().getPC()
+    if ((not controls and precision is None) or pc.getType() not in ("lu", "cholesky")
+            or pc.getFactorSolverType() != "mumps"):
+        return {}
+    snes.getKSP().setOperators(A)
+    pc.setFactorSetUpSolverType()
+    factor = pc.getFactorMatrix()
+    for index, value in controls.items():
+        factor.setMumpsIcntl(index, value)
+    if precision is None:
+        return {}
+    return {(factor.getOptionsPrefix() or "") + "pc_precision": precision}
+
+
+class Newton:
+    """SNES on the residual b = F(x) and Jacobian A of one mesh.
+
+    residual(snes, x, b) and jacobian(snes, x, A, P, symmetric) are the callbacks
+    (symmetric: factorise the symmetric part, decided from the options, the same on
+    every rank); petsc_options under `prefix`; factor_on_rank0: a MUMPS factorisation
+    runs on rank 0 alone (factor_on_rank0_options). `x` is the solution vector."""
+
+    def __init__(self, comm, residual, jacobian, b, A, petsc_options: dict, prefix: str,
+                 factor_on_rank0: bool = False):
+        self.comm, self._residual, self._jacobian = comm, residual, jacobian
+        self.b, self.A = b, A
+        self.x = b.duplicate()
+        self._options, self._prefix = petsc_options, prefix
+        self._factor_on_rank0 = factor_on_rank0 and comm.size > 1
+        self._factor_options = []   # (snes, key, value) MUMPS reads at its first factorisation
+        self.lags_tangent = int(petsc_options.get("snes_lag_jacobian", 1)) > 1
+        self.snes = self._create(petsc_options, prefix)
+        self.exact_snes = None       # the same SNES without the lag, made when first needed
+
+    def _create(self, petsc_options, prefix):
+        snes = PETSc.SNES().create(self.comm)
+        snes.setOptionsPrefix(prefix)
+        symmetric = petsc_options.get("pc_type") == "cholesky"
+        first_solve = {}
+        if self._factor_on_rank0 and is_mumps_factor(petsc_options):
+            petsc_options, first_solve = factor_on_rank0_options(petsc_options, self.comm.size)
+        options = PETSc.Options()
+        for key, value in petsc_options.items():
+            options[prefix + key] = value
+        snes.setFunction(self._residual, self.b)
+        snes.setJacobian(partial(self._jacobian, symmetric=symmetric), self.A)
+        snes.setFromOptions()
+        snes.setConvergenceHistory(reset=True)   # one history per solve
+        for key in petsc_options:     # keep the global options table clean for other runs
+            options.delValue(prefix + key)
+        # PCTELESCOPE makes its inner solver at its first set-up, in the first solve
+        self._factor_options += [(snes, prefix + key, value) for key, value in first_solve.items()]
+        self._factor_options += [(snes, key, value) for key, value in
+                                 _set_mumps_controls(snes, self.A, petsc_options).items()]
+        return snes
+
+    def solve(self, start, absolute_tolerance: float, exact_tangent: bool = False):
+        """Newton from the vector `start` (copied into x); exact_tangent: assemble the
+        tangent at every iterate, whatever snes_lag_jacobian says. Returns (reason,
+        iterations, residual norm at each iterate)."""
+        snes = self.snes
+        if exact_tangent and self.lags_tangent:
+            if self.exact_snes is None:
+                self.exact_snes = self._create(
+                    {**self._options, "snes_lag_jacobian": 1, "pc_precision": "double",
+                     "pc_type": "lu"}, self._prefix + "exact_")
+            snes = self.exact_snes
+        start.copy(self.x)
+        snes.setTolerances(atol=absolute_tolerance)
+        try:
+            with self._first_factor_options(snes):
+                snes.solve(None, self.x)
+            reason = snes.getConvergedReason()
+        except (PETSc.Error, RuntimeError, FloatingPointError) as exc:
+            log.info("SNES solve raised %s: %s", type(exc).__name__, exc)
+            reason = SNES_CALLBACK_FAILED
+            # an interrupted SNESSolve leaves its vectors locked: start the retry afresh
+            self.x.destroy()
+            self.x = self.b.duplicate()
+            start.copy(self.x)
+        return reason, snes.getIterationNumber(), np.array(snes.getConvergenceHistory()[0])
+
+    @contextmanager
+    def _first_factor_options(self, snes):
+        """The options MUMPS reads from the table when it first factorises (for this
+        SNES: its first solve) are in the table during that solve only."""
+        pending = [(key, value) for s, key, value in self._factor_options if s is snes]
+        options = PETSc.Options()
+        for key, value in pending:
+            options[key] = value
+        try:
+            yield
+        finally:
+            for key, _ in pending:
+                options.delValue(key)
+            self._factor_options = [t for t in self._factor_options if t[0] is not snes]
+
+    def renew(self):
+        """Replace the SNES (and the exact-tangent one) by a fresh one, whose first
+        iterate factorises the tangent anew."""
+        for snes in (self.snes, self.exact_snes):
+            if snes is not None:
+                snes.destroy()
+        self.exact_snes, self._factor_options = None, []
+        self.snes = self._create(self._options, self._prefix)
+
+    def destroy(self):
+        """Free the PETSc objects (collective) and drop the callbacks: they are the
+        problem's bound methods, and a cycle left to Python's cycle collector would free
+        the problem's PETSc vectors at a different moment on each rank."""
+        for obj in (self.snes, self.exact_snes, self.x):
+            if obj is not None:
+                obj.destroy()
+        self._residual = self._jacobian = None
