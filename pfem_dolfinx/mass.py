@@ -1,9 +1,9 @@
 """Particle masses: the material's mass, carried by the particles from one mesh to the next.
 
 Each particle I carries a mass m_I (kg per metre of thickness): on the first mesh
-rho_0 V_I, with the tributary area V_I = sum over its cells of A_c / 3, and after every
-step its lumped share of its cells' masses, m_I = sum over its cells of rho_c A_c / 3
-(lumped_masses), which a cell keeps from step to step (rho A constant). A new mesh's
+rho_0 V_I, with the tributary area V_I = sum over its cells of A_c / 3, and on every new
+mesh its lumped share of the cells' masses, m_I = sum over its cells of rho_c A_c / 3
+(lumped_masses), which the cells keep from step to step (rho A constant) until the next. A new mesh's
 cells take their mass from the particles, rho_c = mean over the cell's three particles
 of m_I / V_I on the new cells (densities_from_masses), so the mesh holds exactly the mass
 of the particles it meshes: sum_c rho_c A_c = sum_I m_I. A particle that leaves the mesh

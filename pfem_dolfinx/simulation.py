@@ -424,6 +424,7 @@ class Simulation:
                                        refined)
         # a transferred state returns to the yield surface with the next step's dt
         self._problem.start_from(self.particles, carried, self.clock.dt_next, density)
+        self._particle_masses_from_mesh()
         times["form_creation"] = time.perf_counter() - t0
 
     def _cell_densities(self, carried, n_old, refined):
@@ -700,7 +701,8 @@ class Simulation:
         t_smooth = time.perf_counter()
         self._smooth_to_particles(end, gathered)
         times["smoothing"] = time.perf_counter() - t_smooth     # Step II alone
-        self._update_particle_mass(prob, end)
+        if not self.conserve_mass:
+            self._update_particle_density(gathered[0])
         contact_energy = self._keep_contact_state(prob)
         self._update_particles(gathered, dt)                     # Step III
         prob.advance(end)
@@ -727,22 +729,28 @@ class Simulation:
         # projection (a positive average), as the linear patch fit can undershoot zero
         p.eps_p += lumped[:, 4]
 
-    def _update_particle_mass(self, prob, end):
-        """The meshed particles' masses m_I and densities m_I / V_I: their lumped shares
-        of the end-of-step cell masses and areas (mass.py); particles in no cell keep
-        theirs."""
-        p = self.particles
+    def _particle_masses_from_mesh(self):
+        """The new mesh's particles' masses m_I: their lumped shares of its cells' masses
+        rho A (mass.py), which the cells keep until the next mesh; with conserve_mass
+        their densities m_I / V_I too. Particles in no cell keep theirs (collective)."""
+        prob, p = self._problem, self.particles
         own = prob.owned_body_cells
         cells = prob.pmesh.cell_particles[own]
-        sums = lumped_masses(self.comm, cells, np.column_stack(
-            [end.density[own] * end.areas[own], end.areas[own]]), len(p.x))
-        meshed = sums[:, 1] > 0.0
-        p.mass = np.where(meshed, sums[:, 0], p.mass)
+        areas = triangle_areas(p.x, cells)
+        rho = prob.fields.rho.x.array[prob.dg0_dofs][own]
+        sums = lumped_masses(self.comm, cells, np.column_stack([rho * areas, areas]), len(p.x))
+        p.mass = np.where(sums[:, 1] > 0.0, sums[:, 0], p.mass)
         if self.conserve_mass:
             p.rho = particle_densities(p.mass, sums[:, 1], p.rho)
-            return
-        # the density of the particle's elastic state, rho_0 exp(-p / K), seeds the cells
-        # a remesh creates (docs/method.md, section 5)
+
+    def _update_particle_density(self, meshed_ids):
+        """rho_I = rho_0 exp(-p_I / K) on the meshed particles of deformable bodies: the
+        density of the particle's elastic state, which seeds the cells a remesh creates
+        with conserve_mass=False (docs/method.md, section 5.1). Particles in no cell keep
+        theirs."""
+        p = self.particles
+        meshed = np.zeros(len(p.x), bool)
+        meshed[meshed_ids] = True
         rho_0, bulk = self._particle_density_constants
         deformable = meshed & (bulk > 0.0)
         p.rho[deformable] = rho_0[deformable] * np.exp(

@@ -87,7 +87,7 @@ def test_the_mass_is_kept(collapse):
     print(f"{r['kind']}: area gain {r['area_gain']:.4f}, bound {r['base_bound']:.4f}, "
           f"mass gain {r['mass_gain']:.4f}")
     assert -0.03 < r["mass_gain"] < r["base_bound"] + 0.06, (r["mass_gain"], r["base_bound"])
-    # The particles carry the mass (pfem_dolfinx/mass.py): after each step a meshed
+    # The particles carry the mass (pfem_dolfinx/mass.py): on each new mesh a meshed
     # particle holds its lumped share of its cells' masses, so the mesh holds what its
     # particles carry, short only of the grains in free flight (their share computed
     # apart, from the particles' masses); round-off is about 1e-16 per cell.
