@@ -439,14 +439,20 @@ class Simulation:
         body = prob.body_cell
         cells = prob.pmesh.cell_particles
         own = cells[prob.owned_body_cells]
-        tributary = tributary_areas(self.comm, own, triangle_areas(p.x, own), len(p.x))
+        tributary = None
+        if p.mass is None or self.conserve_mass:
+            tributary = tributary_areas(self.comm, own, triangle_areas(p.x, own), len(p.x))
         if p.mass is None:
             p.mass = initial_masses(p.rho, tributary, p.body, p.h)
         if not self.conserve_mass:
-            density = gauss_values_from_particles(cells, p.rho)
+            density = np.zeros(len(cells))
+            found = np.zeros(len(cells), bool)
             if carried is not None:
-                density[carried[1]] = carried[0][carried[1], 5]
-            return np.where(body, density, 0.0)
+                found = carried[1] & body
+                density[found] = carried[0][found, 5]
+            new = body & ~found      # only these take the particles' density
+            density[new] = gauss_values_from_particles(cells[new], p.rho)
+            return density
         if carried is not None and not refined:
             counts = self.comm.allreduce(np.array([
                 n_old, np.count_nonzero(carried[1][prob.owned_body_cells]), len(own)]))
