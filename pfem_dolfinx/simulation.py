@@ -193,7 +193,8 @@ class Simulation:
     lower density; with False the cells a remesh creates take the particles' density
     rho_0 exp(-p / K), so what the alpha shape adds in area it adds in mass
     (`mass_balance` reports it). Not yet the default: on the coarse granular collapse
-    it changes the flow (docs/method.md, section 5.1).
+    Newton's line search then fails as the deposit comes to rest (docs/method.md,
+    section 5.1; benchmarks/results/conserve_mass.md).
     """
 
     def __init__(self, scene: Scene, dt: float, *, beta=0.25, gamma=0.5, alpha=1.3,
