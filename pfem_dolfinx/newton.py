@@ -12,13 +12,36 @@ from functools import partial
 import numpy as np
 from petsc4py import PETSc
 
-__all__ = ["FACTOR_OPTION_PREFIXES", "SNES_CALLBACK_FAILED", "Newton",
-           "factor_on_rank0_options", "is_mumps_factor"]
+__all__ = ["FACTOR_OPTION_PREFIXES", "REASON_ADVICE", "SNES_CALLBACK_FAILED", "Newton",
+           "factor_on_rank0_options", "is_mumps_factor", "reason_name"]
 
 log = logging.getLogger("pfem_dolfinx")
 
 FACTOR_OPTION_PREFIXES = ("pc_factor_", "pc_precision", "mat_mumps_")
 SNES_CALLBACK_FAILED = -100   # our reason code: a residual or Jacobian callback raised
+
+
+def reason_name(reason: int) -> str:
+    """PETSc's name of an SNES converged reason (DIVERGED_MAX_IT for -5), ours for
+    SNES_CALLBACK_FAILED."""
+    if reason == SNES_CALLBACK_FAILED:
+        return "CALLBACK_FAILED"
+    names = {value: name for name, value in vars(PETSc.SNES.ConvergedReason).items()
+             if name.isupper() and name != "ITERATING"}
+    return names.get(int(reason), f"UNKNOWN_{int(reason)}")
+
+
+# what each way of failing asks of the user (StepFailed's message)
+REASON_ADVICE = {
+    "DIVERGED_MAX_IT": "Newton did not reach the tolerance in snes_max_it iterations",
+    "DIVERGED_LINE_SEARCH": "the line search found no decrease of the residual (try "
+                            "petsc_options={'snes_linesearch_type': 'basic'})",
+    "DIVERGED_FUNCTION_NANORINF": "the residual is not finite",
+    "DIVERGED_DTOL": "the residual grew beyond snes_divergence_tolerance",
+    "DIVERGED_LINEAR_SOLVE": "the linear solve failed (a singular tangent: is every body "
+                             "held against rigid motion?)",
+    "CALLBACK_FAILED": "a constitutive update or an assembly raised (see the log)",
+}
 
 
 def is_mumps_factor(petsc_options) -> bool:

@@ -24,6 +24,7 @@ from .parallel import on_rank0
 from .materials import is_rigid
 from .compiled_forms import CompiledForms
 from .ledger import Ledger
+from .newton import REASON_ADVICE, reason_name
 from .particles import ParticleState
 from .remesh.remesher import RemeshShortcuts, Remesher
 from .remesh.insertion import Refinement
@@ -580,25 +581,42 @@ class Simulation:
             times["solve"] = times.get("solve", 0.0) + time.perf_counter() - t0
             if not ok and not remeshed and self.remesher.policy == "auto":
                 # the moved mesh may be what failed: rebuild it before cutting dt
-                log.info("step %d at t=%.6g: SNES reason %d on the moved mesh; remeshing",
-                         self.step_index + 1, self.time, reason)
+                log.info("step %d at t=%.6g: SNES reason %d %s on the moved mesh; remeshing",
+                         self.step_index + 1, self.time, reason, reason_name(reason))
                 remeshed = True
                 self._build_problem(times)
                 continue
             if not ok:
-                log.info("step %d at t=%.6g: SNES reason %d with dt=%.3g; halving dt",
-                         self.step_index + 1, self.time, reason, dt)
+                log.info("step %d at t=%.6g: SNES reason %d %s with dt=%.3g; halving dt",
+                         self.step_index + 1, self.time, reason, reason_name(reason), dt)
                 dt *= 0.5
                 retry += 1
         if not ok:
-            if reason > 0:     # SNES converged, but the increment was not acceptable
-                reason = f"{reason} (converged, but the increment inverts a cell or is not finite)"
             raise StepFailed(
                 f"step {self.step_index + 1} from t={self.time:.6g} s did not converge after "
-                f"{retry} dt halvings (last dt={2 * dt:.3g} s, min_dt={self.clock.min_dt:.3g} s, SNES "
-                f"reason {reason}); reduce dt, check supports and loads (a load above the limit "
-                "load of the structure has no solution), or raise max_retries")
+                f"{retry} dt halvings (last dt={2 * dt:.3g} s, min_dt={self.clock.min_dt:.3g} s, "
+                f"SNES reason {self._reason_text(reason)}); {self._failure_advice()}")
         return dt, iterations, retry, remeshed
+
+    @staticmethod
+    def _reason_text(reason) -> str:
+        """An SNES reason with its name and what it means."""
+        if reason > 0:     # SNES converged, but the increment was not acceptable
+            return f"{reason} {reason_name(reason)}: converged, but the increment inverts a " \
+                   "cell or is not finite"
+        name = reason_name(reason)
+        advice = REASON_ADVICE.get(name)
+        return f"{reason} {name}" + (f": {advice}" if advice else "")
+
+    def _failure_advice(self) -> str:
+        """What to change after a step failed every retry."""
+        if self.integrator.quasi_static:
+            # a quasi-static load does not shrink with dt
+            return ("halving dt does not shrink a load applied at once in a quasi-static run: "
+                    "apply it over several steps (a load that rises with t), check it is below "
+                    "the limit load of the structure, or raise max_retries")
+        return ("reduce dt, check supports and loads (a load above the limit load of the "
+                "structure has no solution), or raise max_retries")
 
     def close(self):
         """Collective: free the PETSc objects of the current mesh's problem (matrix,

@@ -92,6 +92,25 @@ def test_failed_step_is_rolled_back_and_reported():
     assert sim.time == 0.0 and sim.step_index == 0 and not sim.history
 
 
+@pytest.mark.parametrize("quasi_static", [False, True])
+def test_a_failed_step_names_its_reason_and_what_to_change(quasi_static):
+    """The SNES reason comes with PETSc's name and its meaning; the advice fits the run:
+    a dynamic step may converge with a smaller dt, a quasi-static load applied at once
+    does not shrink with dt."""
+    beam = cantilever_body()
+    sim = pfem.Simulation(pfem.Scene([beam], gravity=(0.0, -9.81)), dt=0.01, progress=False,
+                          max_retries=1, quasi_static=quasi_static,
+                          petsc_options={"snes_max_it": 1})
+    with pytest.raises(pfem.StepFailed) as failed:
+        sim.step()
+    message = str(failed.value)
+    assert "SNES reason -5 DIVERGED_MAX_IT: Newton did not reach the tolerance" in message
+    if quasi_static:
+        assert "apply it over several steps" in message and "reduce dt" not in message
+    else:
+        assert "reduce dt" in message
+
+
 def test_halved_step_recovers():
     """The top row of a heavy block is pushed down 1.5 spacings in one step: the first
     row of cells would invert, so the step is retried with dt/2 (0.75 spacing); the run
