@@ -13,7 +13,7 @@ import numpy as np
 from petsc4py import PETSc
 
 __all__ = ["FACTOR_OPTION_PREFIXES", "REASON_ADVICE", "SNES_CALLBACK_FAILED", "Newton",
-           "factor_on_rank0_options", "is_mumps_factor", "reason_name"]
+           "factor_on_rank0_options", "is_mumps_factor", "reason_name", "reason_text"]
 
 log = logging.getLogger("pfem_dolfinx")
 
@@ -42,6 +42,17 @@ REASON_ADVICE = {
                              "held against rigid motion?)",
     "CALLBACK_FAILED": "a constitutive update or an assembly raised (see the log)",
 }
+
+
+def reason_text(reason: int) -> str:
+    """A failed solve's SNES reason with its name and what it means ("-5
+    DIVERGED_MAX_IT: ..."); a positive one: SNES converged, but the step's increment was
+    refused."""
+    name = reason_name(reason)
+    if reason > 0:
+        return f"{reason} {name}: converged, but the increment inverts a cell or is not finite"
+    advice = REASON_ADVICE.get(name)
+    return f"{reason} {name}" + (f": {advice}" if advice else "")
 
 
 def is_mumps_factor(petsc_options) -> bool:

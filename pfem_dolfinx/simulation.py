@@ -24,7 +24,7 @@ from .parallel import on_rank0
 from .materials import is_rigid
 from .compiled_forms import CompiledForms
 from .ledger import Ledger
-from .newton import REASON_ADVICE, reason_name
+from .newton import reason_name, reason_text
 from .particles import ParticleState
 from .remesh.remesher import RemeshShortcuts, Remesher
 from .remesh.insertion import Refinement
@@ -595,18 +595,8 @@ class Simulation:
             raise StepFailed(
                 f"step {self.step_index + 1} from t={self.time:.6g} s did not converge after "
                 f"{retry} dt halvings (last dt={2 * dt:.3g} s, min_dt={self.clock.min_dt:.3g} s, "
-                f"SNES reason {self._reason_text(reason)}); {self._failure_advice()}")
+                f"SNES reason {reason_text(reason)}); {self._failure_advice()}")
         return dt, iterations, retry, remeshed
-
-    @staticmethod
-    def _reason_text(reason) -> str:
-        """An SNES reason with its name and what it means."""
-        if reason > 0:     # SNES converged, but the increment was not acceptable
-            return f"{reason} {reason_name(reason)}: converged, but the increment inverts a " \
-                   "cell or is not finite"
-        name = reason_name(reason)
-        advice = REASON_ADVICE.get(name)
-        return f"{reason} {name}" + (f": {advice}" if advice else "")
 
     def _failure_advice(self) -> str:
         """What to change after a step failed every retry."""
