@@ -1033,9 +1033,14 @@ class Simulation:
         i, j = self.scene.body_index(on), self.scene.body_index(by)
         return self.ledger.contact_forces.get((i, j), np.zeros(2)).copy()
 
-    def mesh_area(self) -> float:
-        """Area of the current mesh (m^2), all bodies."""
-        return self._problem.mesh_area() if self._problem is not None else 0.0
+    def mesh_area(self, name=None) -> float:
+        """Area of the current mesh's cells of body `name` (m^2 per m of thickness), or
+        with name=None of all bodies, rigid ones included (the contact interface elements
+        never count); 0.0 before the first step. Collective."""
+        if self._problem is None:
+            return 0.0
+        areas = self._problem.body_areas(len(self.scene.bodies))
+        return float(areas.sum() if name is None else areas[self.scene.body_index(name)])
 
     def current_cells(self) -> np.ndarray:
         """(M, 3) triangles of the last alpha shape over global particle ids (rank 0;

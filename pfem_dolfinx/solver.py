@@ -566,11 +566,14 @@ class StepProblem:
         """int rho v.v / 2 on the current mesh (J/m)."""
         return self.comm.allreduce(fem.assemble_scalar(self.forms.kinetic_energy))
 
-    def mesh_area(self) -> float:
-        """Total area of the owned cells over all ranks (m^2)."""
-        cells = self.pmesh.mesh.geometry.dofmaps[0][self.owned_body_cells]
-        x = self.pmesh.mesh.geometry.x[:, :2]
-        return self.comm.allreduce(float(triangle_areas(x, cells).sum()))
+    def body_areas(self, n_bodies: int) -> np.ndarray:
+        """(bodies,) area of each body's cells on the current mesh, over all ranks (m^2
+        per m; interface cells excluded)."""
+        own = self.owned_body_cells
+        cells = self.pmesh.mesh.geometry.dofmaps[0][own]
+        areas = triangle_areas(self.pmesh.mesh.geometry.x[:, :2], cells)
+        return self.comm.allreduce(np.bincount(self.cell_body[own], weights=areas,
+                                               minlength=n_bodies))
 
     def linear_momentum(self) -> np.ndarray:
         """int rho v dx over the bodies (N s/m)."""

@@ -66,3 +66,18 @@ def test_two_ranks_agree_with_one():
     rel = np.abs(x_w - x_s).max() / u_scale
     print(f"1 vs {MPI.COMM_WORLD.size} ranks: max position difference / max |u| = {rel:.2e}")
     assert rel < 1e-8
+
+
+def test_mesh_area_per_body():
+    """mesh_area(name) is the body's cells' area, mesh_area() all bodies' with the rigid
+    ones: a rigid floor 1 m below the beam keeps its 6 x 0.5 m^2 exactly, and the two
+    add up (the beam's own area is measured, it deflects)."""
+    beam = cantilever_body(0.1)
+    floor = pfem.Body.rectangle("floor", (-0.5, -1.5), (6.0, 0.5), 0.1, pfem.Rigid())
+    sim = pfem.Simulation(pfem.Scene([beam, floor], gravity=(0.0, -9.81)), dt=0.01,
+                          progress=False)
+    assert sim.mesh_area("beam") == 0.0 and sim.mesh_area() == 0.0    # no mesh yet
+    sim.step()
+    assert abs(sim.mesh_area("floor") - 3.0) < 1e-12
+    assert abs(sim.mesh_area("beam") / 5.0 - 1.0) < 1e-3
+    assert abs(sim.mesh_area() - sim.mesh_area("beam") - sim.mesh_area("floor")) < 1e-12
