@@ -1,4 +1,6 @@
 """Material parameter sets (validated, immutable). Units: Pa, kg/m^3."""
+import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -129,6 +131,11 @@ class DruckerPrager:
                              f"friction_angle={phi}, dilatancy_angle={psi}")
         object.__setattr__(self, "friction_angle", phi)
         object.__setattr__(self, "dilatancy_angle", psi)
+        for name, angle in (("friction_angle", phi), ("dilatancy_angle", psi)):
+            if 0.0 < angle < 1.0:    # an angle in radians given by mistake looks like this
+                warnings.warn(f"DruckerPrager {name}={angle} is in degrees: {angle} degrees is "
+                              f"almost no friction; if you meant {angle} rad, pass "
+                              f"{math.degrees(angle):.4g}", stacklevel=3)
         if self.cohesion == 0.0 and phi == 0.0:
             raise ValueError("a Drucker-Prager material with cohesion = 0 and friction_angle = 0 "
                              "has no strength: give a cohesion or a friction angle")

@@ -9,7 +9,11 @@ import numpy as np
 
 
 def finite_number(name: str, value) -> float:
-    """Return value as float, or raise if it is not a finite real number."""
+    """Return value as float, or raise if it is not a finite real number (a string or a
+    bool is not one, even where float() would take it)."""
+    if isinstance(value, (str, bytes, bool, np.bool_)):
+        raise ValueError(f"{name} must be a real number, got {value!r} "
+                         f"({type(value).__name__}); pass the number itself")
     try:
         number = float(value)
     except (TypeError, ValueError):

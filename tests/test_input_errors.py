@@ -216,3 +216,23 @@ def test_a_load_needs_a_boundary_segment():
     with pytest.raises(ValueError, match=r"body 'beam': the pressure \(load 1 of the body\) "
                                          "selects no boundary segment"):
         check_loads_on_boundary(scene, shapes)
+
+
+def test_numbers_given_as_strings_are_refused():
+    """float() would take "1e6"; a material parameter given as a string is a mistake the
+    constructor names (on every rank alike: a pure check)."""
+    with pytest.raises(ValueError, match=r"E \(Young's modulus\) must be a real number, got '1e6' \(str\)"):
+        pfem.LinearElastic(E="1e6", nu=0.3, rho=1000.0)
+    with pytest.raises(ValueError, match=r"nu \(Poisson ratio\) must be a real number, got True"):
+        pfem.LinearElastic(E=1e6, nu=True, rho=1000.0)
+
+
+def test_a_friction_angle_that_looks_like_radians_warns():
+    """Angles are in degrees: 0.5 (0.5 rad = 28.6 degrees by mistake?) gives a warning
+    that names both readings; 30 does not."""
+    with pytest.warns(UserWarning, match=r"friction_angle=0.5 is in degrees.*pass 28.65"):
+        pfem.DruckerPrager(E=1e6, nu=0.3, rho=1500.0, cohesion=0.0, friction_angle=0.5)
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        pfem.DruckerPrager(E=1e6, nu=0.3, rho=1500.0, cohesion=0.0, friction_angle=30.0)
