@@ -241,7 +241,7 @@ class Simulation:
         for body in scene.bodies:
             if not hasattr(body.material, "lame"):
                 raise ValueError(f"body {body.name!r}: material must be a pfem material "
-                                 "(LinearElastic, J2Plastic, DruckerPrager), got "
+                                 "(LinearElastic, J2Plastic, DruckerPrager, Rigid), got "
                                  f"{body.material!r}")
         self._hold_rigid_bodies()      # adds the rigid bodies' supports: before the tags
         self.particles = ParticleState.from_bodies(scene.bodies)
