@@ -100,6 +100,24 @@ def _set_mumps_controls(snes, A, petsc_options) -> dict:
     return {(factor.getOptionsPrefix() or "") + "pc_precision": precision}
 
 
+_REPORTED = set()   # (the run's prefix, option) already reported
+
+
+def _report_unused(options, prefix, petsc_options, report: bool):
+    """Warn (on rank 0 if `report`, once per run and name) of the options SNES, KSP and
+    PC did not read at set-up: a misspelled one (snes_rtoll) would otherwise do nothing
+    without a word. The factorisation's options are read later, at the first
+    factorisation, and are not judged here."""
+    run = prefix.split("_")[0]      # one run's SNES prefixes share it (exact_ ones too)
+    unused = sorted(key for key in petsc_options
+                    if not key.startswith(FACTOR_OPTION_PREFIXES + ("telescope_",))
+                    and not options.used(prefix + key) and (run, key) not in _REPORTED)
+    _REPORTED.update((run, key) for key in unused)
+    if unused and report:
+        log.warning("PETSc options that SNES did not use (misspelled, or not for this "
+                    "solver?): %s", ", ".join(unused))
+
+
 class Newton:
     """SNES on the residual b = F(x) and Jacobian A of one mesh.
 
@@ -133,6 +151,7 @@ class Newton:
         snes.setFunction(self._residual, self.b)
         snes.setJacobian(partial(self._jacobian, symmetric=symmetric), self.A)
         snes.setFromOptions()
+        _report_unused(options, prefix, petsc_options, self.comm.rank == 0)
         snes.setConvergenceHistory(reset=True)   # one history per solve
         for key in petsc_options:     # keep the global options table clean for other runs
             options.delValue(prefix + key)

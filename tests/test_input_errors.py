@@ -1,6 +1,7 @@
 """Bad input gets a ValueError that says what is wrong, identically on every rank."""
 import numpy as np
 import pytest
+from mpi4py import MPI
 
 import pfem_dolfinx as pfem
 
@@ -236,3 +237,20 @@ def test_a_friction_angle_that_looks_like_radians_warns():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         pfem.DruckerPrager(E=1e6, nu=0.3, rho=1500.0, cohesion=0.0, friction_angle=30.0)
+
+
+def test_a_misspelled_petsc_option_is_reported(caplog):
+    """SNES ignores an option nothing reads (snes_rtoll for snes_rtol); the run warns
+    with its name (rank 0), and says nothing of the options it did use."""
+    import logging
+    beam = cantilever_body()
+    with caplog.at_level(logging.WARNING, logger="pfem_dolfinx"):
+        sim = pfem.Simulation(pfem.Scene([beam], gravity=(0.0, -9.81)), dt=0.01,
+                              progress=False, petsc_options={"snes_rtoll": 1e-3,
+                                                             "snes_max_it": 30})
+        sim.step()
+    reported = [r.getMessage() for r in caplog.records if "did not use" in r.getMessage()]
+    if MPI.COMM_WORLD.rank == 0:
+        assert len(reported) == 1 and reported[0].endswith(": snes_rtoll"), reported
+    else:
+        assert not reported
