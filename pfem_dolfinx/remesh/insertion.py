@@ -454,16 +454,13 @@ def refinement_plan(p, shapes, deformable, rule, coincident):
     return (edges, removed, np.concatenate(shares)) if len(edges) or len(removed) else None
 
 
-def renumbered_cell_state(cells, state, body_cell, old_to_new, edges, midpoints):
-    """An old mesh's (cells (M, 3), per-cell state (M, k)) over the refined particles:
-    the cells whose particles all survive, and the two halves of every body cell
-    (body_cell (M,) bool) bisected by one inserted midpoint, each with its parent's
-    state (stress, eps_p and rho are constant on a cell: the halves take them exactly
-    and keep its mass rho A). old_to_new, edges (old ids), midpoints (new ids) as in
-    split_cells."""
+def renumbered_cell_state(cells, state, old_to_new, edges, midpoints):
+    """An old mesh's body cells (M, 3) and their state (M, k) over the refined particles:
+    the cells whose particles all survive, and the two halves of every cell bisected by
+    one inserted midpoint, each with its parent's state (stress, eps_p and rho are
+    constant on a cell: the halves take them exactly and keep its mass rho A).
+    old_to_new, edges (old ids), midpoints (new ids) as in split_cells."""
     parent, children = split_cells(cells, edges, old_to_new, midpoints)
-    keep = body_cell[parent]
-    parent, children = parent[keep], children[keep]
     renumbered = old_to_new[cells]
     alive = (renumbered >= 0).all(axis=1)
     return (np.concatenate([renumbered[alive], children.reshape(-1, 3)]),

@@ -36,8 +36,8 @@ class Renumbering:
     def cell_state(self, cells, values):
         """An old mesh's body cells (M, 3) and their state (M, k) over the new ids: the
         surviving cells and the two halves of each bisected one (insertion.py)."""
-        return renumbered_cell_state(cells, values, np.ones(len(cells), bool),
-                                     self.old_to_new, self.edges, self.midpoints)
+        return renumbered_cell_state(cells, values, self.old_to_new, self.edges,
+                                     self.midpoints)
 
 
 class Refiner:
