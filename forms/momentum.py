@@ -1,4 +1,4 @@
-"""Momentum balance of one updated-Lagrangian step with Newmark time integration.
+"""Momentum balance of one updated-Lagrangian step, generalized-alpha in time.
 
 Unknown: the displacement increment du (m) on the step-start mesh Omega_n, and in the
 mixed formulation also theta, the volumetric strain increment (a P1 field). Newmark
@@ -7,21 +7,39 @@ mixed formulation also theta, the volumetric strain increment (a P1 field). Newm
     a_{n+1} = (du - dt v_n - dt^2 (1/2 - beta) a_n) / (beta dt^2)              (m/s^2)
     v_{n+1} = v_n + dt ((1 - gamma) a_n + gamma a_{n+1})                        (m/s)
 
-Weak form on Omega_n (plane strain, per unit thickness, N/m), for all test functions w:
+End-of-step weak form on Omega_n (plane strain, per unit thickness, N/m), for all test
+functions w:
 
-    R(du; w) = inertia * int_{Omega_n} rho a_{n+1} . w
-             + int_{Omega_n} sigma_{n+1} : (grad_n(w) f^{-1}) det(f)            (= int_{Omega_{n+1}} sigma : grad w)
-             - int_{Omega_n} rho g . w
-             - sum_k int_{Gamma_k} t_k . w |cof(f) N| ds_n                       (traction per current length)
-             + sum_k int_{Gamma_k} p_k cof(f) N . w ds_n                          (follower pressure)
+    R_{n+1}(du; w) = inertia * int_{Omega_n} rho a_{n+1} . w + F_{n+1}(du; w) - int_{Omega_n} rho g . w
+    F_{n+1}(du; w) = int_{Omega_n} sigma_{n+1} : (grad_n(w) f^{-1}) det(f)     (= int_{Omega_{n+1}} sigma : grad w)
+                   - sum_k int_{Gamma_k} t_k(t_{n+1}) . w |cof(f) N| ds_n       (traction per current length)
+                   + sum_k int_{Gamma_k} p_k(t_{n+1}) cof(f) N . w ds_n          (follower pressure)
     R_theta(theta; q) = int (theta - tr deps) q                                  (mixed only)
 
-with cof(f) = det(f) f^{-T} (Nanson), N the outward normal of Omega_n. The stress is
-sigma_{n+1} = e sigma_tr(du) + (1 - e) sigma_q: e = 1 on elastic cells (UFL expression,
-exact Jacobian by differentiation); e = 0 on plastic cells, where sigma_q is the return
-map of sigma_tr computed at the quadrature points, and its linearisation is
-d sigma = P_q d sigma_tr with P_q = D_alg C_el^{-1} (consistent tangent). Mass density
-rho is held per material (mass conserved up to the volumetric strain of the step).
+with cof(f) = det(f) f^{-T} (Nanson), N the outward normal of Omega_n. Newmark's method
+(alpha_m = alpha_f = 0) solves R_{n+1} = 0. Generalized-alpha (clock.GeneralizedAlpha;
+Chung and Hulbert 1993) solves the balance at the intermediate times, with the forces
+averaged rather than evaluated at an intermediate configuration (a path-dependent
+stress cannot be returned there):
+
+    R_alpha(du; w) = inertia * int_{Omega_n} rho ((1 - alpha_m) a_{n+1} + alpha_m a_n) . w
+                   + (1 - alpha_f) F_{n+1}(du; w) + alpha_f F_n(w) - int_{Omega_n} rho g . w
+    F_n(w) = int_{Omega_n} sigma_n : grad_n w - sum_k int_{Gamma_k} t_k(t_n) . w ds_n
+           + sum_k int_{Gamma_k} p_k(t_n) N . w ds_n                             (step start)
+
+(gravity is constant: its two weights sum to 1). The contact forces (added by hand,
+contact/assembly.py) enter both R_{n+1} and R_alpha at t_{n+1}, unscaled: the contact
+constraint is enforced at the end of the step, the contact force acting as the
+constraint's reaction over the step (at rest the two balances agree, so a body resting
+or sticking on another feels the full weight it carries). The alpha_m, alpha_f weights
+are fem.Constants. R_{n+1} at the converged du gives the end-of-step support forces.
+
+The stress is sigma_{n+1} = e sigma_tr(du) + (1 - e) sigma_q: e = 1 on elastic cells
+(UFL expression, exact Jacobian by differentiation); e = 0 on plastic cells, where
+sigma_q is the return map of sigma_tr computed at the quadrature points, and its
+linearisation is d sigma = P_q d sigma_tr with P_q = D_alg C_el^{-1} (consistent
+tangent). Mass density rho is held per material (mass conserved up to the volumetric
+strain of the step).
 """
 from dataclasses import dataclass
 
@@ -46,6 +64,8 @@ class NewmarkCoefficients:
     gamma: object       # Newmark gamma, Constant
     inertia: object     # 1.0 dynamic, 0.0 quasi-static, Constant
     gravity: object     # body acceleration (m/s^2), vector Constant
+    alpha_m: object = None        # generalized-alpha inertia weight, Constant (None: 0)
+    alpha_f: object = None        # generalized-alpha force weight, Constant (None: 0)
     theta: object = None          # volumetric strain increment (P1), mixed formulation only
     mixed: object = 1.0           # cell-wise 1: use theta in the stress, 0: pure displacement
     elastic: object = 1.0         # cell-wise 1: sigma = sigma_tr, 0: sigma = sigma_q
@@ -91,15 +111,37 @@ def internal_virtual_work(stress_mandel, du, w, dx):
     return ufl.inner(sigma, ufl.grad(w) * ufl.inv(f)) * ufl.det(f) * dx
 
 
-def residual(c: NewmarkCoefficients, w, dx_stress, dx_mass, loads=(), q=None, dynamic=True):
-    """Newmark residual R(du; w) (+ R_theta(theta; q) if mixed) (N/m).
+def residual(c: NewmarkCoefficients, w, dx_stress, dx_mass, loads=(), q=None, dynamic=True,
+             loads_n=None):
+    """The step's residual (N/m): R_{n+1}(du; w) (+ R_theta(theta; q) if mixed), or with
+    loads_n given the generalized-alpha R_alpha(du; w) (+ R_theta) with c.alpha_m,
+    c.alpha_f (module docstring).
 
     dx_stress: measure whose rule matches the stress quadrature space; dx_mass: a rule
     exact for the consistent mass (degree 2 for P1). loads: iterable of
     (kind, value, ds) with kind "traction" (value a vector Constant, N/m^2) or
-    "pressure" (value a scalar Constant, Pa), ds the measure restricted to its segments.
-    dynamic=False leaves the inertia term out (quasi-static).
+    "pressure" (value a scalar Constant, Pa), ds the measure restricted to its segments,
+    the values at t_{n+1}; loads_n: the same at t_n. dynamic=False leaves the inertia term
+    out (quasi-static).
     """
+    if loads_n is None:
+        return _end_of_step_residual(c, w, dx_stress, dx_mass, loads, q, dynamic)
+    R = (1.0 - c.alpha_f) * (internal_virtual_work(end_of_step_stress(c), c.du, w, dx_stress)
+                             - load_virtual_work(c.du, w, dx_mass, loads))
+    R += c.alpha_f * (step_start_internal_virtual_work(c.sigma_n, w, dx_stress)
+                      - load_virtual_work(None, w, dx_mass, loads_n))
+    if dynamic:
+        R += c.inertia * c.rho * ufl.dot((1.0 - c.alpha_m) * newmark_acceleration(c)
+                                         + c.alpha_m * c.a_n, w) * dx_mass
+    R -= c.rho * ufl.dot(c.gravity, w) * dx_mass
+    if c.theta is not None:
+        _, trace = elastic.strain_increment(c.du)
+        R += c.theta * q * dx_mass - trace * q * dx_stress
+    return R
+
+
+def _end_of_step_residual(c: NewmarkCoefficients, w, dx_stress, dx_mass, loads, q, dynamic):
+    """R_{n+1}(du; w) (+ R_theta(theta; q) if mixed) (N/m)."""
     R = internal_virtual_work(end_of_step_stress(c), c.du, w, dx_stress)
     if dynamic:     # a quasi-static run compiles no inertia term at all
         R += c.inertia * c.rho * ufl.dot(newmark_acceleration(c), w) * dx_mass
@@ -120,13 +162,42 @@ def residual(c: NewmarkCoefficients, w, dx_stress, dx_mass, loads=(), q=None, dy
     return R
 
 
-def jacobian(R, c: NewmarkCoefficients, unknown, w, dx_stress):
+def step_start_internal_virtual_work(sigma_n, w, dx):
+    """F_int,n: int_{Omega_n} sigma_n : grad_n w (N/m), sigma_n a Mandel 4-vector (Pa)."""
+    return ufl.inner(elastic.tensor_from_mandel(sigma_n), ufl.grad(w)) * dx
+
+
+def load_virtual_work(du, w, dx_mass, loads):
+    """Virtual work of the surface loads (N/m) on Omega_{n+1} (du given, pulled back to
+    Omega_n) or on Omega_n (du None): sum_k int t_k . w |cof(f) N| ds_n
+    - sum_k int p_k cof(f) N . w ds_n, cof(f) = I when du is None."""
+    N = ufl.FacetNormal(dx_mass.ufl_domain())
+    if du is None:
+        cofactor = ufl.Identity(2)
+    else:
+        f = kinematics.incremental_deformation_gradient(du)
+        cofactor = ufl.det(f) * ufl.inv(f).T
+    W = 0
+    for kind, value, ds in loads:
+        if kind == "traction":
+            W += ufl.dot(value, w) * ufl.sqrt(ufl.dot(cofactor * N, cofactor * N)) * ds
+        elif kind == "pressure":
+            W -= value * ufl.dot(cofactor * N, w) * ds
+        else:
+            raise ValueError(f"unknown load kind {kind!r}: use 'traction' or 'pressure'")
+    return W
+
+
+def jacobian(R, c: NewmarkCoefficients, unknown, w, dx_stress, averaged=False):
     """dR/d(unknown): UFL differentiation with sigma_q held fixed, plus the plastic
-    cells' consistent linearisation (1 - e) P_q d sigma_tr of the returned stress."""
+    cells' consistent linearisation (1 - e) P_q d sigma_tr of the returned stress
+    (weighted by 1 - alpha_f in the generalized-alpha residual, averaged=True)."""
     trial = ufl.TrialFunction(unknown.function_space)
     J = ufl.derivative(R, unknown, trial)
     if c.sigma_q is not None:
         dsigma = ufl.dot(c.tangent_q, ufl.derivative(trial_stress(c), unknown, trial))
+        if averaged:
+            dsigma = (1.0 - c.alpha_f) * dsigma
         J += internal_virtual_work((1.0 - c.elastic) * dsigma, c.du, w, dx_stress)
     return J
 

@@ -2,9 +2,12 @@
 
 Forms are written on a one-triangle template mesh and compiled with `fem.compile_form`;
 each new mesh only calls `fem.create_form` with its own functions (no JIT in the loop).
-Every changing number (dt, Newmark parameters, load values) is a `fem.Constant`, so it
-never enters a form signature. Two switches fix the form set of a run: `mixed` (the
-u-theta formulation) and `plastic` (stress returned at quadrature points).
+Every changing number (dt, the time integrator's parameters, load values) is a
+`fem.Constant`, so it never enters a form signature. Switches fix the form set of a run:
+`mixed` (the u-theta formulation), `plastic` (stress returned at quadrature points),
+`dynamic` (an inertia term) and `averaged` (the generalized-alpha residual, with the
+step-start internal force and loads, and the end-of-step residual beside it for the
+support forces; without it the residual is the end-of-step one).
 """
 from dataclasses import dataclass
 from dataclasses import fields as dataclass_fields
@@ -112,14 +115,16 @@ class BoundForms:
     gravity_work: fem.Form
     momentum_x: fem.Form                # int rho v dx: linear momentum (N s/m)
     momentum_y: fem.Form
+    end_residual: fem.Form = None       # R_{n+1} when `residual` is R_alpha (averaged)
 
 
 class CompiledForms:
     """Compile the run's forms once; `bind` them to the Fields of a new mesh."""
 
     def __init__(self, comm, load_kinds: list[str], mixed=False, plastic=False, dynamic=True,
-                 jit_options=None):
+                 averaged=False, jit_options=None):
         self.mixed, self.plastic, self.dynamic = bool(mixed), bool(plastic), bool(dynamic)
+        self.averaged = bool(averaged)
         template = pmesh.create_particle_mesh(
             comm, pmesh.ufl_domain(), np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]),
             np.array([[0, 1, 2]])).mesh
@@ -128,10 +133,13 @@ class CompiledForms:
         self.constants = dict(
             dt=fem.Constant(template, 1.0), beta=fem.Constant(template, 0.25),
             gamma=fem.Constant(template, 0.5), inertia=fem.Constant(template, 1.0),
-            gravity=fem.Constant(template, np.zeros(2)))
+            gravity=fem.Constant(template, np.zeros(2)), alpha_m=fem.Constant(template, 0.0),
+            alpha_f=fem.Constant(template, 0.0))
         self.load_kinds = list(load_kinds)
-        self.load_values = [fem.Constant(template, np.zeros(2) if kind == "traction" else 0.0)
-                            for kind in self.load_kinds]
+        zero_load = lambda kind: fem.Constant(template, np.zeros(2) if kind == "traction"
+                                              else 0.0)
+        self.load_values = [zero_load(kind) for kind in self.load_kinds]     # at t_{n+1}
+        self.load_values_n = [zero_load(kind) for kind in self.load_kinds]   # at t_n
         f = self.fields
         c = coefficients(f, self.constants, self.mixed, self.plastic)
         # Bulk integrals run over the bodies' cells only: interface elements are cells of
@@ -139,12 +147,18 @@ class CompiledForms:
         dx_stress, dx_mass = quadrature_measures(template, BODY_CELLS)
         self.zero = fem.Constant(template, 0.0)
         ds = ufl.Measure("ds", domain=template)
-        loads = [(kind, value, ds(k + 1))
-                 for k, (kind, value) in enumerate(zip(self.load_kinds, self.load_values))]
+        loads, loads_n = ([(kind, value, ds(k + 1))
+                           for k, (kind, value) in enumerate(zip(self.load_kinds, values))]
+                          for values in (self.load_values, self.load_values_n))
         test = ufl.TestFunction(self.spaces.U)
         w, q = ufl.split(test) if self.mixed else (test, None)
-        R = momentum.residual(c, w, dx_stress, dx_mass, loads, q, dynamic=self.dynamic)
-        J = momentum.jacobian(R, c, f.unknown, w, dx_stress)
+        R_end = momentum.residual(c, w, dx_stress, dx_mass, loads, q, dynamic=self.dynamic)
+        if self.averaged:
+            R = momentum.residual(c, w, dx_stress, dx_mass, loads, q, dynamic=self.dynamic,
+                                  loads_n=loads_n)
+        else:
+            R = R_end
+        J = momentum.jacobian(R, c, f.unknown, w, dx_stress, averaged=self.averaged)
         # couplings of the interface elements in the sparsity pattern (assembles to 0;
         # the contact terms themselves are added by hand, contact/assembly.py)
         J += self.zero * ufl.inner(ufl.TrialFunction(self.spaces.U), test) * \
@@ -157,11 +171,20 @@ class CompiledForms:
             kinetic_energy=momentum.kinetic_energy(f.rho, f.v_n, dx_mass),
             gravity_work=momentum.gravity_work_increment(f.rho, c.gravity, c.du, dx_mass),
             momentum_x=f.rho * f.v_n[0] * dx_mass, momentum_y=f.rho * f.v_n[1] * dx_mass)
+        if self.averaged:
+            ufl_forms["end_residual"] = R_end
         self.compiled = {name: fem.compile_form(comm, form, jit_options=jit_options)
                          for name, form in ufl_forms.items()}
         self.arguments = dict(residual=["U"], jacobian=["U", "U"],
                               trial_stress_times_area=["DG0_4"], cell_area=["DG0"],
-                              kinetic_energy=[], gravity_work=[], momentum_x=[], momentum_y=[])
+                              kinetic_energy=[], gravity_work=[], momentum_x=[], momentum_y=[],
+                              end_residual=["U"])
+
+    def keep_step_start_loads(self):
+        """The load values at t_{n+1} become the next step's values at t_n (at the end of
+        a committed step, and at t = 0 once the loads are set there)."""
+        for value_n, value in zip(self.load_values_n, self.load_values):
+            value_n.value = value.value.copy()
 
     def bind(self, spaces: Spaces, target: Fields, body_cells: np.ndarray,
              contact_cells: np.ndarray, load_facets: list[np.ndarray]) -> BoundForms:
@@ -171,7 +194,7 @@ class CompiledForms:
         coefficient_map = {getattr(self.fields, fl.name): getattr(target, fl.name)
                            for fl in dataclass_fields(Fields)}
         constant_map = {c: c for c in list(self.constants.values()) + self.load_values
-                        + [self.zero]}
+                        + self.load_values_n + [self.zero]}
         subdomains = {fem.IntegralType.cell: [(BODY_CELLS, body_cells.astype(np.int32)),
                                               (CONTACT_CELLS, contact_cells.astype(np.int32))]}
         if load_facets:

@@ -18,7 +18,7 @@ from .contact.assembly import InterfaceData
 from .contact.config import Contact
 from .contact.free_flight import stop_at_rigid_surfaces
 from .contact.setup import interface_data
-from .clock import Clock, Newmark
+from .clock import Clock, time_integrator
 from .gather import allgather_rows
 from .parallel import on_rank0
 from .materials import is_rigid
@@ -150,7 +150,13 @@ class StepFailed(RuntimeError):
 class Simulation:
     """The PFEM time loop for a Scene.
 
-    dt (s): time step; beta, gamma: Newmark parameters; alpha: alpha-shape parameter
+    dt (s): time step; rho_inf: generalized-alpha time integration (Chung-Hulbert,
+    clock.GeneralizedAlpha), rho_inf in [0, 1] the spectral radius at omega dt ->
+    infinity (1: none of the numerical dissipation; second order for every value),
+    default None: 1 (the trapezoidal rule, Newmark beta = 1/4, gamma = 1/2) for a scene
+    without contact and clock.CONTACT_RHO_INF = 0.5 for a scene with bodies that can
+    touch; beta, gamma: Newmark's method with these instead (alpha_m = alpha_f = 0; the one
+    not given 1/4 or 1/2; not with rho_inf); alpha: alpha-shape parameter
     (> 1); remesh: "auto" (default: when the moved mesh is no longer the alpha shape
     Step I would build - an inverted or poor cell, a cell failing the alpha test, a
     surface about to close, bodies within contact range - or every `remesh_interval`
@@ -198,7 +204,8 @@ class Simulation:
     section 5.1; benchmarks/results/conserve_mass.md).
     """
 
-    def __init__(self, scene: Scene, dt: float, *, beta=0.25, gamma=0.5, alpha=1.3,
+    def __init__(self, scene: Scene, dt: float, *, beta=None, gamma=None, rho_inf=None,
+                 alpha=1.3,
                  remesh="auto", remesh_interval=10, quasi_static=False, petsc_options=None,
                  transfer="persist", smoothing="patch", formulation="auto", max_retries=4,
                  min_dt=None, checkpoint_every=0, checkpoint_dir=None, progress=True,
@@ -207,8 +214,9 @@ class Simulation:
         self.scene, self.comm = scene, comm
         check_identical_on_ranks(comm, scene)   # before any other collective
         dt = positive_number("dt", dt, "s")
-        self.integrator = Newmark(finite_number("beta", beta), finite_number("gamma", gamma),
-                                  bool(quasi_static))
+        self.integrator = time_integrator(
+            beta, gamma, rho_inf, quasi_static,
+            contact=len(scene.bodies) > 1 and not all(is_rigid(b.material) for b in scene.bodies))
         self.alpha = finite_number("alpha", alpha)
         if self.alpha <= 1.0:
             raise ValueError(f"alpha must be > 1 (typically 1.2-1.5), got {self.alpha}")
@@ -254,8 +262,12 @@ class Simulation:
         self.forms = CompiledForms(comm, [load.kind for _, load in self._loads],
                                    mixed=self._mixed_bodies.any(),
                                    plastic=any(map(_is_plastic, self._materials)),
-                                   dynamic=not self.integrator.quasi_static)
+                                   dynamic=not self.integrator.quasi_static,
+                                   averaged=self.integrator.averages)
         self.integrator.set_constants(self.forms.constants)
+        if self.integrator.averages:     # the first step's loads at t_n = 0
+            self._set_loads(0.0)
+            self.forms.keep_step_start_loads()
         self.forms.constants["gravity"].value[:] = self.scene.gravity
         self.ledger = Ledger.empty(len(scene.bodies), len(self.particles.x))
         self._problem: StepProblem | None = None

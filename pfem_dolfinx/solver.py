@@ -94,8 +94,10 @@ class EndOfStep:
     deps_p: np.ndarray        # (cells,) increment of the equivalent plastic strain
     areas: np.ndarray         # (cells,) end-of-step areas (m^2; 1 on interface cells)
     density: np.ndarray       # (cells,) rho_{n+1} (kg/m^3; 0 on interface cells)
-    support_force: np.ndarray | None   # (bodies, 2) on each body's supports, all ranks (N/m)
-    particle_support_force: np.ndarray  # (n_owned, 2) per owned block, 0 where free (N/m)
+    # end-of-step support forces (StepProblem.support_forces): (bodies, 2) on each body's
+    # supports, all ranks; (n_owned, 2) per owned block, 0 where free (N/m)
+    support_force: np.ndarray | None
+    particle_support_force: np.ndarray
     work: float               # work of gravity and supports over the step, all ranks (J/m)
 
     def owned(self):
@@ -116,6 +118,7 @@ class StepProblem:
         self.pmesh, self.comm = pmesh, pmesh.mesh.comm
         self.mixed = forms.mixed
         self._dt_constant = forms.constants["dt"]
+        self._keep_step_start_loads = forms.keep_step_start_loads
         self.spaces = Spaces.on(pmesh.mesh, forms.mixed)
         self.fields = Fields.on(self.spaces)
         V = self.spaces.V
@@ -388,7 +391,7 @@ class StepProblem:
 
     @property
     def dt(self) -> float:
-        """This step's dt (s): the forms' constant (clock.Newmark.set_step)."""
+        """This step's dt (s): the forms' constant (clock.GeneralizedAlpha.set_step)."""
         return float(self._dt_constant.value)
 
     def solve(self, initial_du: np.ndarray, absolute_tolerance: float,
@@ -411,16 +414,20 @@ class StepProblem:
         return reason, iterations
 
     def support_forces(self) -> np.ndarray:
-        """Residual at the current unknown without Dirichlet rows, per owned V block
-        (N/m): at supported dofs it is the force the supports exert on the body. Taken
-        from the last SNES residual evaluation when that was at the current unknown."""
-        if self._last_residual is not None and np.array_equal(self._last_residual[0],
-                                                              self.newton.x.array_r):
+        """End-of-step residual R_{n+1} (forms/momentum.py, with the contact forces) at
+        the current unknown without Dirichlet rows, per owned V block (N/m): at supported
+        dofs it is the force the supports exert on the body at t_{n+1}. Newmark solves
+        R_{n+1} = 0 itself: then it is taken from the last SNES residual evaluation when
+        that was at the current unknown; generalized-alpha solves the averaged balance,
+        and R_{n+1} is assembled from its own form."""
+        end_residual = self.forms.end_residual
+        if end_residual is None and self._last_residual is not None and \
+                np.array_equal(self._last_residual[0], self.newton.x.array_r):
             return self._last_residual[1].reshape(-1, 2)
         r = create_vector(self.spaces.U)
         with r.localForm() as local:
             local.set(0.0)
-        assemble_vector(r, self.forms.residual)
+        assemble_vector(r, self.forms.residual if end_residual is None else end_residual)
         if self.contact is not None:
             self._contact_response()
             with r.localForm() as local:
@@ -497,7 +504,8 @@ class StepProblem:
 
     def end_of_step(self, dt, integrator, n_bodies, with_supports) -> "EndOfStep":
         """The converged step's end (collective): v_{n+1}, a_{n+1} of the time integrator
-        (clock.Newmark), the support forces (with_supports), the work of gravity and
+        (clock.GeneralizedAlpha), the end-of-step support forces (with_supports), the
+        work of gravity and
         supports, and per local cell sigma_{n+1}, its increment, the plastic strain
         increment, the end-of-step area and density. Nothing of the mesh changes until
         `advance`."""
@@ -551,7 +559,9 @@ class StepProblem:
     def advance(self, end: "EndOfStep"):
         """Make the end of step the new step start on this mesh: move the nodes by du,
         v_n, a_n <- v_{n+1}, a_{n+1}, sigma_n <- sigma_{n+1}, eps_p_n <- eps_p_{n+1},
-        rho_n <- rho_{n+1}."""
+        rho_n <- rho_{n+1}, and the loads at t_n <- those at t_{n+1} (the forms' constants,
+        CompiledForms.keep_step_start_loads)."""
+        self._keep_step_start_loads()
         x = self.pmesh.mesh.geometry.x
         x[:, :2] += self._node_values(end.du)
         self.fields.v_n.x.array[:] = end.v.ravel()
