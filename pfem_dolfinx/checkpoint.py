@@ -1,13 +1,13 @@
 """Checkpoints: the whole state of a Simulation in one verified file, written atomically.
 
 Everything a run needs to go on exactly as if it had never stopped: the particles, the
-clock, the ledger (history, work, reactions, contact forces and the friction history of
-the interface, ledger.py), the last alpha shapes, and the Gauss-point state of
-the current mesh's cells (keyed by their particles, so that the restarted run's first
+clock, the quasi-static load ramp (loading.py), the ledger (history, work, reactions,
+contact forces and the friction history of the interface, ledger.py), the last alpha
+shapes, and the Gauss-point state of the current mesh's cells (keyed by their particles, so that the restarted run's first
 mesh takes it over cell by cell). The state is replicated, so a checkpoint written on
 one rank count restarts on any other.
 
-File layout (FORMAT 4): MAGIC, the header's length (8 bytes, little endian), the header
+File layout (FORMAT 5): MAGIC, the header's length (8 bytes, little endian), the header
 (JSON: format, payload length, the bodies' names and initial particle counts, the scene's
 fingerprint, scene_checks.scene_fingerprint), the payload (the pickled state), and the
 sha256 of everything before it (32 bytes). A restart checks the digest (bytes changed or
@@ -31,7 +31,7 @@ import numpy as np
 from .parallel import on_every_rank, on_rank0
 from .scene_checks import differing_parts, scene_fingerprint
 
-FORMAT = 4        # the file layout and the pickled state's; other formats are refused
+FORMAT = 5        # the file layout and the pickled state's; other formats are refused
 NAME = "checkpoint.pkl"
 MAGIC = b"pfem-dolfinx checkpoint\n"
 DIGEST_BYTES = 32  # sha256
@@ -50,7 +50,7 @@ def state_of(sim) -> dict:
                 particle_count=len(sim.particles.x), particles=sim.particles.copy(), gauss=gauss,
                 triangulation=sim.remesher.shapes,
                 steps_since_remesh=sim.remesher.steps_since_remesh,
-                clock=sim.clock, ledger=sim.ledger)
+                clock=sim.clock, ledger=sim.ledger, load_ramp=sim.load_ramp)
 
 
 def _bodies(scene) -> list:

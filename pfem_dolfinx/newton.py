@@ -1,5 +1,6 @@
 """The SNES solvers of one mesh: Newton with the configured options and, made when first
-needed, its exact-tangent twin, with the PETSc options MUMPS reads only at its first
+needed, its recovery variants (the exact tangent, another line search) that a failed
+step tries before its dt is cut, with the PETSc options MUMPS reads only at its first
 factorisation.
 
 The residual and the Jacobian are the problem's (solver.StepProblem); this module knows
@@ -13,7 +14,8 @@ import numpy as np
 from petsc4py import PETSc
 
 __all__ = ["FACTOR_OPTION_PREFIXES", "REASON_ADVICE", "SNES_CALLBACK_FAILED", "Newton",
-           "factor_on_rank0_options", "is_mumps_factor", "reason_name", "reason_text"]
+           "factor_on_rank0_options", "is_mumps_factor", "reason_name", "reason_text",
+           "recovery_variants"]
 
 log = logging.getLogger("pfem_dolfinx")
 
@@ -53,6 +55,35 @@ def reason_text(reason: int) -> str:
         return f"{reason} {name}: converged, but the increment inverts a cell or is not finite"
     advice = REASON_ADVICE.get(name)
     return f"{reason} {name}" + (f": {advice}" if advice else "")
+
+
+# The line search a failed solve tries next. Full Newton steps ("basic") rescue a smooth
+# residual that backtracking crawls on (a quasi-static cantilever bent 3 % of its span in
+# one load step: "bt" 19 iterations, "basic" 4); backtracking rescues a full step that
+# overshoots; after the secant search ("l2", stick-slip and plasticity) full steps.
+ALTERNATE_LINE_SEARCH = {"basic": "bt", "bt": "basic", "l2": "basic", "cp": "basic"}
+# the exact tangent: assembled at every iterate and factorised in double precision, by LU
+# (the tangent's symmetric part, LDL^T, is not its exact linearisation)
+EXACT_TANGENT = {"snes_lag_jacobian": 1, "pc_precision": "double", "pc_type": "lu"}
+
+
+def recovery_variants(petsc_options: dict) -> dict:
+    """{name: option overrides} tried in this order when the SNES of `petsc_options`
+    fails on a step, before the step's dt is cut: "exact" (the tangent of every iterate,
+    when the options lag or approximate it), then "line_search" (another line search,
+    with the exact tangent)."""
+    variants = {}
+    approximate = (int(petsc_options.get("snes_lag_jacobian", 1)) > 1
+                   or petsc_options.get("pc_precision") == "single"
+                   or petsc_options.get("pc_type") == "cholesky")
+    if approximate:
+        variants["exact"] = dict(EXACT_TANGENT)
+    line_search = petsc_options.get("snes_linesearch_type", "bt")
+    if line_search in ALTERNATE_LINE_SEARCH:
+        variants["line_search"] = {
+            **(EXACT_TANGENT if approximate else {}),
+            "snes_linesearch_type": ALTERNATE_LINE_SEARCH[line_search]}
+    return variants
 
 
 def is_mumps_factor(petsc_options) -> bool:
@@ -134,9 +165,9 @@ class Newton:
         self._options, self._prefix = petsc_options, prefix
         self._factor_on_rank0 = factor_on_rank0 and comm.size > 1
         self._factor_options = []   # (snes, key, value) MUMPS reads at its first factorisation
-        self.lags_tangent = int(petsc_options.get("snes_lag_jacobian", 1)) > 1
         self.snes = self._create(petsc_options, prefix)
-        self.exact_snes = None       # the same SNES without the lag, made when first needed
+        self.recoveries = recovery_variants(petsc_options)
+        self._variant_snes = {}      # name -> SNES of a recovery variant, made when first needed
 
     def _create(self, petsc_options, prefix):
         snes = PETSc.SNES().create(self.comm)
@@ -161,17 +192,24 @@ class Newton:
                                  _set_mumps_controls(snes, self.A, petsc_options).items()]
         return snes
 
-    def solve(self, start, absolute_tolerance: float, exact_tangent: bool = False):
-        """Newton from the vector `start` (copied into x); exact_tangent: assemble the
-        tangent at every iterate, whatever snes_lag_jacobian says. Returns (reason,
-        iterations, residual norm at each iterate)."""
-        snes = self.snes
-        if exact_tangent and self.lags_tangent:
-            if self.exact_snes is None:
-                self.exact_snes = self._create(
-                    {**self._options, "snes_lag_jacobian": 1, "pc_precision": "double",
-                     "pc_type": "lu"}, self._prefix + "exact_")
-            snes = self.exact_snes
+    @property
+    def exact_snes(self):
+        """The exact-tangent variant's SNES, None until first used."""
+        return self._variant_snes.get("exact")
+
+    def _snes_of(self, variant):
+        if variant is None or variant not in self.recoveries:
+            return self.snes
+        if variant not in self._variant_snes:
+            self._variant_snes[variant] = self._create(
+                {**self._options, **self.recoveries[variant]}, f"{self._prefix}{variant}_")
+        return self._variant_snes[variant]
+
+    def solve(self, start, absolute_tolerance: float, variant: str | None = None):
+        """Newton from the vector `start` (copied into x), with the configured SNES or
+        (variant: a key of `recoveries`; another one means the configured SNES) a
+        recovery variant. Returns (reason, iterations, residual norm at each iterate)."""
+        snes = self._snes_of(variant)
         start.copy(self.x)
         snes.setTolerances(atol=absolute_tolerance)
         try:
@@ -205,17 +243,16 @@ class Newton:
     def renew(self):
         """Replace the SNES (and the exact-tangent one) by a fresh one, whose first
         iterate factorises the tangent anew."""
-        for snes in (self.snes, self.exact_snes):
-            if snes is not None:
-                snes.destroy()
-        self.exact_snes, self._factor_options = None, []
+        for snes in (self.snes, *self._variant_snes.values()):
+            snes.destroy()
+        self._variant_snes, self._factor_options = {}, []
         self.snes = self._create(self._options, self._prefix)
 
     def destroy(self):
         """Free the PETSc objects (collective) and drop the callbacks: they are the
         problem's bound methods, and a cycle left to Python's cycle collector would free
         the problem's PETSc vectors at a different moment on each rank."""
-        for obj in (self.snes, self.exact_snes, self.x):
-            if obj is not None:
-                obj.destroy()
+        for obj in (self.snes, *self._variant_snes.values(), self.x):
+            obj.destroy()
+        self._variant_snes = {}
         self._residual = self._jacobian = None

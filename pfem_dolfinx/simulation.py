@@ -24,6 +24,7 @@ from .parallel import on_rank0
 from .materials import is_rigid
 from .compiled_forms import CompiledForms
 from .ledger import Ledger
+from .loading import LoadRamp, load_values
 from .newton import reason_name, reason_text
 from .particles import ParticleState
 from .remesh.remesher import RemeshShortcuts, Remesher
@@ -45,6 +46,13 @@ from .forms.elastic import complementary_energy_density
 log = logging.getLogger("pfem_dolfinx")
 TRANSFERS = ("persist", "particles")
 FORMULATIONS = ("auto", "displacement", "mixed")
+
+
+# Without inertia the tangent is the stiffness alone, and a load applied in one step bends
+# a slender body far from the start: backtracking then crawls (a cantilever bent 3 % of
+# its span: 19 iterations, full steps 4) and a tangent lagged over iterates converges
+# linearly (22 iterations, 4 with the tangent of every iterate).
+QUASI_STATIC_SMOOTH_OPTIONS = {"snes_linesearch_type": "basic", "snes_lag_jacobian": 1}
 
 
 def _is_plastic(material) -> bool:
@@ -101,7 +109,7 @@ class StepRecord:
     kinetic_energy: float
     strain_energy: float
     external_work: float
-    newton_iterations: int
+    newton_iterations: int            # of all its attempts, failed ones and dt cuts included
     remeshed: bool
     retries: int
     times: dict = field(default_factory=dict)
@@ -259,6 +267,10 @@ class Simulation:
         self._supports = self._global_supports()
         self._particle_density_constants = self._density_constants()
         self._loads = [(i, load) for i, b in enumerate(scene.bodies) for load in b.loads]
+        # quasi-static: loads ramped over each step from what the last step applied
+        self.load_ramp = (LoadRamp.unloaded(self._loads, self.scene.gravity)
+                          if self.integrator.quasi_static else None)
+        self._attempt_loads = None
         self.forms = CompiledForms(comm, [load.kind for _, load in self._loads],
                                    mixed=self._mixed_bodies.any(),
                                    plastic=any(map(_is_plastic, self._materials)),
@@ -299,7 +311,8 @@ class Simulation:
         iterate; in the displacement formulation, on one rank with few unknowns PETSc's
         own LU instead of MUMPS, else MUMPS factors in single precision, without scaling,
         refreshed every 16th iterate, of the tangent's symmetric part (LDL^T) where no
-        surface load makes it unsymmetric (solver.py)."""
+        surface load makes it unsymmetric (solver.py); quasi-static and smooth: full Newton
+        steps on the tangent of every iterate (QUASI_STATIC_SMOOTH_OPTIONS)."""
         smooth = not len(self._contact_pairs()) and not any(map(_is_plastic, self._materials))
         options = dict(DEFAULT_PETSC_OPTIONS)
         small = 2 * len(self.particles.x) <= SMALL_PROBLEM_UNKNOWNS
@@ -310,6 +323,8 @@ class Simulation:
                                else SMOOTH_DISPLACEMENT_MUMPS)
                 if any(body.loads for body in self.scene.bodies):
                     options["pc_type"] = "lu"
+            if self.integrator.quasi_static:
+                options.update(QUASI_STATIC_SMOOTH_OPTIONS)
         return options
 
     def contact_pairs(self) -> list[tuple[str, str]]:
@@ -549,13 +564,24 @@ class Simulation:
                 inc[ids] = dt * finite_vector("prescribed velocity", velocity(t + 0.5 * dt))
         return inc
 
-    def _set_loads(self, t_new):
-        for value, (_, load) in zip(self.forms.load_values, self._loads):
-            raw = load.value(t_new)
+    def _set_loads(self, dt, dt_nominal=None):
+        """The forms' load values at the end of an attempt of dt (s) at this step, whose
+        nominal dt is dt_nominal (s; default dt): the loads' values at t + dt, or in a
+        quasi-static run their ramp to t + dt_nominal (loading.py), gravity included."""
+        dt_nominal = dt if dt_nominal is None else dt_nominal
+        if self.load_ramp is None:
+            values = load_values(self._loads, self.time + dt)
+        else:
+            targets = load_values(self._loads, self.time + dt_nominal) + [
+                np.asarray(self.scene.gravity, dtype=float)]
+            values = self.load_ramp.over_step(targets, dt / dt_nominal if dt_nominal else 1.0)
+            self.forms.constants["gravity"].value[:] = values.pop()
+        for constant, value, (_, load) in zip(self.forms.load_values, values, self._loads):
             if load.kind == "traction":
-                value.value[:] = finite_vector("traction value", raw)
+                constant.value[:] = value
             else:
-                value.value = finite_number("pressure value", raw)
+                constant.value = float(value)
+        self._attempt_loads = values
 
     def absolute_tolerance(self):
         """SNES atol (N/m): 1e-12 of the force E*h of a unit strain over one spacing."""
@@ -585,11 +611,13 @@ class Simulation:
     def _solve(self, times, remeshed):
         """The step's nonlinear solve from clock.dt_next: a failure on a moved mesh
         (remesh="auto") rebuilds the mesh first, then dt is halved up to max_retries
-        times. Returns (dt, Newton iterations, halvings, remeshed); raises StepFailed."""
-        dt, ok, retry, reason = self.clock.dt_next, False, 0, 0
+        times. Returns (dt, Newton iterations of all attempts, halvings, remeshed); raises
+        StepFailed."""
+        dt, ok, retry, reason, iterations = self.clock.dt_next, False, 0, 0, 0
         while not ok and self.clock.may_retry(retry, dt):
             t0 = time.perf_counter()
-            reason, iterations, ok = self._try_step(dt)
+            reason, attempt_iterations, ok = self._try_step(dt, self.clock.dt_next)
+            iterations += attempt_iterations
             times["solve"] = times.get("solve", 0.0) + time.perf_counter() - t0
             if not ok and not remeshed and self.remesher.policy == "auto":
                 # the moved mesh may be what failed: rebuild it before cutting dt
@@ -613,10 +641,10 @@ class Simulation:
     def _failure_advice(self) -> str:
         """What to change after a step failed every retry."""
         if self.integrator.quasi_static:
-            # a quasi-static load does not shrink with dt
-            return ("halving dt does not shrink a load applied at once in a quasi-static run: "
-                    "apply it over several steps (a load that rises with t), check it is below "
-                    "the limit load of the structure, or raise max_retries")
+            # each halving of dt halved the load increment (loading.py)
+            return ("the load increment was halved with dt each time: check the load is below "
+                    "the limit load of the structure and the body is held against rigid "
+                    "motion, or raise max_retries to cut it further")
         return ("reduce dt, check supports and loads (a load above the limit load of the "
                 "structure has no solution), or raise max_retries")
 
@@ -658,6 +686,12 @@ class Simulation:
         self.clock = dataclasses.replace(self.clock, t=saved.t, step=saved.step,
                                          dt_next=saved.dt_next)
         self.ledger = state.pop("ledger")
+        ramp = state.pop("load_ramp")
+        if (ramp is None) != (self.load_ramp is None):
+            kind = "dynamic" if ramp is None else "quasi-static"
+            raise ValueError(f"checkpoint {path} is of a {kind} run: restart it in a "
+                             f"Simulation with quasi_static={ramp is not None}")
+        self.load_ramp = ramp
         if state:
             raise ValueError(f"checkpoint {path}: unknown entries {sorted(state)}")
         # the particle count may differ from the scene's (refine): the per-particle
@@ -670,28 +704,31 @@ class Simulation:
         self._problem, self._mesh_keys = None, None
         return self
 
-    def _try_step(self, dt):
+    def _try_step(self, dt, dt_nominal):
         prob = self.problem
         self.integrator.set_step(self.forms.constants, dt)
-        self._set_loads(self.time + dt)
+        self._set_loads(dt, dt_nominal)
         prob.set_prescribed_increments(self._prescribed_increments(self.time, dt))
         # Predictor du = dt v_n. (Adding dt^2 a_n / 2 is worse: trapezoidal Newmark keeps
         # high-frequency noise in a_n, which raised the first residual 60-fold and the
         # Newton count from 3 to 7 on the fine cantilever.)
         guess = dt * prob.fields.v_n.x.array.reshape(-1, 2)
-        for exact_tangent in (False, True):
-            reason, iterations = prob.solve(guess, self.absolute_tolerance(),
-                                            exact_tangent=exact_tangent)
+        # a solve that fails is tried again with the same dt by the recovery variants
+        # (the exact tangent, another line search) before the caller cuts dt
+        variants = (None, *prob.recoveries)
+        total = 0
+        for k, variant in enumerate(variants):
+            reason, iterations = prob.solve(guess, self.absolute_tolerance(), variant)
+            total += iterations
             du = prob.du()
             ok = reason > 0 and np.isfinite(du).all() and not self._inverts_cells(prob, du)
             ok = bool(self.comm.allreduce(ok, op=MPI.LAND))
-            # a lagged tangent (modified Newton) that fails gets the same dt again with
-            # the exact tangent of every iterate before dt is halved
-            if ok or not prob.lags_tangent:
+            if ok or k + 1 == len(variants):
                 break
-            log.info("step %d at t=%.6g: SNES reason %d with a lagged tangent; retrying "
-                     "with the exact one", self.step_index + 1, self.time, reason)
-        return reason, iterations, ok
+            log.info("step %d at t=%.6g, dt=%.3g: SNES reason %d %s with %s; retrying with "
+                     "the %s variant", self.step_index + 1, self.time, dt, reason,
+                     reason_name(reason), variant or "the configured options", variants[k + 1])
+        return reason, total, ok
 
     @staticmethod
     def _inverts_cells(prob, du):
@@ -735,6 +772,9 @@ class Simulation:
         prob.advance(end)
         self._keep_reactions(end)
         self.ledger.external_work += end.work
+        if self.load_ramp is not None:
+            self.load_ramp.applied = [*self._attempt_loads,
+                                      self.forms.constants["gravity"].value.copy()]
         self.clock.advance(dt)
         self.remesher.steps_since_remesh += 1
         record = self._step_record(prob, end, dt, iterations, remeshed, retries, times,

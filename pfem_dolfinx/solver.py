@@ -375,9 +375,9 @@ class StepProblem:
         return self.fields.unknown.x.array[self.spaces.u_dofs].reshape(-1, 2)
 
     @property
-    def lags_tangent(self) -> bool:
-        """Whether SNES reuses the tangent over several iterates (snes_lag_jacobian > 1)."""
-        return self.newton.lags_tangent
+    def recoveries(self) -> list[str]:
+        """The recovery variants a failed solve tries, in order (newton.recovery_variants)."""
+        return list(self.newton.recoveries)
 
     @property
     def snes(self):
@@ -395,10 +395,10 @@ class StepProblem:
         return float(self._dt_constant.value)
 
     def solve(self, initial_du: np.ndarray, absolute_tolerance: float,
-              exact_tangent: bool = False):
-        """Newton from the given du (all local blocks); exact_tangent: assemble the
-        tangent at every iterate, whatever snes_lag_jacobian says. Returns (reason,
-        iterations)."""
+              variant: str | None = None):
+        """Newton from the given du (all local blocks); variant: None, or a recovery
+        variant of newton.Newton ("exact": the tangent of every iterate; "line_search":
+        another line search). Returns (reason, iterations)."""
         unknown = self.fields.unknown
         unknown.x.array[:] = 0.0
         unknown.x.array[self.spaces.u_dofs] = initial_du.ravel()
@@ -409,7 +409,7 @@ class StepProblem:
         self._residual_coeffs.invalidate()
         self._tangent_coeffs.invalidate()
         reason, iterations, self.residual_norms = self.newton.solve(
-            unknown.x.petsc_vec, absolute_tolerance, exact_tangent)
+            unknown.x.petsc_vec, absolute_tolerance, variant)
         self._copy_to_unknown(self.newton.x)
         return reason, iterations
 

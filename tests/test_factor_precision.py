@@ -124,7 +124,7 @@ def test_symmetric_part_factor_converges_to_the_lu_steps(tmp_path):
     # Lagrangian stress update), and its symmetric part was factorised instead
     for sim in (ldlt, lu):
         prob = sim.problem
-        reason, _ = prob.solve(prob.du(), sim.absolute_tolerance(), exact_tangent=True)
+        reason, _ = prob.solve(prob.du(), sim.absolute_tolerance(), variant="exact")
         assert reason > 0
         assert factorising_pc_type(prob.exact_snes, tmp_path) == "lu"
         full = asymmetry(prob.A)

@@ -96,8 +96,8 @@ def test_failed_step_is_rolled_back_and_reported():
 @pytest.mark.parametrize("quasi_static", [False, True])
 def test_a_failed_step_names_its_reason_and_what_to_change(quasi_static):
     """The SNES reason comes with PETSc's name and its meaning; the advice fits the run:
-    a dynamic step may converge with a smaller dt, a quasi-static load applied at once
-    does not shrink with dt."""
+    a dynamic step may converge with a smaller dt; in a quasi-static run the load
+    increment was cut with dt, so the load itself may be beyond the limit load."""
     beam = cantilever_body()
     sim = pfem.Simulation(pfem.Scene([beam], gravity=(0.0, -9.81)), dt=0.01, progress=False,
                           max_retries=1, quasi_static=quasi_static,
@@ -107,7 +107,7 @@ def test_a_failed_step_names_its_reason_and_what_to_change(quasi_static):
     message = str(failed.value)
     assert "SNES reason -5 DIVERGED_MAX_IT: Newton did not reach the tolerance" in message
     if quasi_static:
-        assert "apply it over several steps" in message and "reduce dt" not in message
+        assert "below the limit load" in message and "reduce dt" not in message
     else:
         assert "reduce dt" in message
 
