@@ -3,7 +3,8 @@
 Set-up: lower block [0, 1] x [0, 0.5], upper block [0, 1] x [0.5, 1], both LinearElastic
 E = 1e6 Pa, nu = 0.3; the lower block on rollers at y = 0 (fix components (1,)), both
 blocks with x fixed at x = 0 (components (0,)), a uniform follower pressure p = 1e3 Pa on
-the top of the upper block (body.pressure), frictionless default Contact (penalty 100 E),
+the top of the upper block (body.pressure), frictionless default Contact (augmented
+Lagrangian, E_p = 10 E*, E* = E / (2 (1 - nu^2)) for two equal blocks),
 quasi-static, the load ramped in 2 steps, remeshed every step. The exact solution is a
 uniform stress sigma_yy = -p in both blocks (same material: same lateral strain, no slip),
 so the interface pressure must be p everywhere.
@@ -17,7 +18,7 @@ force (support reaction of the lower block) against p * 1 m; the max penetration
 (-gap of the active interface elements) over the spacing.
 
 Cases: spacings (lower, upper) = (0.1, 0.0625) [ratio 1.6], (0.0625, 0.1), and the matching
-(0.1, 0.1), and the 1.6 case with a 10 x penalty.
+(0.1, 0.1), and the 1.6 case with the penalty x10 and /10.
 
 Also listed for the 1.6 case: the interface elements near both ends (slave, master edge,
 projection xi, gap, normal traction, integration length L_c = the slave's tributary in the
@@ -51,7 +52,7 @@ Y_INTERFACE = 0.5
 
 
 # -- the set-up ------------------------------------------------------------------------
-def patch_simulation(h_lower, h_upper, steps=2, penalty_factor=100.0):
+def patch_simulation(h_lower, h_upper, steps=2, penalty_factor=None):
     mat = pfem.LinearElastic(E=E, nu=NU, rho=1000.0)
     lower = pfem.Body.rectangle("lower", (0.0, 0.0), (1.0, 0.5), h_lower, mat)
     upper = pfem.Body.rectangle("upper", (0.0, 0.5), (1.0, 0.5), h_upper, mat)
@@ -59,7 +60,8 @@ def patch_simulation(h_lower, h_upper, steps=2, penalty_factor=100.0):
     lower.fix(lambda x: x[:, 0] < 1e-9, (0,))
     upper.fix(lambda x: x[:, 0] < 1e-9, (0,))
     upper.pressure(lambda x: x[:, 1] > 1.0 - 1e-9, lambda t: P * min(t, 1.0))
-    scene = pfem.Scene([lower, upper], contact=pfem.Contact(penalty_factor=penalty_factor))
+    law = {} if penalty_factor is None else dict(penalty_factor=penalty_factor)
+    scene = pfem.Scene([lower, upper], contact=pfem.Contact(**law))
     sim = pfem.Simulation(scene, dt=1.0 / steps, quasi_static=True, progress=False)
     return sim
 
@@ -199,7 +201,8 @@ def main(argv):
              ("matching 0.1 / 0.1", 0.1, 0.1, {})]
     if not args.quick:
         cases[1:1] = [("1.6 swapped: lower 0.0625, upper 0.1", 0.0625, 0.1, {}),
-                      ("1.6, penalty x10 (1000 E)", 0.1, 0.0625, dict(penalty_factor=1000.0)),
+                      ("1.6, penalty x10", 0.1, 0.0625, dict(penalty_factor=100.0)),
+                      ("1.6, penalty /10", 0.1, 0.0625, dict(penalty_factor=1.0)),
                       ("1.6, 8 load steps", 0.1, 0.0625, dict(steps=8)),
                       ("ratio 1.6 finer: lower 0.05, upper 0.03125", 0.05, 0.03125, {}),
                       ("ratio 1.3: lower 0.1, upper 0.077", 0.1, 0.077, {})]
@@ -220,17 +223,18 @@ def main(argv):
     out = HERE / "results"
     out.mkdir(exist_ok=True)
     (out / f"{stem}.json").write_text(json.dumps(dict(
-        setup=dict(E=E, nu=NU, p=P, blocks="1 x 0.5 each", steps=2, penalty_factor=100.0),
+        setup=dict(E=E, nu=NU, p=P, blocks="1 x 0.5 each", steps=2,
+                   penalty_factor=pfem.Contact().penalty_factor),
         cases=results, diagnosis=diagnosis, failed=failed, core_md5=core_version()), indent=1))
     header = ("| case | total force / (p * 1 m) - 1 (/ (p * current top width) - 1) | max penetration | upper dev interior / all (%) "
               "| lower dev interior / all (%) | upper / lower dev without 2 ends each side (%) "
               "| Newton per step | wall s |\n|---|---|---|---|---|---|---|---|")
     md = ["# Contact patch test\n",
           "Two blocks 1 x 0.5, E = 1e6 Pa, nu = 0.3, p = 1e3 Pa on top, quasi-static (2 load "
-          "steps unless stated), default penalty (100 E). Pressure per face particle = "
+          "steps unless stated), default augmented-Lagrangian contact. Pressure per face particle = "
           "|contact force| / tributary length; deviation from p. 'interior' = all face "
-          "particles but the two end particles. The expected penetration is p h_c / E_p, h_c "
-          "the mean spacing of the two faces (8.1e-7 m for 0.1 / 0.0625).\n", header]
+          "particles but the two end particles. The penetration after the Uzawa updates is "
+          "at most 1 % of h_c, the mean spacing of the two faces.\n", header]
     md += [case_row(k, v) for k, v in results.items()]
     md += ["\n## Per-particle pressure / p - 1, 1.6 case\n"]
     for name in ("lower", "upper"):

@@ -10,9 +10,9 @@ alone. It touches (initially at the single particle (0, 0)) a fixed pfem.Rigid()
 the rectangle [-0.4, 0.4] x [-0.05, 0] with spacing h. A uniform follower pressure q on
 the flat top (body.pressure) is ramped linearly over 4 quasi-static load steps
 (quasi_static=True, remeshed every step) to the load P_nominal = 2 R q for a target
-half-width a = 0.12 R. Frictionless default Contact (penalty_factor 100: E_p = 100 E).
+half-width a = 0.12 R. Frictionless default Contact (augmented Lagrangian, E_p = 10 E*).
 
-Line search: SNES newtonls with snes_linesearch_type "l2". With "bt" the first load
+Line search: SNES newtonls with snes_linesearch_type "l2" (the contact default). With "bt" the first load
 step (a single touching particle, the whole contact zone closing in one step) used to
 stall (lambda ~ 1e-2 ... 1e-4 steps, 25 iterations, SNES reason -5, failing after every
 dt halving) until the interface got the merged-tributary weights, the faces next to the
@@ -40,7 +40,7 @@ adjacent boundary segments). Active = p_i > 1e-9 max p.
   p_i - p_Hertz(x_i) over |x_i| < 0.8 a (/ p0), Newton iterations per load step.
 
 Two resolutions h = 0.02 and 0.01 (about 12 and 24 particles across 2a), each with the
-default penalty and a 10 x larger one (penalty_factor 1000). Also, at h = 0.01, the loads for a = 0.06 R and 0.2 R (is the small offset of a discretisation
+default penalty (penalty_factor 10) and ones 10 x smaller and larger (1, 100). Also, at h = 0.01, the loads for a = 0.06 R and 0.2 R (is the small offset of a discretisation
 or geometry?).
 
 Writes results/hertz.{json,md,png} (hertz_quick.* with --quick: h = 0.02 only, no
@@ -96,7 +96,7 @@ def load_for(a_target):
     return P, P / (2.0 * R)
 
 
-def hertz_simulation(h, penalty_factor=100.0, steps=STEPS, petsc_options=L2, cloud=None,
+def hertz_simulation(h, penalty_factor=None, steps=STEPS, petsc_options=L2, cloud=None,
                      q=Q):
     pts = half_disk_cloud(h) if cloud is None else cloud
     cyl = pfem.Body.from_points("cylinder", pts, pfem.LinearElastic(E=E, nu=NU, rho=1000.0),
@@ -105,7 +105,8 @@ def hertz_simulation(h, penalty_factor=100.0, steps=STEPS, petsc_options=L2, clo
     cyl.pressure(lambda x: x[:, 1] > R - 1e-9, lambda t: q * min(t, 1.0))
     floor = pfem.Body.rectangle("floor", (-FLOOR_HALF_WIDTH, -FLOOR_DEPTH),
                                 (2 * FLOOR_HALF_WIDTH, FLOOR_DEPTH), h, pfem.Rigid())
-    scene = pfem.Scene([floor, cyl], contact=pfem.Contact(penalty_factor=penalty_factor))
+    law = {} if penalty_factor is None else dict(penalty_factor=penalty_factor)
+    scene = pfem.Scene([floor, cyl], contact=pfem.Contact(**law))
     return pfem.Simulation(scene, dt=1.0 / steps, quasi_static=True, progress=False,
                            petsc_options=petsc_options)
 
@@ -185,6 +186,7 @@ def measure(sim, q=Q):
         max_penetration=float(-cs["gap"][act_el].min()),
         rms_profile_error_inner=float(np.sqrt(np.mean((pr[inner] - p_hertz[inner]) ** 2)) / p0_th),
         newton_iterations=[r.newton_iterations for r in sim.history],
+        augmentations=[r.contact_augmentations for r in sim.history],
         retries=[r.retries for r in sim.history], dts=[r.dt for r in sim.history],
         profile=dict(x=x[np.abs(x) < 1.6 * a_th].tolist(),
                      p=pr[np.abs(x) < 1.6 * a_th].tolist()))
@@ -232,13 +234,13 @@ def row(label, r):
             f"{r['p0_hertz']:.0f} | {r['p_max']:.0f} ({100 * r['p_max_error']:+.1f} %) | "
             f"{100 * r['p_centre_error']:+.1f} / {100 * r['p0_fit_error']:+.1f} | "
             f"{100 * r['element_tN_max_error']:+.0f} % | {100 * r['rms_profile_error_inner']:.1f} % | "
-            f"{r['max_penetration_over_h']:.1e} | {r['newton_iterations']} ({sum(r['retries'])} dt halvings) | "
+            f"{r['max_penetration_over_h']:.1e} | {r['newton_iterations']} (Uzawa {r['augmentations']}, {sum(r['retries'])} dt halvings) | "
             f"{r['wall_s']:.0f} |")
 
 
 HEADER = ("| run | h | particles | in contact | P (N/m) | a Hertz | a_edge (err) | a_fit / a_moment err "
           "| p0 Hertz | p_max (err) | p_centre / p0_fit err | element t_N max err | RMS p - p_H "
-          "(|x| < 0.8a) / p0 | max penetration / h | Newton per step | wall s |\n"
+          "(|x| < 0.8a) / p0 | max penetration / h | Newton per step (Uzawa updates) | wall s |\n"
           "|" + "---|" * 16)
 
 
@@ -250,13 +252,17 @@ def main(argv):
     runs, penalty = {}, {}
     for h in resolutions:
         cloud = half_disk_cloud(h)
-        for pf in (100.0, 1000.0):
-            label = f"h={h}, penalty {pf:g} E"
+        default = pfem.Contact().penalty_factor
+        for pf in (default, default / 10, default * 10):
+            label = f"h={h}, penalty {pf:g} E*"
             runs[label] = run(h, cloud, penalty_factor=pf)
             print(row(label, runs[label]), flush=True)
-        base, stiff = runs[f"h={h}, penalty 100 E"], runs[f"h={h}, penalty 1000 E"]
-        penalty[f"h={h}"] = {k: stiff[k] / base[k] - 1.0
-                             for k in ("a_edge", "a_fit", "a_moment", "p_max", "P_measured")}
+        base = runs[f"h={h}, penalty {default:g} E*"]
+        for name, pf in (("/10", default / 10), ("x10", default * 10)):
+            other = runs[f"h={h}, penalty {pf:g} E*"]
+            penalty[f"h={h}, {name}"] = {
+                k: other[k] / base[k] - 1.0
+                for k in ("a_edge", "a_fit", "a_moment", "p_max", "P_measured")}
     experiments = {}
     if not args.quick:
         cloud = half_disk_cloud(0.01)
@@ -275,13 +281,14 @@ def main(argv):
     out.mkdir(exist_ok=True)
     ok = {label: bool(abs(r["a_edge_error"]) < 0.05 and abs(r["p_max_error"]) < 0.05
                       and r["particles_in_contact"] >= 10) for label, r in runs.items()}
-    pen_ok = {k: bool(abs(v["a_edge"]) < 0.02) for k, v in penalty.items()}
+    pen_ok = {k: bool(abs(v["a_edge"]) < 0.01 and abs(v["p_max"]) < 0.01)
+              for k, v in penalty.items()}
     (out / f"{stem}.json").write_text(json.dumps(dict(
         setup=dict(R=R, E=E, nu=NU, E_star=E_STAR, a_target=A_TARGET, P_nominal=P_NOMINAL,
                    q=Q, load_steps=STEPS, petsc_options=L2, floor=[-FLOOR_HALF_WIDTH,
                    FLOOR_HALF_WIDTH, -FLOOR_DEPTH, 0.0]),
         runs=runs, penalty_x10_relative_change=penalty, within_5_percent=ok,
-        penalty_a_change_below_2_percent=pen_ok, experiments=experiments,
+        penalty_change_below_1_percent=pen_ok, experiments=experiments,
         core_md5=core_version()), indent=1))
     md = ["# Hertz line contact: elastic half cylinder on a rigid flat\n",
           f"R = {R} m, E = {E:g} Pa, nu = {NU}, E* = {E_STAR:.6g} Pa; target a = {A_TARGET} R "
@@ -290,13 +297,13 @@ def main(argv):
           "a_edge: p^2 extrapolated to 0 through the last two active particles (mean of both "
           "sides); p_max: the largest particle pressure F_y / tributary.\n", HEADER]
     md += [row(k, v) for k, v in runs.items()]
-    md += ["\nPenalty x10 (1000 E vs 100 E), relative change:\n",
+    md += ["\nPenalty /10 and x10 against the default, relative change:\n",
            "| resolution | a_edge | a_fit | a_moment | p_max | P |", "|---|---|---|---|---|---|"]
     md += [f"| {k} | {100 * v['a_edge']:+.2f} % | {100 * v['a_fit']:+.2f} % | "
            f"{100 * v['a_moment']:+.2f} % | {100 * v['p_max']:+.2f} % | {100 * v['P_measured']:+.3f} % |"
            for k, v in penalty.items()]
     md += ["", f"Within 5 % (a_edge and p_max) with >= 10 particles in contact: {ok}",
-           f"Penalty x10 changes a_edge by < 2 %: {pen_ok}"]
+           f"Penalty /10 and x10 change a_edge and p_max by < 1 %: {pen_ok}"]
     for label, r in runs.items():
         md.append(f"- {label}: centre particle is a slave of an element: "
                   f"{r['centre_particle_is_slave']}; element t_N max {r['element_tN_max']:.0f} Pa "
@@ -319,7 +326,7 @@ def main(argv):
         import matplotlib.pyplot as plt
         fig, ax = plt.subplots(figsize=(6, 4))
         for label, r in runs.items():
-            if "penalty 100 E" in label:
+            if f"penalty {pfem.Contact().penalty_factor:g} E*" in label:
                 ax.plot(np.array(r["profile"]["x"]) / r["a_hertz"],
                         np.array(r["profile"]["p"]) / r["p0_hertz"], "o", ms=4, label=label)
         s = np.linspace(-1, 1, 201)

@@ -125,6 +125,11 @@ class StepRecord:
     # remesh/reuse.py; "kept, split test" when every rank tested its share), "flipped"
     # (remesh/repair.py) or "delaunay" (a fresh Delaunay + alpha shape); None: no Step I
     alpha_shapes: dict = None
+    # contact: Uzawa updates of the normal multipliers, the deepest penetration / h_c after
+    # them, and whether the multiplier change met the tolerance (contact/augmentation.py)
+    contact_augmentations: int = 0
+    contact_penetration: float = 0.0
+    contact_converged: bool = True
 
     @property
     def total_energy(self) -> float:
@@ -824,14 +829,15 @@ class Simulation:
             -mandel.pressure(p.stress[deformable]) / bulk[deformable])
 
     def _keep_contact_state(self, prob) -> float:
-        """The step's contact forces per body pair and the friction history the next
-        interface mesh starts from; returns the stored contact energy (J/m)."""
+        """The step's contact forces per body pair and the friction history and normal
+        multipliers the next interface mesh starts from; returns the stored contact
+        energy (J/m)."""
         if prob.contact is None:
             self.ledger.contact_forces, self.ledger.friction_history = {}, None
             return 0.0
         contact_energy = prob.contact.energy(self.comm)
         self.ledger.contact_forces = self._pair_forces(prob)
-        elements, tractions = prob.contact.tangential_tractions(self.comm)
+        elements, tractions = prob.contact.tractions(self.comm)     # t_T, t_N (Pa)
         keys = prob.contact.interface.face_keys(len(self.particles.x))[elements]
         order = np.argsort(keys)
         self.ledger.friction_history = (keys[order], tractions[order])
@@ -862,11 +868,15 @@ class Simulation:
         body_area, body_mass, density_range = _body_totals(prob, end, n_bodies, self.comm)
         particle_mass = np.bincount(self.particles.body, weights=self.particles.mass,
                                     minlength=n_bodies)
+        a = prob.contact.augmentation if prob.contact is not None else None
+        augmentation = {} if a is None else dict(
+            contact_augmentations=a.augmentations, contact_penetration=a.penetration,
+            contact_converged=a.converged)
         return StepRecord(self.step_index, self.time, dt, kinetic, strain_energy,
                           self.ledger.external_work, int(iterations), remeshed, retries, times,
                           prob.residual_norms.copy(), contact_energy, momentum,
                           body_area, body_mass, particle_mass, density_range,
-                          self.remesher.sources)
+                          self.remesher.sources, **augmentation)
 
     def mixed_formulation(self, name) -> bool:
         """Whether the body is solved in the u-theta (mixed) formulation."""
@@ -1064,21 +1074,26 @@ class Simulation:
 
     def contact_state(self) -> dict:
         """The last step's interface elements (all ranks): slave particle, master face,
-        body pair, normal gap (m), normal and tangential traction (Pa), active mask, and
-        the contact force on every particle (N, 2) (N/m)."""
+        body pair, normal gap (m), normal and tangential traction (Pa), active mask, the
+        normal multiplier of the last solve (Pa), h_c (m), and the contact force on every
+        particle (N, 2) (N/m); augmentations: the step's Uzawa updates."""
         prob = self._problem
         c = prob.contact if prob is not None else None
         if c is None or c.last is None:
             return {k: np.zeros(0) for k in ("slave", "gap", "normal_traction")}
         parts = self.comm.allgather((c.elements, c.last.normal_gap, c.last.normal_traction,
-                                     c.last.tangential_traction, c.last.active, c.last.residual))
-        cols = [np.concatenate([part[k] for part in parts]) for k in range(6)]
+                                     c.last.tangential_traction, c.last.active, c.last.residual,
+                                     c.multiplier))
+        cols = [np.concatenate([part[k] for part in parts]) for k in range(7)]
         nodes = c.interface.nodes[cols[0]]
         forces = np.zeros_like(self.particles.x)        # contact force on each particle
         np.add.at(forces, nodes.ravel(), -cols[5].reshape(-1, 2))
         return dict(slave=nodes[:, 0], master_edge=nodes[:, 1:], pair=c.interface.pair[cols[0]],
                     gap=cols[1], normal_traction=cols[2], tangential_traction=cols[3],
-                    active=cols[4].astype(bool), particle_forces=forces)
+                    active=cols[4].astype(bool), particle_forces=forces,
+                    normal_multiplier=cols[6],
+                    characteristic_length=c.interface.characteristic_length[cols[0]],
+                    augmentations=c.augmentation.augmentations)
 
     def contact_force(self, on: str, by: str) -> np.ndarray:
         """Total contact force (N/m) that body `by` exerts on body `on` in the last step."""

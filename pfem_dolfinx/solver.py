@@ -19,6 +19,7 @@ from petsc4py import PETSc
 from .compiled_forms import CompiledForms, Fields, Spaces
 from .forms.mandel import elastic_tangent
 from .contact.assembly import ContactAssembler, InterfaceData
+from .contact.augmentation import augmented_solve
 from .mesh import ParticleMesh, node_to_dof_block
 from .newton import Newton
 from .packing import PackedCoefficients
@@ -398,7 +399,10 @@ class StepProblem:
               variant: str | None = None):
         """Newton from the given du (all local blocks); variant: None, or a recovery
         variant of newton.Newton ("exact": the tangent of every iterate; "line_search":
-        another line search). Returns (reason, iterations)."""
+        another line search). With contact, the Uzawa loop of the augmented-Lagrangian
+        law (contact/augmentation.py): the normal multipliers start from the step-start
+        values and each update's Newton starts from the last solution. Returns (reason,
+        iterations of all solves)."""
         unknown = self.fields.unknown
         unknown.x.array[:] = 0.0
         unknown.x.array[self.spaces.u_dofs] = initial_du.ravel()
@@ -408,9 +412,18 @@ class StepProblem:
         # the step's fields: the first assembly of each form packs them all anew
         self._residual_coeffs.invalidate()
         self._tangent_coeffs.invalidate()
-        reason, iterations, self.residual_norms = self.newton.solve(
-            unknown.x.petsc_vec, absolute_tolerance, variant)
-        self._copy_to_unknown(self.newton.x)
+
+        def newton_solve():
+            result = self.newton.solve(unknown.x.petsc_vec, absolute_tolerance, variant)
+            self._copy_to_unknown(self.newton.x)
+            return result
+
+        if self.contact is None:
+            reason, iterations, self.residual_norms = newton_solve()
+        else:
+            self.contact.start_multipliers()
+            reason, iterations, self.residual_norms = augmented_solve(
+                self.contact, newton_solve, self._contact_response, self.comm)
         return reason, iterations
 
     def support_forces(self) -> np.ndarray:

@@ -2,14 +2,14 @@
 
 Lower block [0, 1] x [0, 0.5] on rollers at y = 0, upper block [0, 1] x [0.5, 1], both
 E = 1e6 Pa, nu = 0.3, x fixed at x = 0 for both; a uniform pressure p = 1e3 Pa on top,
-quasi-static in 2 load steps, frictionless default contact (penalty 100 E). The exact
+quasi-static in 2 load steps, frictionless default contact (augmented Lagrangian). The exact
 solution is a uniform stress sigma_yy = -p in both blocks (same material: same lateral
 strain, no slip), so every face particle must receive the consistent share of p: its
 contact force over its tributary length (half its adjacent face edges) equals p.
 
 Measured (benchmarks/contact_patch.py): max |p_i / p - 1| = 2e-14 for spacings
 0.1 / 0.0625 (ratio 1.6) either way up and 0.1 / 0.1 (1 and 2 ranks alike), penetration
-p h_c / E_p = 8.1e-7 m = 0.0008 % of the coarse spacing, 0.4 s per case. The test
+below 1 % of the spacing after the Uzawa updates, 0.4 s per case. The test
 asserts a 2 % bound; the merged-tributary weights (pfem_dolfinx/contact/tributary.py,
 docs/method.md section 4.4) make the two-pass scheme exact for this load, so a failure
 means an element is missing or weighted wrongly (before them: 36 % at the ends, 3 % at
@@ -25,7 +25,7 @@ E, NU, P = 1.0e6, 0.3, 1.0e3
 Y_INTERFACE = 0.5
 
 
-def pressed_blocks(h_lower, h_upper, comm=MPI.COMM_WORLD):
+def pressed_blocks(h_lower, h_upper, comm=MPI.COMM_WORLD, **law):
     material = pfem.LinearElastic(E=E, nu=NU, rho=1000.0)
     lower = pfem.Body.rectangle("lower", (0.0, 0.0), (1.0, 0.5), h_lower, material)
     upper = pfem.Body.rectangle("upper", (0.0, 0.5), (1.0, 0.5), h_upper, material)
@@ -33,7 +33,8 @@ def pressed_blocks(h_lower, h_upper, comm=MPI.COMM_WORLD):
     lower.fix(lambda x: x[:, 0] < 1e-9, (0,))
     upper.fix(lambda x: x[:, 0] < 1e-9, (0,))
     upper.pressure(lambda x: x[:, 1] > 1.0 - 1e-9, lambda t: P * min(t, 1.0))
-    sim = pfem.Simulation(pfem.Scene([lower, upper]), dt=0.5, quasi_static=True,
+    sim = pfem.Simulation(pfem.Scene([lower, upper], contact=pfem.Contact(**law)), dt=0.5,
+                          quasi_static=True,
                           progress=False, comm=comm)
     sim.run(1.0)
     return sim
@@ -63,9 +64,21 @@ def test_uniform_pressure_crosses_non_matching_faces(h_lower, h_upper):
         assert np.abs(deviation).max() < 0.02, deviation
     state = sim.contact_state()
     penetration = -state["gap"][state["active"]].min()
-    print(f"penetration {penetration:.2e} m")
-    assert 0.0 < penetration < 0.01 * min(h_lower, h_upper)
+    print(f"penetration {penetration:.2e} m, Uzawa updates "
+          f"{[r.contact_augmentations for r in sim.history]}")
+    assert penetration < 0.01 * min(h_lower, h_upper)
     # the support carries the load on the current (laterally stretched) top width
     top = sim.positions("upper")[:, 1] > 1.0 - 0.01
     width = np.ptp(sim.positions("upper")[top, 0])
     np.testing.assert_allclose(sim.reaction("lower")[1], P * width, rtol=1e-8)
+
+
+def test_patch_pressure_independent_of_penalty():
+    """Penalty /10 and x10 move the face pressures by less than 1 %."""
+    base = [face_pressure(pressed_blocks(0.1, 0.0625), body) for body in (0, 1)]
+    for factor in (1.0, 100.0):
+        sim = pressed_blocks(0.1, 0.0625, penalty_factor=factor)
+        for body in (0, 1):
+            change = np.abs(face_pressure(sim, body) / base[body] - 1.0).max()
+            print(f"penalty_factor {factor:g}, body {body}: max pressure change {change:.2e}")
+            assert change < 0.01

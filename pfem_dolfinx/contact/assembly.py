@@ -6,9 +6,10 @@ places each element on one rank together with its three particles (owned or ghos
 and the default sparsity pattern already holds their couplings: the element vectors
 and matrices of law.py go in with local indices, no pattern enlargement needed.
 """
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
+from mpi4py import MPI
 from petsc4py import PETSc
 
 from ..keys import ordered_triple_keys
@@ -27,6 +28,20 @@ class InterfaceData:
     traction_start: np.ndarray  # (E,) tangential traction carried from the last step (Pa)
     characteristic_length: np.ndarray  # (E,) h_c of the interface strain g / h_c (m)
     tributary_length: np.ndarray  # (E,) length of boundary the element's force acts on (m)
+    # (E,) normal multiplier lambda_N the step starts from (Pa): last step's t_N
+    multiplier_start: np.ndarray = None
+    # (E,) Uzawa tolerance on the deepest penetration <-g_N> / h_c
+    penetration_tolerance: np.ndarray = None
+    # Uzawa tolerance on max |t_N - lambda_N| / max t_N over the interface
+    multiplier_tolerance: float = 0.01
+    max_augmentations: int = 0    # Uzawa updates per step at most (0: pure penalty)
+
+    def __post_init__(self):
+        n = len(self.nodes)
+        if self.multiplier_start is None:
+            self.multiplier_start = np.zeros(n)
+        if self.penetration_tolerance is None:
+            self.penetration_tolerance = np.full(n, 0.01)
 
     def __len__(self):
         return len(self.nodes)
@@ -37,8 +52,23 @@ class InterfaceData:
         return cls(np.zeros((0, 3), np.int64), np.zeros((0, 2), np.int64), z, z, z, z, z, z)
 
     def face_keys(self, n_particles):
-        """(slave, Q1, Q2) identity of each element, to carry friction history."""
+        """(slave, Q1, Q2) identity of each element, to carry friction and multiplier
+        history."""
         return ordered_triple_keys(self.nodes, n_particles)
+
+
+@dataclass
+class AugmentationState:
+    """The Uzawa loop of one step (all ranks): augmentations done; at the last converged
+    solve the deepest penetration max <-g_N> / h_c, the multiplier change
+    max |t_N - lambda_N| / max t_N, and whether both met their tolerances; the Newton
+    iterations of each solve."""
+
+    augmentations: int = 0
+    penetration: float = 0.0
+    multiplier_change: float = 0.0
+    converged: bool = True
+    newton_iterations: list = field(default_factory=list)
 
 
 class ContactAssembler:
@@ -63,6 +93,39 @@ class ContactAssembler:
         free = ~constrained[self.dofs] & (self.dofs >= 0)
         self.rows = np.where(free, self.dofs, -1).astype(np.int32)   # PETSc skips -1
         self.last = None
+        self.start_multipliers()
+
+    def start_multipliers(self):
+        """lambda_N of the owned elements <- the step-start values (Pa)."""
+        self.multiplier = self.interface.multiplier_start[self.elements].copy()
+        self.augmentation = AugmentationState()
+
+    def augment(self):
+        """The Uzawa update lambda_N <- t_N of the last response (Pa)."""
+        self.multiplier = self.last.normal_traction.copy()
+        self.augmentation.augmentations += 1
+
+    def measure(self, comm) -> AugmentationState:
+        """Collective: record in `augmentation` the deepest penetration <-g_N> / h_c and
+        the multiplier change max |t_N - lambda_N| / max t_N of the last response, and
+        whether they meet the tolerances."""
+        i, r = self.elements, self.last
+        local = np.zeros(3)        # penetration / tolerance, max |t_N - lambda_N|, max t_N
+        penetration = 0.0
+        if r is not None and len(self):
+            d = self.interface
+            depth = np.maximum(-r.normal_gap, 0.0) / d.characteristic_length[i]
+            penetration = float(depth.max())
+            local[:] = ((depth / d.penetration_tolerance[i]).max(),
+                        np.abs(r.normal_traction - self.multiplier).max(),
+                        r.normal_traction.max())
+        ratio, change, traction = comm.allreduce(local, op=MPI.MAX)
+        state = self.augmentation
+        state.penetration = comm.allreduce(penetration, op=MPI.MAX)
+        state.multiplier_change = change / traction if traction > 0.0 else 0.0
+        state.converged = bool(ratio <= 1.0 and
+                               change <= self.interface.multiplier_tolerance * traction)
+        return state
 
     def __len__(self):
         return len(self.elements)
@@ -75,7 +138,8 @@ class ContactAssembler:
             self.x_start + du_particles, self.x_start, d.penalty[i],
             friction_coefficient=d.friction[i], tangential_penalty=d.tangential_penalty[i],
             tangential_traction_start=d.traction_start[i],
-            characteristic_length=d.characteristic_length[i], tributary_length=d.tributary_length[i])
+            characteristic_length=d.characteristic_length[i], tributary_length=d.tributary_length[i],
+            normal_multiplier=self.multiplier)
         return self.last
 
     def add_residual(self, local_array: np.ndarray):
@@ -102,9 +166,11 @@ class ContactAssembler:
                                         on_body, by_body)
         return comm.allreduce(local)
 
-    def tangential_tractions(self, comm):
-        """(elements, tractions) of all ranks, for the next step's friction history."""
-        t = self.last.tangential_traction if self.last is not None and len(self) else np.zeros(0)
-        parts = comm.allgather((self.elements, np.asarray(t)))
+    def tractions(self, comm):
+        """(elements (K,), tractions (K, 2): t_T and t_N (Pa)) of all ranks, the next
+        step's friction history and starting multipliers."""
+        t = (np.column_stack([self.last.tangential_traction, self.last.normal_traction])
+             if self.last is not None and len(self) else np.zeros((0, 2)))
+        parts = comm.allgather((self.elements, t))
         return (np.concatenate([p[0] for p in parts]).astype(np.int64),
-                np.concatenate([p[1] for p in parts]))
+                np.concatenate([p[1] for p in parts]).reshape(-1, 2))

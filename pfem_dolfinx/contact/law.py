@@ -1,4 +1,4 @@
-"""Penalty contact law with Coulomb friction on node-to-segment interface elements (2D).
+"""Augmented-Lagrangian contact law with Coulomb friction on node-to-segment elements (2D).
 
 docs/method.md, section 4.3. Element e = (P; Q1, Q2) from interface.py; its six dofs
 are ordered [P_x, P_y, Q1_x, Q1_y, Q2_x, Q2_y] (global dofs 2i, 2i+1 of particle i). All
@@ -32,14 +32,30 @@ carry the load once). The simulation passes instead the slave's tributary length
 merged particles of both faces (tributary.py), which also sums to the contact length and
 makes a uniform t_N give every face particle its consistent force (the patch test).
 
-Normal part (potential, so the tangent is exactly symmetric):
+Normal part: augmented Lagrangian. Each element carries a normal multiplier lambda_N
+[Pa] (a traction, held fixed within one Newton solve; Uzawa updates it between solves,
+solver.py / contact/augmentation.py). With the trial traction
 
-    W_N = 1/2 E_p (L_c / h_c) <-g_N>^2                                    (J/m)
-    t_N = E_p <-g_N> / h_c = E_p <-eps_N>          (compressive traction >= 0, Pa)
-    r_N = dW_N/dx = -t_N L_c dg_N/dx                                      (N/m)
-    K_N = d2W_N/dx2 = E_p (L_c / h_c) H(-g_N) dg_N (x) dg_N - t_N L_c d2g_N/dx2
+    t_tr = lambda_N + E_p (-g_N) / h_c                                    (Pa)
 
-with <a> = max(a, 0) and H the Heaviside step. Active (closed): g_N <= 0.
+the normal traction is the Macaulay bracket t_N = <t_tr> >= 0, and for fixed lambda_N
+it derives from the potential (so the tangent is exactly symmetric)
+
+    Phi_N = L_c h_c / (2 E_p) <t_tr>^2                                    (J/m)
+    r_N = dPhi_N/dx = -t_N L_c dg_N/dx                                    (N/m)
+    K_N = d2Phi_N/dx2 = E_p (L_c / h_c) H(t_tr) dg_N (x) dg_N - t_N L_c d2g_N/dx2
+
+with <a> = max(a, 0) and H the Heaviside step. Active (closed): t_tr >= 0, i.e.
+g_N <= lambda_N h_c / E_p. lambda_N = 0 is the pure penalty law t_N = E_p <-g_N> / h_c
+= E_p <-eps_N>, active for g_N <= 0. The Uzawa update lambda_N <- t_N after a converged
+solve leaves the force unchanged and lowers the penetration the next solve needs by the
+factor ~ k_b / (k_b + E_p / h_c) (k_b the bodies' own stiffness at the interface); at the
+fixed point t_N = lambda_N and g_N = 0 where active: the exact contact constraint,
+whatever E_p. The reported energy is that of the interface spring, secant in t_N,
+
+    W_N = 1/2 t_N <-g_N> L_c                                              (J/m)
+
+(= 1/2 E_p (L_c / h_c) <-g_N>^2 at lambda_N = 0; it vanishes as the penetration does).
 
 Coulomb friction (incremental, return mapping; skipped entirely when mu = 0):
 
@@ -54,7 +70,9 @@ tangent. With c_T = (1, -w1_n, -w2_n) and beta = n . Delta:
     d2g_T/dx_i dx_j = (c_T,i e_j + e_i c_T,j) n (x) n / L
                       - e_i e_j [g_T n (x) n + beta (n (x) t + t (x) n)] / L^2
 
-Trial traction t_T,tr = t_T,n + E_t g_T / h_c (Pa), t_T,n the step-start traction.
+Trial traction t_T,tr = t_T,n + E_t g_T / h_c (Pa), t_T,n the step-start traction; the
+slip limit mu t_N takes the augmented normal traction t_N, dt_N/dx = -H(t_tr) (E_p / h_c)
+dg_N/dx.
 
     stick (|t_T,tr| <= mu t_N):  t_T = t_T,tr
         K_T = L_c [(E_t / h_c) dg_T (x) dg_T + t_T d2g_T]                (symmetric)
@@ -103,12 +121,12 @@ class ContactResponse:
             inactive.
         jacobian: (E, 6, 6) dr/dx [N/m^2]; symmetric without friction or in stick.
         normal_gap: (E,) current g_N [m].
-        normal_traction: (E,) t_N = E_p <-g_N> / h_c >= 0 [Pa].
-        normal_energy: (E,) W_N = 1/2 E_p (L_c / h_c) <-g_N>^2 [J/m].
+        normal_traction: (E,) t_N = <lambda_N + E_p (-g_N) / h_c> >= 0 [Pa].
+        normal_energy: (E,) W_N = 1/2 t_N <-g_N> L_c [J/m].
         tangential_slip: (E,) g_T of the step [m] (zeros when frictionless).
         tangential_traction: (E,) t_T [Pa]: the history value for the next step (zeros
             when frictionless).
-        active: (E,) bool, g_N <= 0.
+        active: (E,) bool, lambda_N + E_p (-g_N) / h_c >= 0 (g_N <= 0 at lambda_N = 0).
         sticking: (E,) bool, active and in stick (all False when frictionless).
     """
 
@@ -208,8 +226,10 @@ def contact_response(
     tangential_traction_start: npt.ArrayLike | None = None,
     characteristic_length: npt.ArrayLike | None = None,
     tributary_length: npt.ArrayLike | None = None,
+    normal_multiplier: npt.ArrayLike | None = None,
 ) -> ContactResponse:
-    """Residual and consistent Jacobian of the penalty contact law with Coulomb friction.
+    """Residual and consistent Jacobian of the augmented-Lagrangian contact law with
+    Coulomb friction (module docstring).
 
     Args:
         x: (E, 6) current (trial) positions [P_x, P_y, Q1_x, Q1_y, Q2_x, Q2_y] [m]
@@ -224,9 +244,11 @@ def contact_response(
             of the previous step's response, carried along the same faces); None = 0.
         characteristic_length: (E,) h_c [m]; None = step-start segment length.
         tributary_length: (E,) L_c [m]; None = h_c / 2.
+        normal_multiplier: (E,) lambda_N >= 0 [Pa], the normal traction of the last Uzawa
+            update; None = 0 (pure penalty).
 
     Returns:
-        ContactResponse; inactive elements (g_N >= 0) have zero residual and Jacobian.
+        ContactResponse; inactive elements (t_tr < 0) have zero residual and Jacobian.
     """
     x = np.asarray(x, dtype=np.float64).reshape(-1, 6)
     x_start = np.asarray(x_start, dtype=np.float64).reshape(-1, 6)
@@ -240,8 +262,11 @@ def contact_response(
     l_c = np.broadcast_to(np.asarray(l_c, dtype=np.float64), (n_elements,))
     e_p = np.broadcast_to(np.asarray(normal_penalty, dtype=np.float64), (n_elements,))
     mu = np.broadcast_to(np.asarray(friction_coefficient, dtype=np.float64), (n_elements,))
-    if (mu < 0.0).any() or (e_p < 0.0).any():
-        raise ValueError("normal_penalty and friction_coefficient must be >= 0")
+    lam = np.zeros(n_elements) if normal_multiplier is None else np.broadcast_to(
+        np.asarray(normal_multiplier, dtype=np.float64), (n_elements,))
+    if (mu < 0.0).any() or (e_p < 0.0).any() or (lam < 0.0).any():
+        raise ValueError("normal_penalty, friction_coefficient and normal_multiplier must "
+                         "be >= 0")
 
     if n_elements == 0:
         zero = np.zeros(0)
@@ -251,17 +276,18 @@ def contact_response(
         )
 
     gap, grad_n, hess_n = normal_gap_derivatives(x)
-    # g = 0 counts as closed: touching bodies get the penalty stiffness at once (a
-    # quasi-static body held only by contact would otherwise be singular)
-    active = gap <= 0.0
-    penetration = np.where(active, -gap, 0.0)
-    stiffness = e_p * l_c / h_c  # d2W_N/dg_N^2 where active [Pa]
-    t_n = e_p * penetration / h_c
+    # t_tr = 0 (g = 0 at lambda = 0) counts as closed: touching bodies get the penalty
+    # stiffness at once (a quasi-static body held only by contact would otherwise be
+    # singular)
+    trial_normal = lam - e_p * gap / h_c
+    active = trial_normal >= 0.0
+    t_n = np.where(active, trial_normal, 0.0)
+    stiffness = e_p * l_c / h_c  # d2Phi_N/dg_N^2 where active [Pa]
     residual = -(t_n * l_c)[:, None] * grad_n
     jacobian = (np.where(active, stiffness, 0.0))[:, None, None] * np.einsum(
         "ei,ej->eij", grad_n, grad_n
     ) - (t_n * l_c)[:, None, None] * hess_n
-    energy = 0.5 * stiffness * penetration**2
+    energy = 0.5 * t_n * np.maximum(-gap, 0.0) * l_c
 
     slip = np.zeros(n_elements)
     t_t = np.zeros(n_elements)

@@ -1,0 +1,46 @@
+"""The Uzawa loop of the augmented-Lagrangian contact law within one step.
+
+Each Newton solve holds the normal multipliers lambda_N (Pa) fixed (law.py). After a
+converged solve, lambda_N <- t_N, and Newton starts again from that solution; the loop
+ends when the deepest penetration <-g_N> / h_c is at most the law's
+`penetration_tolerance` and the multipliers have settled, max |t_N - lambda_N| at most
+`multiplier_tolerance` x max t_N (an element at an open gap still pushed by its carried
+lambda_N, or one whose traction is still far from its limit, would bias the contact
+edge), or after `max_augmentations` updates. A solve that does
+not converge ends the loop with its SNES reason (the step's attempt failed). The
+tolerance not met still gives an accepted step: the penalty bounds the penetration, and
+the state says how deep it went.
+"""
+import logging
+
+import numpy as np
+
+log = logging.getLogger("pfem_dolfinx")
+
+__all__ = ["augmented_solve"]
+
+
+def augmented_solve(assembler, newton_solve, respond, comm):
+    """Collective. newton_solve() -> (reason, iterations, residual norms) solves from the
+    current unknown and leaves its result there; respond() evaluates the contact law at
+    the current unknown. Returns (reason, total Newton iterations, residual norms of all
+    solves); assembler.augmentation holds the loop's figures."""
+    reason, iterations, norms = newton_solve()
+    state = assembler.augmentation
+    state.newton_iterations = [iterations]
+    all_norms = [norms]
+    while reason > 0:
+        respond()
+        assembler.measure(comm)
+        if state.converged or state.augmentations >= assembler.interface.max_augmentations:
+            break
+        assembler.augment()
+        reason, its, norms = newton_solve()
+        state.newton_iterations.append(its)
+        all_norms.append(norms)
+        iterations += its
+    if reason > 0 and not state.converged and assembler.interface.max_augmentations:
+        log.info("contact: after %d augmentations the deepest penetration is %.3g h_c, the "
+                 "multiplier change %.3g max t_N", state.augmentations, state.penetration,
+                 state.multiplier_change)
+    return reason, iterations, np.concatenate(all_norms)
