@@ -7,6 +7,7 @@ the run and its error against a reference value:
 |---|---|---|---|
 | cantilever, h ladder (dt 0.01) | first peak of u_y(5, 0.5) | Richardson extrapolation of the ladder | 2 (P1, smooth) |
 | cantilever, dt ladder (h 0.2, 3 s) | mean period of the tip's bending swing | Richardson extrapolation | 2 (trapezoidal Newmark: period error (omega dt)^2 / 12) |
+| cantilever, dt ladder, generalized-alpha rho_inf = 1, 0.9, 0.8 | the same period | Richardson extrapolation | 2 |
 | vibration energy, dt ladder (h 0.2, 2 s) | max abs(K + U - W) / max W | 0 (conservation) | 2 |
 | thick cylinder (J2, quasi-static) | last carried pressure / (2/sqrt(3) sigma_y ln(b/a)), a, b the current radii | 1 | 1 |
 | Prandtl punch (J2, mixed) | plateau punch pressure | (2 + pi) k | 1 |
@@ -56,11 +57,12 @@ def parabolic_minimum(t, y, window=0.04):
     return float(t_peak), float(np.polyval(c, t_peak))
 
 
-def tip_history(spacing, dt, t_end, gravity=G):
-    """(t, u_y(5, 0.5)) of the cantilever under gravity (m/s^2) to t_end (s)."""
+def tip_history(spacing, dt, t_end, gravity=G, rho_inf=None):
+    """(t, u_y(5, 0.5)) of the cantilever under gravity (m/s^2) to t_end (s), with the
+    generalized-alpha rho_inf (None: the default, the trapezoidal rule)."""
     beam = cantilever_body(spacing)
     sim = pfem.Simulation(pfem.Scene([beam], gravity=(0.0, -gravity)), dt=dt, progress=False,
-                          comm=MPI.COMM_SELF)
+                          rho_inf=rho_inf, comm=MPI.COMM_SELF)
     tip = tip_index(beam)
     t, uy = [0.0], [0.0]
     while sim.time < t_end - 1e-12:
@@ -76,11 +78,11 @@ def cantilever_peak(spacing, dt, t_end=0.75, what="value"):
     return t_peak if what == "time" else peak
 
 
-def cantilever_period(dt, spacing=0.2, t_end=3.0, gravity=0.01 * G):
+def cantilever_period(dt, spacing=0.2, t_end=3.0, gravity=0.01 * G, rho_inf=None):
     """Mean period (s) of the bending swing of the tip about its mean, under 1 % of g
-    (small deflection: the period does not depend on the amplitude, so Newmark's
-    period error is all that dt changes), from a two-mode fit of u_y(t)."""
-    return fitted_period(*tip_history(spacing, dt, t_end, gravity))
+    (small deflection: the period does not depend on the amplitude, so the time
+    integrator's period error is all that dt changes), from a two-mode fit of u_y(t)."""
+    return fitted_period(*tip_history(spacing, dt, t_end, gravity, rho_inf))
 
 
 def fitted_period(t, u):
@@ -184,6 +186,15 @@ def ladder(name, variable, sizes, run, reference=None, relative=True, expected="
                 orders=observed_orders(sizes, errors), expected_order=expected)
 
 
+RHO_INF_LADDER = (1.0, 0.9, 0.8)
+
+
+def rho_inf_period_ladder(rho_inf, dts):
+    """The cantilever period's dt ladder with generalized-alpha rho_inf."""
+    return ladder(f"cantilever period (dt), rho_inf {rho_inf:g}", "dt", dts,
+                  lambda dt: cantilever_period(dt, rho_inf=rho_inf), expected="2")
+
+
 def problems(quick):
     import cooks_membrane
     import hertz
@@ -196,6 +207,8 @@ def problems(quick):
     period_dts = (0.08, 0.04, 0.02) if quick else (0.08, 0.04, 0.02, 0.01)
     out.append(ladder("cantilever period (dt)", "dt", period_dts, cantilever_period,
                       expected="2"))
+    for rho_inf in RHO_INF_LADDER:
+        out.append(rho_inf_period_ladder(rho_inf, period_dts))
     out.append(ladder("vibration energy (dt)", "dt", dts, vibration_drift, reference=0.0,
                       relative=False, expected="2"))
     rings = (2, 4) if quick else (2, 4, 8)
@@ -269,9 +282,17 @@ def plot(results, path):
 def main(argv):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter ladders (CI)")
+    ap.add_argument("--rho-inf-rows", action="store_true",
+                    help="only the generalized-alpha rows (cantilever period dt ladder for "
+                         "rho_inf = 1, 0.9, 0.8), written to work_precision_rho_inf.*")
     args = ap.parse_args(argv)
-    results = problems(args.quick)
-    stem = "work_precision_quick" if args.quick else "work_precision"
+    if args.rho_inf_rows:
+        dts = (0.08, 0.04, 0.02) if args.quick else (0.08, 0.04, 0.02, 0.01)
+        results = [rho_inf_period_ladder(rho, dts) for rho in RHO_INF_LADDER]
+        stem = "work_precision_rho_inf"
+    else:
+        results = problems(args.quick)
+        stem = "work_precision_quick" if args.quick else "work_precision"
     out = HERE / "results"
     out.mkdir(exist_ok=True)
     (out / f"{stem}.json").write_text(json.dumps(results, indent=1))

@@ -16,9 +16,11 @@ __all__ = ["Ledger"]
 @dataclass
 class Ledger:
     """history: the StepRecords of the committed steps; external_work: the work of
-    gravity and supports since t = 0 (J/m); reactions (bodies, 2): the last step's total
-    support force on each body (N/m); particle_reactions (N, 2): per particle (N/m, 0
-    where free); contact_forces: per body pair (i, j) the last step's contact force on i
+    gravity and supports since t = 0 (J/m; the supports' work sum F . du with their
+    end-of-step forces); reactions (bodies, 2): the last step's total support force on
+    each body at its end, t_{n+1} (N/m; the end-of-step balance, also under
+    generalized-alpha, StepProblem.support_forces); particle_reactions (N, 2): per
+    particle (N/m, 0 where free); contact_forces: per body pair (i, j) the last step's contact force on i
     by j (N/m); friction_history: (sorted interface-face keys, tangential tractions) of
     the last step, which the next interface mesh starts from, or None."""
 

@@ -167,7 +167,7 @@ class Simulation:
     clock.GeneralizedAlpha), rho_inf in [0, 1] the spectral radius at omega dt ->
     infinity (1: none of the numerical dissipation; second order for every value),
     default None: 1 (the trapezoidal rule, Newmark beta = 1/4, gamma = 1/2) for a scene
-    without contact and clock.CONTACT_RHO_INF = 0.5 for a scene with bodies that can
+    without contact and clock.CONTACT_RHO_INF = 0 for a scene with bodies that can
     touch; beta, gamma: Newmark's method with these instead (alpha_m = alpha_f = 0; the one
     not given 1/4 or 1/2; not with rho_inf); alpha: alpha-shape parameter
     (> 1); remesh: "auto" (default: when the moved mesh is no longer the alpha shape
