@@ -947,9 +947,10 @@ class Simulation:
             self._stop_free_particles_at_rigid_bodies(free, x_start)
 
     def _stop_free_particles_at_rigid_bodies(self, free, x_start):
-        """A free flight that ends inside a rigid body stops on its surface with the
-        velocity's normal part removed (contact/free_flight.py): a free particle has no
-        interface element, and flew through rigid walls."""
+        """A free flight whose straight path x_n -> x_{n+1} enters a rigid body (ending
+        inside it or beyond it: a fast particle crossing a thin wall in one step) stops
+        where it first crosses the body's surface, with the velocity's normal part
+        removed (contact/free_flight.py): a free particle has no interface element."""
         rigid = [i for i, m in enumerate(self._materials) if is_rigid(m)]
         if not rigid:
             return
