@@ -43,11 +43,14 @@ def particle_mask(name: str, mask_fn: MaskFn, x: np.ndarray, what: str) -> np.nd
     mask = np.asarray(mask_fn(x.copy()))
     if mask.shape != (len(x),):
         raise ValueError(f"body {name!r}: the mask for {what} must return one boolean per "
-                         f"particle, shape ({len(x)},), got {mask.shape}")
+                         f"particle, shape ({len(x)},), got {mask.shape} (a comparison such "
+                         "as x[:, 0] < 1e-9; particle indices idx: "
+                         "np.isin(np.arange(len(x)), idx))")
     # a float (a coordinate) would select every particle where it is not 0
     if mask.dtype != bool:
         raise ValueError(f"body {name!r}: the mask for {what} must return booleans (a "
-                         f"comparison such as x[:, 0] < 1e-9), got {mask.dtype} values")
+                         f"comparison such as x[:, 0] < 1e-9), got {mask.dtype} values; "
+                         "for particle indices idx use np.isin(np.arange(len(x)), idx)")
     if not mask.any():
         raise ValueError(f"body {name!r}: the mask for {what} selects no particle; "
                          "check it against the initial positions (body.points)")
@@ -119,8 +122,8 @@ class Body:
         return particle_mask(self.name, mask_fn, self.points, what)
 
     def fix(self, mask_fn: MaskFn, components=None):
-        """Fix the selected particles: components None = both, (0,) or 0 = x only, (1,) or
-        1 = y only."""
+        """Fix the selected particles: components None = both, (0,), 0 or "x" = x only,
+        (1,), 1 or "y" = y only, (0, 1) or ("x", "y") = both."""
         components = _components(self.name, components)
         particles = np.flatnonzero(self.select(mask_fn, "fix"))
         self.supports.append(Support(particles, components))
@@ -161,19 +164,26 @@ class Body:
         return mask
 
 
+COMPONENT_NAMES = {"x": 0, "y": 1}
+
+
 def _components(name, components) -> tuple[int, ...]:
-    """Support components: None -> (0, 1); 0 or 1; or distinct ones of 0 (x) and 1 (y)."""
+    """Support components: None -> (0, 1); 0 or "x", 1 or "y"; or distinct ones of them
+    in a sequence, (0, 1) or ("x", "y")."""
     if components is None:
         return (0, 1)
-    items = (components,) if np.ndim(components) == 0 and not isinstance(components, str) \
-        else components
-    valid = not isinstance(components, str) and all(
-        isinstance(c, (int, np.integer)) and not isinstance(c, bool) and c in (0, 1)
-        for c in items)
-    if not valid or not len(items) or len(set(items)) != len(items):
-        raise ValueError(f"body {name!r}: components must be None (both), (0,) for x, (1,) "
-                         f"for y or (0, 1), got {components!r}")
-    return tuple(int(c) for c in items)
+    scalar = isinstance(components, str) or np.ndim(components) == 0
+    items = (components,) if scalar else tuple(components)
+    valid = all(c in COMPONENT_NAMES if isinstance(c, str) else
+                isinstance(c, (int, np.integer)) and not isinstance(c, (bool, np.bool_))
+                and c in (0, 1) for c in items)
+    kept = tuple(COMPONENT_NAMES[c] if isinstance(c, str) else int(c) for c in items) \
+        if valid else ()
+    if not kept or len(set(kept)) != len(kept):
+        raise ValueError(f"body {name!r}: components must be None (both), (0,) or \"x\" "
+                         f"for x, (1,) or \"y\" for y, or (0, 1) / (\"x\", \"y\") for both, got "
+                         f"{components!r}")
+    return kept
 
 
 def _as_callable(value):

@@ -1,13 +1,17 @@
 """Checks on a scene's initial state: bodies may touch, their interiors may not overlap;
-every rank holds the same scene; every boundary load acts on a boundary segment. The
-scene's fingerprint (which also ties a checkpoint to its scene) is here."""
+every rank holds the same scene; every boundary load acts on a boundary segment of a
+deformable body; no particle component is both fixed and prescribed, or prescribed twice;
+every body's first alpha shape has cells and holds its supported particles. The scene's
+fingerprint (which also ties a checkpoint to its scene) is here."""
 import dataclasses
 import hashlib
 
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .clouds import nominal_spacing
 from .keys import lookup, pair_keys
+from .materials import is_rigid
 
 
 def particles_inside_body(points, cells, boundary_edges, boundary_particles, queries,
@@ -164,3 +168,74 @@ def check_loads_on_boundary(scene, triangulations):
             f"body {name!r}: the {kind} (load {k} of the body) selects no boundary segment of "
             "the initial alpha shape (both particles of a boundary edge): it would act on "
             "nothing; select the particles along the loaded edge")
+
+
+
+def check_boundary_conditions(scene):
+    """Raise a ValueError naming the body if a particle component is both fixed (fix) and
+    prescribed (prescribe), or prescribed by two prescribe calls (which motion would win
+    is not defined), or if a rigid body carries a boundary load (it moves only as
+    prescribed: the load would act on nothing). A pure check of replicated data."""
+    for body in scene.bodies:
+        if is_rigid(body.material) and body.loads:
+            load = body.loads[0]
+            raise ValueError(
+                f"body {body.name!r} is rigid: its {load.kind} (load 0 of the body) would act on "
+                "nothing (a rigid body moves only as prescribed); put the load on a deformable "
+                "body")
+        n = len(body.points)
+        fixed, moving = np.zeros((n, 2), np.int64), np.zeros((n, 2), np.int64)
+        for support in body.supports:
+            counts = fixed if support.velocity is None else moving
+            for c in support.components:
+                counts[support.particles, c] += 1
+        both = ((fixed > 0) & (moving > 0)).any(axis=1)
+        if both.any():
+            raise ValueError(
+                f"body {body.name!r}: {int(both.sum())} particle(s) are both fixed (fix) and "
+                "prescribed (prescribe(velocity=...)); a particle component takes one support: "
+                "leave them out of one of the masks, e.g. fix(lambda x: (x[:, 1] < 1e-9) & "
+                "~prescribed(x))")
+        twice = (moving > 1).any(axis=1)
+        if twice.any():
+            raise ValueError(
+                f"body {body.name!r}: {int(twice.sum())} particle(s) are prescribed by two "
+                "prescribe(velocity=...) calls; a particle component takes one support: make "
+                "the masks disjoint")
+
+
+def _spacing_numbers(body, alpha) -> str:
+    """The declared spacing, the cloud's median nearest-neighbour distance and the
+    alpha test's radius, for a message."""
+    h = float(np.median(body.spacing))
+    declared = "spacing" if np.ndim(body.spacing) == 0 else "median spacing"
+    return (f"its declared {declared} h = {h:.4g} m, the particles' typical "
+            f"(median) nearest-neighbour distance {nominal_spacing(body.points):.4g} m; a "
+            f"cell needs a circumradius below alpha h = {alpha:.4g} x {h:.4g} m")
+
+
+def check_alpha_shapes(scene, triangulations, alpha):
+    """Raise a ValueError naming the body if its first alpha shape (triangulations: per
+    body (Triangulation, offset), the first Step I's) has no cell, or leaves one of its
+    supported particles in no cell: such particles would fly free, their supports doing
+    nothing; the message gives the declared spacing against the particles' distances."""
+    for body, (tri, _) in zip(scene.bodies, triangulations):
+        if len(tri.cells) == 0:
+            raise ValueError(
+                f"body {body.name!r}: its first alpha shape has no cell (every Delaunay "
+                f"triangle fails the alpha test), so it would fall apart into free particles: "
+                f"the spacing is too small for its particles ({_spacing_numbers(body, alpha)}); "
+                "declare the spacing the cloud has (Body.from_points(..., spacing=None) takes "
+                "the median nearest-neighbour distance)")
+        supported = np.unique(np.concatenate(
+            [np.asarray(s.particles, np.int64) for s in body.supports] or [np.zeros(0, int)]))
+        lost = np.intersect1d(supported, tri.isolated)
+        if lost.size:
+            raise ValueError(
+                f"body {body.name!r}: {lost.size} of its {supported.size} supported "
+                f"particle(s) are in no cell of its first alpha shape (the first at "
+                f"({body.points[lost[0], 0]:.6g}, {body.points[lost[0], 1]:.6g})), so they "
+                "would fly free and "
+                f"their supports do nothing: the spacing is too small for them "
+                f"({_spacing_numbers(body, alpha)}); declare a larger spacing, or support "
+                "particles of the body's mesh")

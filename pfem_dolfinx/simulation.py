@@ -30,7 +30,9 @@ from .particles import ParticleState
 from .remesh.remesher import RemeshShortcuts, Remesher
 from .remesh.insertion import Refinement
 from .remesh.refiner import Refiner
-from .scene_checks import check_identical_on_ranks, check_loads_on_boundary, overlapping_bodies
+from .scene_checks import (check_alpha_shapes, check_boundary_conditions,
+                           check_identical_on_ranks, check_loads_on_boundary,
+                           overlapping_bodies)
 from .solver import (DEFAULT_PETSC_OPTIONS, SMALL_PROBLEM_LU, SMALL_PROBLEM_UNKNOWNS,
                      SMOOTH_DISPLACEMENT_MUMPS, SMOOTH_PROBLEM_OPTIONS, StepProblem)
 from .keys import cell_keys, key_digits
@@ -39,7 +41,7 @@ from .mass import (densities_from_masses, initial_masses, lumped_masses, particl
 from .remesh.alpha_shape import triangle_areas
 from .transfer import (carried_over_values, gauss_values_from_particles,
                        patch_recovered_increments, smoothed_increments)
-from .validation import finite_number, finite_vector, positive_number
+from .validation import finite_number, finite_vector, non_negative_integer, positive_number
 from .forms import mandel
 from .forms.elastic import complementary_energy_density
 
@@ -251,12 +253,14 @@ class Simulation:
         self.progress = bool(progress)
         self.reproducible = bool(reproducible)
         self.conserve_mass = bool(conserve_mass)
-        self.checkpoint_every = int(checkpoint_every)
-        if self.checkpoint_every < 0 or (self.checkpoint_every and checkpoint_dir is None):
-            raise ValueError("checkpoint_every must be >= 0, and > 0 needs a checkpoint_dir")
+        self.checkpoint_every = non_negative_integer(
+            "checkpoint_every", checkpoint_every, " (steps between checkpoints; 0: none)")
+        if self.checkpoint_every and checkpoint_dir is None:
+            raise ValueError("checkpoint_every > 0 needs a checkpoint_dir")
         self.checkpoint_dir = checkpoint_dir
         self._restart_gauss = None
-        max_retries = int(max_retries)
+        max_retries = non_negative_integer("max_retries", max_retries,
+                                           " (dt halvings after a failed step; 0: none)")
         self.clock = Clock(dt, dt * 0.5**max_retries if min_dt is None
                            else positive_number("min_dt", min_dt, "s"), max_retries)
         for body in scene.bodies:
@@ -265,6 +269,7 @@ class Simulation:
                                  "(LinearElastic, J2Plastic, DruckerPrager, Rigid), got "
                                  f"{body.material!r}")
         self._hold_rigid_bodies()      # adds the rigid bodies' supports: before the tags
+        check_boundary_conditions(scene)
         self.particles = ParticleState.from_bodies(scene.bodies)
         self._materials = [b.material for b in scene.bodies]
         self._mixed_bodies = self._choose_formulation(formulation)
@@ -393,6 +398,7 @@ class Simulation:
         a 1e5-particle grid, whose cocircular points are its slow case)."""
         def check():
             tris = self.remesher.pending = self.remesher.triangulate(self.particles, step=1)
+            check_alpha_shapes(self.scene, tris, self.alpha)
             hit = overlapping_bodies(self.particles.x, self.particles.body, tris,
                                      [b.name for b in self.scene.bodies])
             if hit:
@@ -625,8 +631,21 @@ class Simulation:
         """The step's nonlinear solve from clock.dt_next: a failure on a moved mesh
         (remesh="auto") rebuilds the mesh first, then dt is halved up to max_retries
         times. Returns (dt, Newton iterations of all attempts, halvings, remeshed); raises
-        StepFailed."""
+        StepFailed. A scene of rigid bodies only has no unknown: its step is the
+        prescribed motion (every rigid particle is moved or fixed), set without a solve."""
         dt, ok, retry, reason, iterations = self.clock.dt_next, False, 0, 0, 0
+        if self.remesher.rigid.all():
+            prob = self.problem
+            self.integrator.set_step(self.forms.constants, dt)
+            self._set_loads(dt, dt)
+            prob.set_prescribed_increments(self._prescribed_increments(self.time, dt))
+            unknown = prob.fields.unknown
+            unknown.x.array[:] = 0.0
+            for bc in prob.bcs:
+                bc.set(unknown.x.array)
+            prob.residual_norms = np.zeros(0)
+            times["solve"] = 0.0
+            return dt, 0, 0, remeshed
         while not ok and self.clock.may_retry(retry, dt):
             t0 = time.perf_counter()
             reason, attempt_iterations, ok = self._try_step(dt, self.clock.dt_next)
@@ -973,8 +992,14 @@ class Simulation:
     # -- the loop and queries -------------------------------------------------------
     def run(self, t_end: float, callback=None):
         """Step until t_end (s); the last step is shortened to land on it.
-        callback(sim, record), if given, runs after every step (output, monitoring)."""
+        callback(sim, record), if given, runs after every step (output, monitoring).
+        t_end at the current time steps nothing; a t_end before it raises a ValueError
+        (time does not run backwards: a t_end in other units, or after a restart)."""
         t_end = finite_number("t_end", t_end)
+        if t_end < self.time - 1e-12 * max(1.0, abs(self.time)):
+            raise ValueError(f"run(t_end={t_end!r}): t_end is before the current time "
+                             f"t={self.time:.12g} s (step {self.step_index}); give the end "
+                             "time of the run, not a duration (run(sim.time + duration))")
         bar = None
         if self.progress and self.comm.rank == 0:
             from tqdm import tqdm
@@ -1145,6 +1170,15 @@ class Simulation:
         return self.remesher.shapes or self.remesher.pending
 
     def boundary_particles(self, name) -> np.ndarray:
-        """Body-local indices of the body's boundary particles in the last alpha shape."""
+        """Body-local indices of the body's boundary particles in the last alpha shape
+        (collective; every rank gets them). Before the first step, those of the alpha
+        shape the first step starts from: the one Simulation() made, or (after a restart
+        from a checkpoint written before any step) one made here and kept for that step."""
         index = self.scene.body_index(name)
-        return self.on_rank0(lambda: self._alpha_shapes()[index][0].boundary_particles.copy())
+
+        def boundary():
+            if self._alpha_shapes() is None:
+                self.remesher.pending = self.remesher.triangulate(self.particles,
+                                                                  step=self.step_index + 1)
+            return self._alpha_shapes()[index][0].boundary_particles.copy()
+        return self.on_rank0(boundary)

@@ -58,3 +58,15 @@ def finite_vector(name: str, value, size: int = 2) -> np.ndarray:
     if array.size != size or not np.isfinite(array).all():
         raise ValueError(f"{name} must be {size} finite numbers, got {value!r}")
     return array
+
+
+def non_negative_integer(name: str, value, meaning: str = "") -> int:
+    """Return value as int, or raise if it is not a whole number >= 0 (2.0 is one, 0.5,
+    -1, a string or a bool is not); meaning: what the number counts, for the message."""
+    if isinstance(value, (str, bytes, bool, np.bool_)):
+        raise ValueError(f"{name} must be a whole number >= 0{meaning}, got {value!r} "
+                         f"({type(value).__name__})")
+    number = finite_number(name, value)
+    if number != int(number) or number < 0:
+        raise ValueError(f"{name} must be a whole number >= 0{meaning}, got {value!r}")
+    return int(number)

@@ -186,16 +186,17 @@ def test_masks_must_be_boolean():
         beam.pressure(lambda x: np.where(x[:, 0] > 4.99, 1.0, 0.0), 1.0)
 
 
-@pytest.mark.parametrize("components", ["x", "xy", 2, (0, 0), (0.5,), (True,), (), (0, 2)])
+@pytest.mark.parametrize("components", ["z", "xy", 2, (0, 0), (0.5,), (True,), (), (0, 2)])
 def test_support_components(components):
-    with pytest.raises(ValueError, match=r"components must be None \(both\), \(0,\) for x"):
+    with pytest.raises(ValueError, match=r'components must be None \(both\), \(0,\) or "x" for x'):
         cantilever_body().fix(lambda x: x[:, 0] < 1e-9, components=components)
 
 
 def test_support_components_accepted():
     beam = cantilever_body()
     for given, kept in [(None, (0, 1)), ((0,), (0,)), ([1], (1,)), (1, (1,)),
-                        (np.array([1, 0]), (1, 0))]:
+                        (np.array([1, 0]), (1, 0)), ("x", (0,)), ("y", (1,)),
+                        (("x", "y"), (0, 1))]:
         beam.fix(lambda x: x[:, 0] < 1e-9, components=given)
         assert beam.supports[-1].components == kept
 
