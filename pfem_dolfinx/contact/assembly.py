@@ -119,9 +119,11 @@ class ContactAssembler:
             local[:] = ((depth / d.penetration_tolerance[i]).max(),
                         np.abs(r.normal_traction - self.multiplier).max(),
                         r.normal_traction.max())
-        ratio, change, traction = comm.allreduce(local, op=MPI.MAX)
+        local = np.append(local, penetration)
+        comm.Allreduce(MPI.IN_PLACE, local, op=MPI.MAX)
+        ratio, change, traction, penetration = (float(v) for v in local)
         state = self.augmentation
-        state.penetration = comm.allreduce(penetration, op=MPI.MAX)
+        state.penetration = penetration
         state.multiplier_change = change / traction if traction > 0.0 else 0.0
         state.converged = bool(ratio <= 1.0 and
                                change <= self.interface.multiplier_tolerance * traction)
