@@ -10,8 +10,8 @@ __all__ = ["Clock", "GeneralizedAlpha", "Newmark", "time_integrator", "CONTACT_R
 
 # rho_inf of scenes with contact (or impact): the trapezoidal rule (rho_inf = 1) keeps
 # the ringing of the stiff penalty springs for ever, which biases friction and gains
-# energy over impacts; of 1, 0.9, 0.8, 0.5, 0.2 and 0 only 0 stops an elastic block
-# landing on an incline with mu > tan(theta) (docs/method.md, section 3.2).
+# energy over impacts; of 1, 0.5, 0.2 and 0, 0 stops an elastic block landing on an
+# incline with mu > tan(theta) soonest (docs/method.md, section 3.2).
 CONTACT_RHO_INF = 0.0
 
 
