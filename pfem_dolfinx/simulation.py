@@ -275,6 +275,7 @@ class Simulation:
         self._mixed_bodies = self._choose_formulation(formulation)
         self.petsc_options = {**self._default_petsc_options(), **(petsc_options or {})}
         self._supports = self._global_supports()
+        self._start_prescribed_motion()
         self._particle_density_constants = self._density_constants()
         self._loads = [(i, load) for i, b in enumerate(scene.bodies) for load in b.loads]
         # quasi-static: loads ramped over each step from what the last step applied
@@ -384,6 +385,15 @@ class Simulation:
         mask = self.particles.support_mask
         return [(np.flatnonzero(mask[:, k]), s.components, s.velocity, i)
                 for k, (s, i) in enumerate(supports)]
+
+    def _start_prescribed_motion(self):
+        """Particles moved by a prescribed velocity start with it (m/s). From rest the
+        trapezoidal rule would give them 2 v and 0 in turn (v_{n+1} = 2 du/dt - v_n with
+        du = v dt), and the consistent mass would pass the matching accelerations, of
+        order v/dt, to their free neighbours."""
+        for ids, _, velocity, _ in self._supports:
+            if velocity is not None:
+                self.particles.v[ids] = finite_vector("prescribed velocity", velocity(0.0))
 
     def on_rank0(self, fn):
         """fn() on rank 0, its result on every rank, or its error raised on every rank
@@ -717,6 +727,9 @@ class Simulation:
         saved = state.pop("clock")
         self.clock = dataclasses.replace(self.clock, t=saved.t, step=saved.step,
                                          dt_next=saved.dt_next)
+        if self.integrator.averages:     # the next step's loads at t_n: those at t
+            self._set_loads(0.0)
+            self.forms.keep_step_start_loads()
         self.ledger = state.pop("ledger")
         ramp = state.pop("load_ramp")
         if (ramp is None) != (self.load_ramp is None):
@@ -741,7 +754,7 @@ class Simulation:
         self.integrator.set_step(self.forms.constants, dt)
         self._set_loads(dt, dt_nominal)
         prob.set_prescribed_increments(self._prescribed_increments(self.time, dt))
-        # Predictor du = dt v_n. (Adding dt^2 a_n / 2 is worse: trapezoidal Newmark keeps
+        # Predictor du = dt v_n. (Adding dt^2 a_n / 2 is worse: the trapezoidal rule keeps
         # high-frequency noise in a_n, which raised the first residual 60-fold and the
         # Newton count from 3 to 7 on the fine cantilever.)
         guess = dt * prob.fields.v_n.x.array.reshape(-1, 2)

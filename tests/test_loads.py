@@ -39,3 +39,19 @@ def test_reaction_of_one_support_among_several():
     np.testing.assert_allclose(top + base, sim.reaction("block"), atol=-1e-9 * top[1])
     np.testing.assert_allclose(top + base, 0.0, atol=-1e-9 * top[1])   # quasi-static balance
 
+
+
+def test_a_prescribed_velocity_is_the_particles_velocity_from_the_first_step():
+    """A block whose left edge is driven at v = 0.1 m/s (dynamic, trapezoidal rule): the
+    driven particles move with v at every step (started from rest, v_{n+1} = 2 du/dt - v_n
+    would give them 2 v and 0 in turn, and the consistent mass their neighbours
+    accelerations of order v/dt)."""
+    material = pfem.LinearElastic(E=1e6, nu=0.3, rho=1000.0)
+    block = pfem.Body.rectangle("block", (0.0, 0.0), (1.0, 0.5), 0.1, material)
+    left = lambda x: x[:, 0] < 1e-9
+    block.prescribe(left, velocity=lambda t: (0.1, 0.0))
+    sim = pfem.Simulation(pfem.Scene([block]), dt=1e-3, progress=False)
+    driven = left(block.points)
+    for _ in range(4):
+        sim.step()
+        assert np.allclose(sim.velocities("block")[driven], (0.1, 0.0), rtol=0, atol=1e-12)

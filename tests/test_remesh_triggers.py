@@ -81,7 +81,8 @@ def test_a_front_running_onto_a_floor_is_seen():
 def test_auto_remeshes_when_a_body_tears():
     """A soft bar (wave speed 1 m/s) whose ends are pulled at 2 m/s tears near its ends.
     With remesh="auto" and no interval, the mesh is rebuilt when cells stretch past the
-    alpha test, so new surface appears; a bar that does not tear is never remeshed."""
+    alpha test, so the driven end columns come off (their particles in no cell, the cells
+    joining them gone); a bar that does not tear is never remeshed."""
     mat = pfem.LinearElastic(E=1e3, nu=0.3, rho=1e3)
 
     def pulled_bar(speed):
@@ -91,13 +92,15 @@ def test_auto_remeshes_when_a_body_tears():
         sim = pfem.Simulation(pfem.Scene([bar]), dt=0.01, progress=False, remesh="auto",
                               remesh_interval=10**6, gamma=0.6, beta=0.3025)
         sim.step()
-        surface = len(sim.boundary_particles("bar"))
+        cells = sim.comm.bcast(len(sim.alpha_shape("bar").cells) if sim.comm.rank == 0 else None)
         sim.run(0.3)
-        return sum(r.remeshed for r in sim.history[1:]), surface, len(sim.boundary_particles("bar"))
+        shape = sim.comm.bcast(sim.alpha_shape("bar") if sim.comm.rank == 0 else None)
+        return sum(r.remeshed for r in sim.history[1:]), cells, len(shape.cells), len(shape.isolated)
 
-    remeshes, before, after = pulled_bar(2.0)
-    print(f"torn bar: {remeshes} remeshes in 29 steps, surface particles {before} -> {after}")
-    assert remeshes >= 1 and after > before
-    remeshes, before, after = pulled_bar(0.02)
-    print(f"slowly pulled bar: {remeshes} remeshes, surface particles {before} -> {after}")
-    assert remeshes == 0 and after == before
+    remeshes, before, after, torn_off = pulled_bar(2.0)
+    print(f"torn bar: {remeshes} remeshes in 29 steps, cells {before} -> {after}, "
+          f"{torn_off} particles torn off")
+    assert remeshes >= 1 and after < before and torn_off > 0
+    remeshes, before, after, torn_off = pulled_bar(0.02)
+    print(f"slowly pulled bar: {remeshes} remeshes, cells {before} -> {after}")
+    assert remeshes == 0 and after == before and torn_off == 0

@@ -43,3 +43,30 @@ def test_killed_run_restarts_exactly(tmp_path, ranks):
     print(f"{ranks} rank(s): max |x_full - x_restarted| = {diff:.2e} m = {diff / scale:.1e} "
           "of the largest displacement")
     assert diff <= 1e-12 * scale
+
+
+@pytest.mark.parametrize("settings", [dict(rho_inf=0.8), dict(quasi_static=True)],
+                         ids=["generalized-alpha", "quasi-static"])
+def test_restart_keeps_the_step_start_loads(shared_tmp, settings):
+    """A cantilever under a tip traction that rises with t, checkpointed after 4 steps
+    and restarted in a new Simulation ends where the uninterrupted run does, to the bit:
+    the force-averaged generalized-alpha residual takes its step-start loads at the
+    checkpoint's time (not at t = 0), and a quasi-static run its load ramp."""
+    import pfem_dolfinx as pfem
+
+    def simulation():
+        beam = pfem.Body.rectangle("beam", (0.0, 0.0), (5.0, 1.0), 0.25,
+                                   pfem.LinearElastic(E=1e6, nu=0.3, rho=1000.0))
+        beam.fix(lambda x: x[:, 0] < 1e-9)
+        beam.traction(lambda x: x[:, 0] > 5.0 - 1e-9, value=lambda t: (0.0, -2e3 * t))
+        return pfem.Simulation(pfem.Scene([beam]), dt=0.05, progress=False, **settings)
+
+    full = simulation()
+    for _ in range(4):
+        full.step()
+    path = full.checkpoint(shared_tmp)
+    full.run(0.4)
+    resumed = simulation().restart(path)
+    resumed.run(0.4)
+    assert resumed.step_index == full.step_index == 8
+    assert np.array_equal(resumed.positions("beam"), full.positions("beam"))
