@@ -209,14 +209,12 @@ class Simulation:
     particles every time it is repeated on the same rank count; MUMPS spread over the
     ranks (False) is faster on large meshes, but its result varies at round-off from run
     to run, which a flow that branches (granular, contact) amplifies.
-    conserve_mass (default False): the particles carry the mass (pfem_dolfinx/mass.py)
-    and, with True, every new mesh takes its cells' masses from them, so that remeshing
-    conserves each body's mass to round-off and what the alpha shape adds is area at a
-    lower density; with False the cells a remesh creates take the particles' density
+    conserve_mass (default True): the particles carry the mass (pfem_dolfinx/mass.py)
+    and every new mesh takes its cells' masses from them, so that remeshing conserves
+    each body's mass to round-off and what the alpha shape adds is area at a lower
+    density; False: the cells a remesh creates take the particles' density
     rho_0 exp(-p / K), so what the alpha shape adds in area it adds in mass
-    (`mass_balance` reports it). Not yet the default: on the coarse granular collapse
-    Newton's line search then fails as the deposit comes to rest (docs/method.md,
-    section 5.1; benchmarks/results/conserve_mass.md).
+    (`mass_balance` reports it; docs/method.md, section 5.1).
     """
 
     def __init__(self, scene: Scene, dt: float, *, beta=None, gamma=None, rho_inf=None,
@@ -224,7 +222,7 @@ class Simulation:
                  remesh="auto", remesh_interval=10, quasi_static=False, petsc_options=None,
                  transfer="persist", smoothing="patch", formulation="auto", max_retries=4,
                  min_dt=None, checkpoint_every=0, checkpoint_dir=None, progress=True,
-                 refine=None, coincident_distance=0.05, reproducible=True, conserve_mass=False,
+                 refine=None, coincident_distance=0.05, reproducible=True, conserve_mass=True,
                  shortcuts=RemeshShortcuts(), comm=MPI.COMM_WORLD):
         self.scene, self.comm = scene, comm
         check_identical_on_ranks(comm, scene)   # before any other collective

@@ -1,21 +1,17 @@
 """The particles carry the mass (pfem_dolfinx/mass.py): refinement moves it between
 particles without changing its sum, a mesh built from the particles' masses holds exactly
-their mass, and a run with conserve_mass=True keeps every body's mass through remeshing
-while the default reports what remeshing adds."""
-import sys
-from pathlib import Path
-
+their mass, and a run with conserve_mass=True (the default) keeps every body's mass
+through remeshing while conserve_mass=False reports what remeshing adds."""
 import numpy as np
 from mpi4py import MPI
 from scipy.spatial import Delaunay
 
 import pfem_dolfinx as pfem
+from pfem_dolfinx.clouds import rectangle_cloud
 from pfem_dolfinx.mass import densities_from_masses, initial_masses, tributary_areas
 from pfem_dolfinx.remesh.alpha_shape import triangle_areas
 from pfem_dolfinx.remesh.insertion import (interior_edges, mass_receivers, mass_shares,
                                            refined_arrays, refined_masses)
-
-DEMOS = Path(__file__).resolve().parents[1] / "demos"
 
 
 def jittered_cloud(n=12, seed=3):
@@ -64,11 +60,20 @@ def test_cells_from_the_particles_masses_hold_their_mass():
 
 
 def granular(conserve_mass):
-    """demos/granular_collapse.py --quick's column with particle insertion and removal."""
-    sys.path.insert(0, str(DEMOS))
-    import granular_collapse as demo
-    scene, _, _ = demo.make_scene(1.0, demo.WIDTH / 6, "particles", 0.5, demo.GRANULAR["E"],
-                                  symmetric=False, refine=True)
+    """A cohesionless Drucker-Prager column (0.1 m square, 6 particles across) against a
+    smooth back wall x = 0, on two fixed floor rows of the same body reaching 0.3 m,
+    with particle insertion and removal: the scene of the granular collapse demo's quick
+    mode, with its former solver settings (Newmark gamma 0.6, backtracking)."""
+    width, spacing = 0.1, 0.1 / 6
+    grid = rectangle_cloud((0.0, 0.0), (width, width), spacing)
+    floor = rectangle_cloud((0.0, -2.0 * spacing), (0.3, spacing), spacing)
+    material = pfem.DruckerPrager(E=1e6, nu=0.3, rho=1500.0, cohesion=0.0,
+                                  friction_angle=30.0)
+    column = pfem.Body.from_points("column", np.vstack([grid, floor]), material,
+                                   spacing=spacing)
+    column.fix(lambda x: x[:, 1] < -0.5 * spacing)
+    column.fix(lambda x: (x[:, 0] < 1e-12) & (x[:, 1] > -0.5 * spacing), components=(0,))
+    scene = pfem.Scene([column], gravity=(0.0, -9.81))
     return pfem.Simulation(scene, dt=2e-3, gamma=0.6, beta=1.1 ** 2 / 4, progress=False,
                            petsc_options={"snes_linesearch_type": "bt"},
                            refine=pfem.Refinement(), conserve_mass=conserve_mass)
@@ -102,7 +107,7 @@ def test_a_conserving_run_keeps_the_mass_through_remeshing():
     assert 0.0 < low < high
 
 
-def test_the_default_reports_what_remeshing_adds():
+def test_without_conservation_the_mass_remeshing_adds_is_reported():
     # the same run with new cells at the particles' density: the particles' mass follows
     # the mesh's (a meshed particle holds its lumped share of its cells' masses)
     sim = granular(conserve_mass=False)
