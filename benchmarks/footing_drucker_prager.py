@@ -17,6 +17,11 @@ pressure is c N_c, N_c = (exp(pi tan phi) tan^2(45 + phi/2) - 1) cot phi = 14.83
 phi = 20 degrees, for a rough or a smooth footing alike. Associated flow (psi = phi) is
 the case the value is for; psi = 0 (non-associated) carries somewhat less.
 
+formulation="auto" solves both in the mixed formulation (dilatant flow with its plastic
+volume change in the volumetric constraint, docs/method.md section 3.1); the associated
+case is also run in the displacement formulation at the coarsest spacing, to show P1's
+locking.
+
 Particles: nodes of a gmsh mesh of spacing h = a/n in the box x <= 7a, y >= -3a (the
 Prandtl mechanism reaches x = 6.1a at phi = 20 degrees), growing to a/2 over 2a outside
 it; remesh="never" (the settlement is 5 % of a). The footing pressure is the work of the
@@ -144,7 +149,7 @@ def main():
     args = parser.parse_args()
     comm = MPI.COMM_WORLD
     cases = [(n, psi, "auto") for n in args.n for psi in (PHI, 0.0)]
-    cases.append((min(args.n), PHI, "mixed"))          # the forced u-theta: where it stalls
+    cases.append((min(args.n), PHI, "displacement"))   # P1 alone: how much it locks
     results = []
     for n, psi, formulation in cases:
         points = footing_cloud(A / n, comm)

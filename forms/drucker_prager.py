@@ -200,10 +200,11 @@ def drucker_prager_return_mapping(
     eps_p = eps_p_n.copy()
     tangent = np.broadcast_to(C_el, (n, 4, 4)).copy()
     dgamma = np.zeros(n)
+    dgamma_tangent = np.zeros((n, 4))
     apex = np.zeros(n, dtype=bool)
     idx = np.flatnonzero(plastic)
     if idx.size == 0:
-        return ReturnMapResult(stress, eps_p, tangent, plastic, dgamma, apex)
+        return ReturnMapResult(stress, eps_p, tangent, plastic, dgamma, apex, dgamma_tangent)
 
     # --- plastic subset: cone or apex ------------------------------------------------
     s_prime = xi * xi * hardening + K * eta * eta_bar  # dS/d(dgamma), S = xi c - eta p
@@ -260,6 +261,7 @@ def drucker_prager_return_mapping(
         Cc += K * _ONE_ONE
         Cc -= outer(left / A[:, None], right)
         tangent[ic] = Cc
+        dgamma_tangent[ic] = right / A[:, None]
 
     if ia.size:  # only reachable with eta > 0
         beta = xi / eta
@@ -268,13 +270,15 @@ def drucker_prager_return_mapping(
             dev = (p_tr[ia] - beta * c_n[ia]) / (K + alpha * beta * hardening)
             dg = dev / eta_bar
             tangent[ia] = (K * alpha * beta * hardening / (K + alpha * beta * hardening)) * _ONE_ONE
+            dgamma_tangent[ia] = (K / (eta_bar * (K + alpha * beta * hardening))) * ONE
         else:  # tension cut-off for non-dilatant flow
             dg = j_tr[ia] / G
             with np.errstate(invalid="ignore", divide="ignore"):
                 n_hat = np.where(norm_s[ia][:, None] > 0.0, s_tr[ia] / norm_s[ia][:, None], 0.0)
             tangent[ia] = SQRT2 * beta * xi * hardening * outer(np.broadcast_to(ONE, n_hat.shape), n_hat)
+            dgamma_tangent[ia] = SQRT2 * n_hat
         eps_p[ia] = eps_p_n[ia] + xi * dg
         dgamma[ia] = dg
         # Apex condition p = beta c(eps_p) evaluated directly: exactly 0 for c = 0.
         stress[ia] = (beta * (cohesion + hardening * eps_p[ia]))[:, None] * ONE
-    return ReturnMapResult(stress, eps_p, tangent, plastic, dgamma, apex)
+    return ReturnMapResult(stress, eps_p, tangent, plastic, dgamma, apex, dgamma_tangent)

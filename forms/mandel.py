@@ -73,6 +73,10 @@ class ReturnMapResult:
         dgamma: (n,) plastic multiplier increment (0 at elastic points). J2: the
             equivalent plastic strain increment. Drucker-Prager: eps_p increment / xi.
         apex: (n,) bool, Drucker-Prager points returned to the apex; None for J2.
+        dgamma_tangent: (n, 4) d dgamma / d deps, Mandel [-] (0 at elastic points);
+            Drucker-Prager only (None for J2). The mixed formulation's volumetric
+            constraint reads the plastic volume change eta_bar dgamma and this
+            derivative (docs/method.md, section 3.3).
     """
 
     stress: FloatArray
@@ -81,6 +85,7 @@ class ReturnMapResult:
     plastic: npt.NDArray[np.bool_]
     dgamma: FloatArray
     apex: npt.NDArray[np.bool_] | None = None
+    dgamma_tangent: FloatArray | None = None
 
 
 def bulk_shear_moduli(E: float, nu: float) -> tuple[float, float]:

@@ -14,7 +14,7 @@ functions w:
     F_{n+1}(du; w) = int_{Omega_n} sigma_{n+1} : (grad_n(w) f^{-1}) det(f)     (= int_{Omega_{n+1}} sigma : grad w)
                    - sum_k int_{Gamma_k} t_k(t_{n+1}) . w |cof(f) N| ds_n       (traction per current length)
                    + sum_k int_{Gamma_k} p_k(t_{n+1}) cof(f) N . w ds_n          (follower pressure)
-    R_theta(theta; q) = int (theta - tr deps) q                                  (mixed only)
+    R_theta(theta; q) = int (theta + eta_bar dgamma - tr deps) q                 (mixed only)
 
 with cof(f) = det(f) f^{-T} (Nanson), N the outward normal of Omega_n. Newmark's method
 (alpha_m = alpha_f = 0) solves R_{n+1} = 0. Generalized-alpha (clock.GeneralizedAlpha;
@@ -40,6 +40,14 @@ sigma_q is the return map of sigma_tr computed at the quadrature points, and its
 linearisation is d sigma = P_q d sigma_tr with P_q = D_alg C_el^{-1} (consistent
 tangent). Mass density rho is held per material (mass conserved up to the volumetric
 strain of the step).
+
+theta is the elastic volumetric strain increment (the pressure is p_n + K theta). Where
+the flow changes volume (dilatant Drucker-Prager in the mixed formulation) the cell
+returns at that pressure and its plastic volume change eta_bar dgamma, a quadrature
+field (`volume_q`, 0 elsewhere: J2, psi = 0, and eta_bar dgamma = 0 on elastic cells),
+enters R_theta; its linearisation is d(eta_bar dgamma) = g_q . d sigma_tr with
+g_q = eta_bar d dgamma / d sigma_tr (`volume_tangent_q`, 1/Pa). Without such cells the
+forms have no volume_q term at all.
 """
 from dataclasses import dataclass
 
@@ -71,6 +79,8 @@ class NewmarkCoefficients:
     elastic: object = 1.0         # cell-wise 1: sigma = sigma_tr, 0: sigma = sigma_q
     sigma_q: object = None        # returned stress at quadrature points (plastic cells)
     tangent_q: object = None      # P_q = d sigma / d sigma_tr (4 x 4 quadrature)
+    volume_q: object = None       # plastic volume change eta_bar dgamma (scalar quadrature)
+    volume_tangent_q: object = None   # d(eta_bar dgamma) / d sigma_tr (1/Pa, 4-vector quadrature)
 
 
 def newmark_rates(du, v_n, a_n, dt, beta, gamma):
@@ -135,8 +145,17 @@ def residual(c: NewmarkCoefficients, w, dx_stress, dx_mass, loads=(), q=None, dy
                                          + c.alpha_m * c.a_n, w) * dx_mass
     R -= c.rho * ufl.dot(c.gravity, w) * dx_mass
     if c.theta is not None:
-        _, trace = elastic.strain_increment(c.du)
-        R += c.theta * q * dx_mass - trace * q * dx_stress
+        R += volumetric_constraint(c, q, dx_stress, dx_mass)
+    return R
+
+
+def volumetric_constraint(c: NewmarkCoefficients, q, dx_stress, dx_mass):
+    """R_theta(theta; q) = int (theta - tr deps) q (+ int eta_bar dgamma q where the
+    forms carry the plastic volume change), per unit thickness (m^2/m)."""
+    _, trace = elastic.strain_increment(c.du)
+    R = c.theta * q * dx_mass - trace * q * dx_stress
+    if c.volume_q is not None:
+        R += c.volume_q * q * dx_stress
     return R
 
 
@@ -157,8 +176,7 @@ def _end_of_step_residual(c: NewmarkCoefficients, w, dx_stress, dx_mass, loads, 
         else:
             raise ValueError(f"unknown load kind {kind!r}: use 'traction' or 'pressure'")
     if c.theta is not None:
-        _, trace = elastic.strain_increment(c.du)
-        R += c.theta * q * dx_mass - trace * q * dx_stress
+        R += volumetric_constraint(c, q, dx_stress, dx_mass)
     return R
 
 
@@ -188,17 +206,22 @@ def load_virtual_work(du, w, dx_mass, loads):
     return W
 
 
-def jacobian(R, c: NewmarkCoefficients, unknown, w, dx_stress, averaged=False):
-    """dR/d(unknown): UFL differentiation with sigma_q held fixed, plus the plastic
-    cells' consistent linearisation (1 - e) P_q d sigma_tr of the returned stress
-    (weighted by 1 - alpha_f in the generalized-alpha residual, averaged=True)."""
+def jacobian(R, c: NewmarkCoefficients, unknown, w, dx_stress, averaged=False, q=None):
+    """dR/d(unknown): UFL differentiation with sigma_q (and eta_bar dgamma) held fixed,
+    plus the plastic cells' consistent linearisation (1 - e) P_q d sigma_tr of the
+    returned stress (weighted by 1 - alpha_f in the generalized-alpha residual,
+    averaged=True) and, where the forms carry the plastic volume change, its
+    linearisation int (g_q . d sigma_tr) q in the theta rows (q: theta's test function)."""
     trial = ufl.TrialFunction(unknown.function_space)
     J = ufl.derivative(R, unknown, trial)
     if c.sigma_q is not None:
-        dsigma = ufl.dot(c.tangent_q, ufl.derivative(trial_stress(c), unknown, trial))
+        dsigma_tr = ufl.derivative(trial_stress(c), unknown, trial)
+        dsigma = ufl.dot(c.tangent_q, dsigma_tr)
         if averaged:
             dsigma = (1.0 - c.alpha_f) * dsigma
         J += internal_virtual_work((1.0 - c.elastic) * dsigma, c.du, w, dx_stress)
+        if c.volume_tangent_q is not None:
+            J += ufl.dot(c.volume_tangent_q, dsigma_tr) * q * dx_stress
     return J
 
 

@@ -7,7 +7,10 @@ Every changing number (dt, the time integrator's parameters, load values) is a
 `mixed` (the u-theta formulation), `plastic` (stress returned at quadrature points),
 `dynamic` (an inertia term) and `averaged` (the generalized-alpha residual, with the
 step-start internal force and loads, and the end-of-step residual beside it for the
-support forces; without it the residual is the end-of-step one).
+support forces; without it the residual is the end-of-step one). A mesh with a dilatant
+Drucker-Prager body in the mixed formulation binds the residual and Jacobian with the
+plastic volume change in the theta rows (forms/momentum.py), compiled when first needed;
+every other run compiles and binds the forms without it.
 """
 from dataclasses import dataclass
 from dataclasses import fields as dataclass_fields
@@ -42,6 +45,7 @@ class Spaces:
     V: fem.FunctionSpace        # P1 vector: displacement increment, velocity, acceleration
     U: fem.FunctionSpace        # the unknown's space: V, or P1 vector x P1 (u-theta)
     Q: fem.FunctionSpace        # quadrature 4-vector: stress (Mandel)
+    Q1: fem.FunctionSpace       # quadrature scalar: plastic volume change
     Q44: fem.FunctionSpace      # quadrature 4 x 4: consistent tangent P_q
     DG0: fem.FunctionSpace      # cell-wise scalars: material parameters, cell area
     DG0_4: fem.FunctionSpace    # cell-wise 4-vectors: projected trial stress
@@ -63,6 +67,7 @@ class Spaces:
         quad = lambda shape: basix.ufl.quadrature_element(
             cell, value_shape=shape, degree=STRESS_QUADRATURE_DEGREE)
         return cls(V=V, U=U, Q=fem.functionspace(msh, quad((4,))),
+                   Q1=fem.functionspace(msh, quad(())),
                    Q44=fem.functionspace(msh, quad((4, 4))),
                    DG0=fem.functionspace(msh, ("DG", 0)),
                    DG0_4=fem.functionspace(msh, ("DG", 0, (4,))), u_dofs=u_dofs)
@@ -83,17 +88,22 @@ class Fields:
     rho: fem.Function
     elastic: fem.Function   # 1 on elastic cells, 0 on plastic cells
     mixed: fem.Function     # 1 where the u-theta volumetric field is used
+    volume_q: fem.Function          # plastic volume change eta_bar dgamma (-), mixed dilatant cells
+    volume_tangent_q: fem.Function  # its derivative by sigma_tr (1/Pa)
 
     @classmethod
     def on(cls, spaces: Spaces) -> "Fields":
         f = fem.Function
         return cls(f(spaces.U, name="unknown"), f(spaces.V, name="v"), f(spaces.V, name="a"),
                    f(spaces.Q, name="stress"), f(spaces.Q), f(spaces.Q44),
-                   f(spaces.DG0), f(spaces.DG0), f(spaces.DG0), f(spaces.DG0), f(spaces.DG0))
+                   f(spaces.DG0), f(spaces.DG0), f(spaces.DG0), f(spaces.DG0), f(spaces.DG0),
+                   f(spaces.Q1), f(spaces.Q))
 
 
-def coefficients(fields: Fields, constants: dict, mixed: bool, plastic: bool):
-    """NewmarkCoefficients of a field set (du, theta split from the mixed unknown)."""
+def coefficients(fields: Fields, constants: dict, mixed: bool, plastic: bool,
+                 dilatant: bool = False):
+    """NewmarkCoefficients of a field set (du, theta split from the mixed unknown);
+    dilatant: with the plastic volume change in the theta rows (mixed and plastic)."""
     if mixed:
         du, theta = ufl.split(fields.unknown)
     else:
@@ -102,7 +112,9 @@ def coefficients(fields: Fields, constants: dict, mixed: bool, plastic: bool):
         du, fields.v_n, fields.a_n, fields.sigma_n, fields.lmbda, fields.mu, fields.rho,
         theta=theta, mixed=fields.mixed, elastic=fields.elastic,
         sigma_q=fields.sigma_q if plastic else None,
-        tangent_q=fields.tangent_q if plastic else None, **constants)
+        tangent_q=fields.tangent_q if plastic else None,
+        volume_q=fields.volume_q if dilatant else None,
+        volume_tangent_q=fields.volume_tangent_q if dilatant else None, **constants)
 
 
 @dataclass
@@ -146,6 +158,29 @@ class CompiledForms:
         # the mesh too (for partitioning and sparsity) but may be flat (touching bodies).
         dx_stress, dx_mass = quadrature_measures(template, BODY_CELLS)
         self.zero = fem.Constant(template, 0.0)
+        self._comm, self._jit_options, self._template = comm, jit_options, template
+        q4, q0 = ufl.TestFunction(self.spaces.DG0_4), ufl.TestFunction(self.spaces.DG0)
+        ufl_forms = dict(
+            **self._momentum_forms(dilatant=False),
+            trial_stress_times_area=ufl.dot(momentum.trial_stress(c), q4) * dx_stress,
+            cell_area=q0 * dx_stress,
+            kinetic_energy=momentum.kinetic_energy(f.rho, f.v_n, dx_mass),
+            gravity_work=momentum.gravity_work_increment(f.rho, c.gravity, c.du, dx_mass),
+            momentum_x=f.rho * f.v_n[0] * dx_mass, momentum_y=f.rho * f.v_n[1] * dx_mass)
+        self.compiled = {name: fem.compile_form(comm, form, jit_options=jit_options)
+                         for name, form in ufl_forms.items()}
+        self._compiled_dilatant = None
+        self.arguments = dict(residual=["U"], jacobian=["U", "U"],
+                              trial_stress_times_area=["DG0_4"], cell_area=["DG0"],
+                              kinetic_energy=[], gravity_work=[], momentum_x=[], momentum_y=[],
+                              end_residual=["U"])
+
+    def _momentum_forms(self, dilatant: bool) -> dict:
+        """The UFL residual, Jacobian (and, averaged, the end-of-step residual) on the
+        template; dilatant: with the plastic volume change in the theta rows."""
+        template = self._template
+        c = coefficients(self.fields, self.constants, self.mixed, self.plastic, dilatant)
+        dx_stress, dx_mass = quadrature_measures(template, BODY_CELLS)
         ds = ufl.Measure("ds", domain=template)
         loads, loads_n = ([(kind, value, ds(k + 1))
                            for k, (kind, value) in enumerate(zip(self.load_kinds, values))]
@@ -158,27 +193,27 @@ class CompiledForms:
                                   loads_n=loads_n)
         else:
             R = R_end
-        J = momentum.jacobian(R, c, f.unknown, w, dx_stress, averaged=self.averaged)
+        J = momentum.jacobian(R, c, self.fields.unknown, w, dx_stress, averaged=self.averaged,
+                              q=q)
         # couplings of the interface elements in the sparsity pattern (assembles to 0;
         # the contact terms themselves are added by hand, contact/assembly.py)
         J += self.zero * ufl.inner(ufl.TrialFunction(self.spaces.U), test) * \
             quadrature_measures(template, CONTACT_CELLS)[1]
-        q4, q0 = ufl.TestFunction(self.spaces.DG0_4), ufl.TestFunction(self.spaces.DG0)
-        ufl_forms = dict(
-            residual=R, jacobian=J,
-            trial_stress_times_area=ufl.dot(momentum.trial_stress(c), q4) * dx_stress,
-            cell_area=q0 * dx_stress,
-            kinetic_energy=momentum.kinetic_energy(f.rho, f.v_n, dx_mass),
-            gravity_work=momentum.gravity_work_increment(f.rho, c.gravity, c.du, dx_mass),
-            momentum_x=f.rho * f.v_n[0] * dx_mass, momentum_y=f.rho * f.v_n[1] * dx_mass)
+        forms = dict(residual=R, jacobian=J)
         if self.averaged:
-            ufl_forms["end_residual"] = R_end
-        self.compiled = {name: fem.compile_form(comm, form, jit_options=jit_options)
-                         for name, form in ufl_forms.items()}
-        self.arguments = dict(residual=["U"], jacobian=["U", "U"],
-                              trial_stress_times_area=["DG0_4"], cell_area=["DG0"],
-                              kinetic_energy=[], gravity_work=[], momentum_x=[], momentum_y=[],
-                              end_residual=["U"])
+            forms["end_residual"] = R_end
+        return forms
+
+    def _dilatant_forms(self) -> dict:
+        """The compiled momentum forms with the plastic volume change (collective: every
+        rank asks at the same mesh)."""
+        if self._compiled_dilatant is None:
+            if not (self.mixed and self.plastic):
+                raise ValueError("the plastic volume change needs the mixed plastic forms")
+            self._compiled_dilatant = {
+                name: fem.compile_form(self._comm, form, jit_options=self._jit_options)
+                for name, form in self._momentum_forms(dilatant=True).items()}
+        return self._compiled_dilatant
 
     def keep_step_start_loads(self):
         """The load values at t_{n+1} become the next step's values at t_n (at the end of
@@ -187,9 +222,12 @@ class CompiledForms:
             value_n.value = value.value.copy()
 
     def bind(self, spaces: Spaces, target: Fields, body_cells: np.ndarray,
-             contact_cells: np.ndarray, load_facets: list[np.ndarray]) -> BoundForms:
+             contact_cells: np.ndarray, load_facets: list[np.ndarray],
+             dilatant: bool = False) -> BoundForms:
         """Forms on a new mesh. body_cells / contact_cells: owned cells of each kind;
-        load_facets[k]: (cell, local facet) pairs, flattened, of load k's segments."""
+        load_facets[k]: (cell, local facet) pairs, flattened, of load k's segments;
+        dilatant (the same on every rank): the momentum forms with the plastic volume
+        change in the theta rows."""
         msh = spaces.V.mesh
         coefficient_map = {getattr(self.fields, fl.name): getattr(target, fl.name)
                            for fl in dataclass_fields(Fields)}
@@ -201,7 +239,10 @@ class CompiledForms:
             subdomains[fem.IntegralType.exterior_facet] = [
                 (k + 1, entities.astype(np.int32)) for k, entities in enumerate(load_facets)]
         bound = {}
-        for name, compiled in self.compiled.items():
+        compiled_forms = dict(self.compiled)
+        if dilatant:
+            compiled_forms.update(self._dilatant_forms())
+        for name, compiled in compiled_forms.items():
             args = [getattr(spaces, s) for s in self.arguments[name]]
             ids = {t: [(i, e) for i, e in pairs if i in compiled_ids(compiled, t)]
                    for t, pairs in subdomains.items()}

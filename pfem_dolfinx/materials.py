@@ -154,6 +154,30 @@ class DruckerPrager:
             viscosity=self.viscosity, rate_exponent=self.rate_exponent,
             dt=dt if self.viscosity > 0 else None)
 
+    @property
+    def dilatancy_slope(self) -> float:
+        """eta_bar of the plastic potential sqrt(J2) + eta_bar p (-): the plastic
+        volumetric strain per unit multiplier, tr deps_p = eta_bar dgamma (0 for psi = 0)."""
+        from .forms.drucker_prager import drucker_prager_constants
+
+        return drucker_prager_constants(self.friction_angle, self.dilatancy_angle)[2]
+
+    def return_mapping_at_pressure(self, sigma_trial, eps_p_n, dt):
+        """Return of trial stresses (n, 4) (Mandel, Pa) at their own pressure: the
+        deviatoric part of the flow (the psi = 0 cone return, and its tension cut-off
+        beyond the apex), for the mixed formulation, whose volumetric constraint takes
+        the plastic volume change eta_bar dgamma (`dilatancy_slope`, result.dgamma,
+        result.dgamma_tangent; docs/method.md, section 3.3). For psi = 0 it is
+        `return_mapping` itself."""
+        from .forms.drucker_prager import drucker_prager_return_mapping
+
+        return drucker_prager_return_mapping(
+            sigma_trial, np.zeros_like(sigma_trial), eps_p_n, E=self.E, nu=self.nu,
+            cohesion=self.cohesion, friction_angle=self.friction_angle,
+            dilatancy_angle=0.0, hardening=self.hardening,
+            viscosity=self.viscosity, rate_exponent=self.rate_exponent,
+            dt=dt if self.viscosity > 0 else None)
+
 
 @dataclass(frozen=True)
 class Rigid:

@@ -350,23 +350,18 @@ class Simulation:
 
     def _choose_formulation(self, formulation):
         """Per body: True where the u-theta (mixed) formulation is used. "auto" picks it
-        for plastic and near-incompressible (nu > 0.45) bodies, where P1 locks, except
-        for dilatant Drucker-Prager (dilatancy_angle > 0), which takes the displacement
-        formulation: its plastic volume change is cell-wise, and the continuous P1 theta
-        cannot follow it, so Newton stalls at the onset of yield (docs/method.md,
-        section 3.1)."""
+        for plastic and near-incompressible (nu > 0.45) bodies, where P1 locks; a
+        dilatant Drucker-Prager body (dilatancy_angle > 0) returns there at the pressure
+        of theta, its plastic volume change eta_bar dgamma entering the volumetric
+        constraint (docs/method.md, section 3.1)."""
         if formulation not in FORMULATIONS:
             raise ValueError(f"formulation must be one of {FORMULATIONS}, got {formulation!r}")
         if formulation == "displacement":
             return np.zeros(len(self._materials), bool)
         if formulation == "mixed":
             return np.ones(len(self._materials), bool)
-        # theta = proj(tr deps) must equal eta_bar dgamma + elastic part in every flowing
-        # cell: one condition per cell on one P1 value per particle (2 cells per
-        # particle), which the cells cannot all meet
-        dilatant = [getattr(m, "dilatancy_angle", 0.0) > 0.0 for m in self._materials]
-        return np.array([not d and (_is_plastic(m) or (not is_rigid(m) and m.nu > 0.45))
-                         for m, d in zip(self._materials, dilatant)])
+        return np.array([_is_plastic(m) or (not is_rigid(m) and m.nu > 0.45)
+                         for m in self._materials])
 
     def _density_constants(self):
         """Per particle: the material's density rho_0 (kg/m^3) and bulk modulus

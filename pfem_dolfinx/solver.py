@@ -3,7 +3,10 @@
 SNES (newtonls, exact Jacobian) calls the residual before the Jacobian at every iterate;
 the residual callback first returns the trial stresses of plastic cells to their yield
 surfaces (numpy, vectorised per material), so the consistent tangent P_q = D_alg C_el^-1
-the Jacobian reads always belongs to the current iterate.
+the Jacobian reads always belongs to the current iterate. A dilatant Drucker-Prager body
+in the mixed formulation returns at the pressure of theta and hands its plastic volume
+change eta_bar dgamma and g_q = d(eta_bar dgamma)/d sigma_tr to the theta rows
+(forms/momentum.py).
 """
 import logging
 from dataclasses import dataclass
@@ -78,6 +81,9 @@ class PlasticGroup:
     material: object
     cells: np.ndarray
     elastic_compliance: np.ndarray         # C_el^{-1} (4, 4), Mandel
+    # eta_bar where the plastic volume change goes to the mixed formulation's
+    # volumetric constraint (dilatant Drucker-Prager, mixed), else 0
+    volumetric_flow: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,7 +141,7 @@ class StepProblem:
         self._set_cell_material(materials, mixed_bodies, cell_density)
         self.forms = forms.bind(self.spaces, self.fields, self.owned_body_cells,
                                 np.flatnonzero(~self.body_cell[:n_own]).astype(np.int32),
-                                self._load_facets(load_selections))
+                                self._load_facets(load_selections), dilatant=self.dilatant)
         self.support_dofs = self._support_dofs(supports, n_particles)
         self.g = fem.Function(V)          # prescribed increments on supported blocks
         self.bcs = self._dirichlet_conditions()
@@ -147,6 +153,8 @@ class StepProblem:
         self.contact = self._contact_assembler(interface, x_start, n_particles)
         # within a solve only the unknown and the returned stress and tangent change
         changing = [self.fields.unknown, self.fields.sigma_q, self.fields.tangent_q]
+        if self.dilatant:
+            changing += [self.fields.volume_q, self.fields.volume_tangent_q]
         self._residual_coeffs = PackedCoefficients(self.forms.residual, changing)
         self._tangent_coeffs = PackedCoefficients(self.forms.jacobian, changing)
         self.A = create_matrix(self.forms.jacobian)
@@ -183,9 +191,16 @@ class StepProblem:
         # interface and rigid cells carry no stress: unit moduli keep energies finite
         lame0 = np.vstack([np.where(lame[:, 1:] > 0.0, lame, 1.0), [1.0, 1.0]])
         self.cell_lame = (lame0[cell_body, 0], lame0[cell_body, 1])
+        # eta_bar per body where its plastic volume change enters the theta rows; from
+        # the materials alone, so that every rank binds the same forms
+        volumetric = np.array([getattr(m, "dilatancy_slope", 0.0) if plastic[i] and
+                               self.mixed and mixed_bodies[i] else 0.0
+                               for i, m in enumerate(materials)])
+        self.dilatant = bool((volumetric > 0.0).any())
+        self.q1_dofs = self.spaces.Q1.dofmap.list[:, 0]
         self.plastic_groups = [
             PlasticGroup(m, np.flatnonzero(cell_body == i).astype(np.int32),
-                         np.linalg.inv(elastic_tangent(m.E, m.nu)))
+                         np.linalg.inv(elastic_tangent(m.E, m.nu)), float(volumetric[i]))
             for i, m in enumerate(materials) if plastic[i] and (cell_body == i).any()]
         # collective: a rank without plastic cells (e.g. holding only a rigid tool's cells)
         # must still take part in the trial-stress assembly of the other ranks
@@ -290,7 +305,10 @@ class StepProblem:
         return self._cell_integrals(self.forms.trial_stress_times_area, 4) / self._area_n[:, None]
 
     def update_plastic_stress(self, sigma_trial=None):
-        """Return the trial stress of plastic cells (sigma_q, P_q, trial eps_p)."""
+        """Return the trial stress of plastic cells (sigma_q, P_q, trial eps_p); in a
+        body whose plastic volume change goes to the theta rows, the return at the
+        trial pressure and that change, eta_bar dgamma (-), with its derivative
+        eta_bar d dgamma / d sigma_tr (1/Pa)."""
         if not self.any_plastic:
             return
         sigma_trial = self.trial_stress() if sigma_trial is None else sigma_trial
@@ -298,7 +316,16 @@ class StepProblem:
         tangent_q = self.fields.tangent_q.x.array.reshape(-1, 4, 4)
         for group in self.plastic_groups:
             c = group.cells
-            result = group.material.return_mapping(sigma_trial[c], self.eps_p_n[c], self.dt)
+            if group.volumetric_flow > 0.0:
+                result = group.material.return_mapping_at_pressure(
+                    sigma_trial[c], self.eps_p_n[c], self.dt)
+                eta_bar = group.volumetric_flow
+                self.fields.volume_q.x.array[self.q1_dofs[c]] = eta_bar * result.dgamma
+                self.fields.volume_tangent_q.x.array.reshape(-1, 4)[c] = \
+                    eta_bar * result.dgamma_tangent @ group.elastic_compliance
+            else:
+                result = group.material.return_mapping(sigma_trial[c], self.eps_p_n[c],
+                                                       self.dt)
             sigma_q[c] = result.stress
             tangent_q[c] = result.tangent @ group.elastic_compliance
             self.eps_p_new[c] = result.eps_p

@@ -1,6 +1,9 @@
-"""Dilatant Drucker-Prager and the u-theta formulation: the consistent tangent of the
-mixed residual at a dilatant plastic state, the automatic choice of formulation, and a
-coarse associated strip footing (Prandtl: p = c N_c) with defaults."""
+"""Dilatant Drucker-Prager in the mixed formulation: theta the elastic volumetric strain
+increment, the cell return at the pressure of theta and the plastic volume change
+eta_bar dgamma in the volumetric constraint. The consistent tangent of that residual at a
+dilatant plastic state (finite differences), Newton's convergence order, the automatic
+choice of formulation, and a coarse associated strip footing (Prandtl: p = c N_c) with
+defaults."""
 import numpy as np
 import pytest
 from mpi4py import MPI
@@ -38,55 +41,40 @@ def layer_scene(dilatancy):
 
 
 def test_auto_formulation_for_drucker_prager():
-    """"auto": u-theta for psi = 0 (isochoric cone), displacement for dilatant flow;
-    "mixed" still forces the u-theta formulation."""
-    for psi, formulation, mixed in ((0.0, "auto", True), (PHI, "auto", False),
-                                    (PHI, "mixed", True), (5.0, "auto", False)):
+    """"auto": the mixed formulation for Drucker-Prager whatever its dilatancy (psi = 0:
+    isochoric cone; psi > 0: with the plastic volume change in the constraint);
+    "displacement" still forces P1 alone."""
+    for psi, formulation, mixed in ((0.0, "auto", True), (PHI, "auto", True),
+                                    (PHI, "displacement", False), (5.0, "auto", True)):
         sim = pfem.Simulation(layer_scene(psi), dt=1e-3, quasi_static=True, remesh="never",
                               formulation=formulation, progress=False)
         assert bool(sim.mixed_formulation("layer")) == mixed
 
 
-def test_mixed_tangent_matches_finite_differences_at_dilatant_plastic_state(monkeypatch):
-    """J dx against the central difference of the u-theta residual (N/m per unit
-    direction) at the converged state of the second settlement step of an associated
-    (psi = phi) layer, where a quarter of the cells are plastic (cone). The Jacobian
-    holds d sigma_q / d(u, theta) = P_q d sigma_tr / d(u, theta) and the theta rows.
-    The relative error does not depend on h (1e-5..1e-7 of |x|) and no cell changes
-    branch between x - h dx and x + h dx, so truncation is not what is measured; it is
-    ~1e-4 (the same floor as for J2 in the displacement formulation, where Newton
-    converges quadratically), against O(1) for a tangent that missed the plastic
-    volume change."""
-    saved = {}
-    advance = solver_module.StepProblem.advance
-
-    def keep_unknown(self, end):
-        saved["x"] = self.fields.unknown.x.array.copy()
-        advance(self, end)
-
-    monkeypatch.setattr(solver_module.StepProblem, "advance", keep_unknown)
-    sim = pfem.Simulation(layer_scene(PHI), dt=0.0025, quasi_static=True, remesh="never",
-                          formulation="mixed", progress=False)
-    sim.step()
-    sim.step()
-    prob = sim.problem
-    prob.fields.unknown.x.array[:] = saved["x"]
-    x = prob.fields.unknown.x.petsc_vec.copy()
+def _fd_errors(sim, prob, x, rels=(1e-6, 1e-7, 1e-8)):
+    """Relative errors |J dx - (R(x + h dx) - R(x - h dx)) / 2h| / |FD| per h = rel |x|_inf
+    (dx random, zero on the Dirichlet rows), of the momentum rows and of the theta rows
+    apart (their residuals differ in units and size by 1e7), and the number of cells that
+    changed branch."""
     owned = x.getLocalSize()
-    prob._bc_values = prob.fields.unknown.x.array[prob._bc_dofs].copy()
+    rows = np.zeros(owned, bool)
+    rows[prob._owned_u_dofs] = True             # the momentum rows; the rest: theta
+
+    def block_norm(v, mask):
+        return np.sqrt(sim.comm.allreduce(float(np.sum(v.array[mask] ** 2))))
 
     def states():
         st = prob.trial_stress()
         out = []
         for g in prob.plastic_groups:
-            r = g.material.return_mapping(st[g.cells], prob.eps_p_n[g.cells], prob.dt)
+            r = g.material.return_mapping_at_pressure(st[g.cells], prob.eps_p_n[g.cells],
+                                                      prob.dt)
             out.append(np.where(r.apex, 2, r.plastic.astype(int)))
         return np.concatenate(out) if out else np.zeros(0, int)
 
     b = x.duplicate()
     prob._residual(None, x, b)
-    n_plastic = sim.comm.allreduce(int((states() == 1).sum()))
-    n_cells = sim.comm.allreduce(sum(len(g.cells) for g in prob.plastic_groups))  # + ghosts
+    state = states()
     J = create_matrix(prob.forms.jacobian)
     prob._jacobian(None, x, J, J)
     dx = x.duplicate()
@@ -96,8 +84,8 @@ def test_mixed_tangent_matches_finite_differences_at_dilatant_plastic_state(monk
     Jdx = x.duplicate()
     J.mult(dx, Jdx)
     scale = x.norm(3)                    # PETSc NormType.INFINITY = 3
-    errors = []
-    for rel in (1e-5, 1e-6, 1e-7):
+    errors, switched = [], 0
+    for rel in rels:
         h = rel * scale
         bp, bm = x.duplicate(), x.duplicate()
         xp, xm = x.copy(), x.copy()
@@ -107,29 +95,109 @@ def test_mixed_tangent_matches_finite_differences_at_dilatant_plastic_state(monk
         sp = states()
         prob._residual(None, xm, bm)
         sm = states()
-        assert sim.comm.allreduce(int((sp != sm).sum())) == 0      # no branch switch
+        switched += sim.comm.allreduce(int((sp != sm).sum()))
         fd = bp.copy()
         fd.axpy(-1.0, bm)
         fd.scale(1.0 / (2.0 * h))
-        fd_norm = fd.norm()
+        fd_norms = [block_norm(fd, m) for m in (rows, ~rows)]
         fd.axpy(-1.0, Jdx)
-        errors.append(fd.norm() / fd_norm)
-    print(f"plastic cells {n_plastic} of ~{n_cells}; relative FD errors {errors}")
-    assert n_plastic > 20
-    assert max(errors) < 1e-3
-    assert max(errors) - min(errors) < 0.1 * max(errors) + 1e-9       # independent of h
+        errors.append([block_norm(fd, m) / n for m, n in zip((rows, ~rows), fd_norms)])
+    prob._residual(None, x, b)           # the fields back at x
+    return np.array(errors), switched, state
+
+
+def test_mixed_tangent_matches_finite_differences_at_dilatant_plastic_state(monkeypatch):
+    """J dx against the central difference of the mixed residual (N/m per unit
+    direction) at the converged state of the second settlement step of an associated
+    (psi = phi) layer, where a quarter of the cells flow on the cone and change volume
+    by eta_bar dgamma > 0. The Jacobian holds d sigma_q / d(u, theta) =
+    P_q d sigma_tr / d(u, theta) in the momentum rows and
+    d(eta_bar dgamma) = g_q . d sigma_tr / d(u, theta) in the theta rows. No cell changes
+    branch between x - h dx and x + h dx and the error does not depend on h
+    (1e-5..1e-7 of |x|), so truncation is not what is measured: ~1e-4, the floor of J2 in
+    the displacement formulation too; the same tangent without the theta rows' plastic
+    term is off by O(1e-2..1)."""
+    saved = {}
+    advance = solver_module.StepProblem.advance
+
+    def keep_unknown(self, end):
+        saved["x"] = self.fields.unknown.x.array.copy()
+        advance(self, end)
+
+    monkeypatch.setattr(solver_module.StepProblem, "advance", keep_unknown)
+    sim = pfem.Simulation(layer_scene(PHI), dt=0.0025, quasi_static=True, remesh="never",
+                          progress=False)
+    assert sim.mixed_formulation("layer")
+    sim.step()
+    sim.step()
+    prob = sim.problem
+    assert prob.dilatant and prob.plastic_groups[0].volumetric_flow > 0.0
+    prob.fields.unknown.x.array[:] = saved["x"]
+    x = prob.fields.unknown.x.petsc_vec.copy()
+    prob._bc_values = prob.fields.unknown.x.array[prob._bc_dofs].copy()
+    errors, switched, state = _fd_errors(sim, prob, x)
+    n_plastic = sim.comm.allreduce(int((state == 1).sum()))
+    n_cells = sim.comm.allreduce(sum(len(g.cells) for g in prob.plastic_groups))  # + ghosts
+    volume = prob.fields.volume_q.x.array[prob.q1_dofs[prob.plastic_groups[0].cells]]
+    n_dilating = sim.comm.allreduce(int((volume > 0.0).sum()))
+    # the same check with the plastic volume change's derivative left out of the tangent
+    g_q = prob.fields.volume_tangent_q.x.array
+    kept = g_q.copy()
+    original = solver_module.StepProblem.update_plastic_stress
+
+    def without_volume_tangent(self, sigma_trial=None):
+        original(self, sigma_trial)
+        self.fields.volume_tangent_q.x.array[:] = 0.0
+
+    monkeypatch.setattr(solver_module.StepProblem, "update_plastic_stress",
+                        without_volume_tangent)
+    incomplete, _, _ = _fd_errors(sim, prob, x, rels=(1e-6,))
+    monkeypatch.setattr(solver_module.StepProblem, "update_plastic_stress", original)
+    assert np.abs(kept).max() > 0.0
+    print(f"plastic cells {n_plastic} of ~{n_cells}, dilating {n_dilating}; relative FD "
+          f"errors {errors}; without the volume tangent {incomplete}")
+    assert n_plastic > 20 and n_dilating >= n_plastic // 2
+    assert switched == 0
+    assert errors.max() < 1e-3
+    spread = errors.max(axis=0) - errors.min(axis=0)
+    assert (spread < 0.1 * errors.max(axis=0) + 1e-9).all()      # independent of h
+    assert incomplete[0, 1] > 100 * errors[:, 1].max()
+
+
+def test_newton_converges_superlinearly_on_dilatant_flow():
+    """Residual norms of the settlement steps 2-8 of the associated layer (a/4), plastic
+    from step 1: at the end of each solve the local order
+    log(r_k+1 / r_k) / log(r_k / r_k-1) of the last three iterates above the round-off
+    floor is > 1.3 (1.4-1.8 measured; linear convergence gives ~1), and no step takes
+    more than 8 iterates."""
+    sim = pfem.Simulation(layer_scene(PHI), dt=0.0025, quasi_static=True, remesh="never",
+                          progress=False)
+    sim.step()
+    orders, counts = [], []
+    for _ in range(7):
+        sim.step()
+        r = np.asarray(sim.problem.residual_norms)
+        counts.append(len(r) - 1)
+        r = r[r > 1e-12 * r[0]]
+        if len(r) >= 3:
+            orders.append(np.log(r[-1] / r[-2]) / np.log(r[-2] / r[-3]))
+    print(f"Newton iterates {counts}, local orders {np.round(orders, 2).tolist()}")
+    assert max(counts) <= 8
+    assert np.median(orders) > 1.3
 
 
 @pytest.mark.parametrize("psi", [PHI, 0.0])
 def test_coarse_footing_reaches_collapse_with_defaults(psi):
-    """Settlement 0.05a in 20 steps at a/4 with formulation="auto": every step converges
-    without a dt cut, median Newton iterations <= 6, and the pressure levels off near
-    c N_c. Associated flow (displacement formulation): 1.0 <= p/cNc <= 1.45: P1
-    triangles lock under dilatant flow: +39 % at this spacing, +24 % at a/8
-    (benchmarks/results/footing_drucker_prager.md); psi = 0 (u-theta):
-    0.8 <= p/cNc <= 1.1 (1.06 measured at this spacing, 0.99 at a/8)."""
+    """Settlement 0.05a in 20 steps at a/4 with formulation="auto" (mixed for both):
+    every step converges without a dt cut, median Newton iterations <= 6, and the
+    pressure levels off near c N_c. The bounds are those of a non-locking formulation at
+    this spacing, where the discretisation error is still a few per cent above c N_c:
+    associated flow 1.10 <= p/cNc <= 1.22 (1.157 measured here; BOUNDS_NOTE), against
+    1.39 in the displacement formulation, which locks; psi = 0: 1.0 <= p/cNc <= 1.1
+    (1.06 measured here, 0.99 at a/8)."""
     sim = pfem.Simulation(layer_scene(psi), dt=0.0025, quasi_static=True, remesh="never",
                           progress=False)
+    assert sim.mixed_formulation("layer")
     work, curve = [0.0], []
 
     def pressure(sim, record):
@@ -146,6 +214,6 @@ def test_coarse_footing_reaches_collapse_with_defaults(psi):
     assert np.median(curve[:, 1]) <= 6
     assert abs(curve[-1, 0] - curve[-5, 0]) < 0.05 * limit         # levelled off
     if psi > 0:
-        assert 1.0 <= limit <= 1.45
+        assert 1.10 <= limit <= 1.22
     else:
-        assert 0.8 <= limit <= 1.1
+        assert 1.0 <= limit <= 1.1
