@@ -217,3 +217,38 @@ def test_coarse_footing_reaches_collapse_with_defaults(psi):
         assert 1.10 <= limit <= 1.22
     else:
         assert 1.0 <= limit <= 1.1
+
+
+def granular_column(dilatancy):
+    """A cohesionless column 0.1 m square (h = L0 / 6) on two fixed particle rows
+    against the wall x = 0, under gravity (the granular collapse demo's --quick scene)."""
+    material = pfem.DruckerPrager(E=1e6, nu=0.3, rho=1500.0, cohesion=0.0,
+                                  friction_angle=30.0, dilatancy_angle=dilatancy)
+    width, h = 0.1, 0.1 / 6
+    grid = pfem.Body.rectangle("g", (0.0, 0.0), (width, width), h, material).points
+    rows = pfem.Body.rectangle("f", (0.0, -2.0 * h), (4 * width, h), h, material).points
+    column = pfem.Body.from_points("column", np.vstack([grid, rows]), material, spacing=h)
+    column.fix(lambda x: x[:, 1] < -0.5 * h)
+    column.fix(lambda x: (x[:, 0] < 1e-9) & (x[:, 1] > -0.5 * h), components="x")
+    return pfem.Scene([column], gravity=(0.0, -9.81))
+
+
+def test_dilatant_granular_collapse_reaches_the_apex():
+    """A cohesionless dilatant (psi = 10 deg) column collapsing under gravity with
+    defaults (mixed, dynamic, remesh "auto"), 60 steps of 2 ms: cells beyond the apex
+    return to exactly zero stress (the tension cut-off at the pressure of theta, p_apex
+    = 0 for c = 0), and every step converges without a dt cut."""
+    sim = pfem.Simulation(granular_column(10.0), dt=2e-3, progress=False)
+    assert sim.mixed_formulation("column")
+    at_apex, retries = 0, 0
+    for _ in range(60):
+        record = sim.step()
+        retries += record.retries
+        prob = sim.problem
+        cells = prob.plastic_groups[0].cells if prob.plastic_groups else np.zeros(0, int)
+        own = cells[cells < prob.pmesh.n_owned_cells]
+        sigma = prob.fields.sigma_n.x.array.reshape(-1, 4)[own]
+        at_apex += sim.comm.allreduce(int((np.abs(sigma).max(axis=1) == 0.0).sum()))
+    print(f"cell-steps at the apex {at_apex}, dt cuts {retries}")
+    assert retries == 0
+    assert at_apex > 0

@@ -207,6 +207,28 @@ def test_dp_consistent_tangent_matches_fd(case):
     assert err < 1e-6, err
 
 
+@pytest.mark.parametrize("case", list(DP_CASES))
+def test_dp_multiplier_derivative_matches_fd(case):
+    """d dgamma / d deps (the mixed formulation's plastic volume change eta_bar dgamma is
+    linearised with it) against central differences of dgamma, relative to its largest
+    entry, on the cone, at the apex and at the tension cut-off."""
+    law, kind = DP_CASES[case]
+    rng = np.random.default_rng(6)
+    sigma_n, deps, eps_p_n = _dp_states(rng, 300, kind)
+    res = dp.drucker_prager_return_mapping(sigma_n, deps, eps_p_n, **DP_MAT, **law)
+    h = 1e-6 * np.abs(deps).max()
+    fd = np.zeros((len(deps), 4))
+    for k in range(4):
+        step = np.zeros(4)
+        step[k] = h
+        up = dp.drucker_prager_return_mapping(sigma_n, deps + step, eps_p_n, **DP_MAT, **law)
+        down = dp.drucker_prager_return_mapping(sigma_n, deps - step, eps_p_n, **DP_MAT, **law)
+        fd[:, k] = (up.dgamma - down.dgamma) / (2 * h)
+    assert res.plastic.all()
+    err = np.abs(res.dgamma_tangent - fd).max() / np.abs(fd).max()
+    assert err < 1e-6, err
+
+
 def test_dp_apex_tangent_zero_without_hardening():
     rng = np.random.default_rng(6)
     for psi in (0.0, 20.0):
