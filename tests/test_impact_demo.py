@@ -1,10 +1,10 @@
-"""demos/impact.py --quick (two elastic disks colliding), on 1 and 2 ranks.
+"""demos/impact.py --quick (two elastic disks colliding, h = 0.1 m, dt = 2 ms, 100 steps,
+the library's defaults: generalized-alpha with rho_inf = 0 and augmented-Lagrangian
+contact), on 1 and 2 ranks.
 
-Measured on the quick case (h = 0.1 m, dt = 2 ms, Newmark gamma 0.6, 100 steps):
-momentum drift 3.2e-15 (1 rank) / 3.5e-15 (2 ranks), energy never above E(0) (growth
-<= 2e-15, final -3.5 %), relative velocity +1.924 m/s and gap 0.055 m at the end, no
-particle inside the other disk, penetration at most 2.6e-4 m (0.26 % of the spacing),
-max |F(left by right) + F(right by left)| 3.6e-12 N/m against a peak of 2.4e4 N/m.
+Measured: momentum drift 2.6e-15, energy never above E(0) (growth <= 2e-15, final
+-1.7 %), restitution 0.976, gap 0.061 m at the end, deepest penetration 0.04 % of the
+spacing, peak contact force 2.45e4 N/m; Newton median 2 (max 20), no dt halving.
 """
 import numpy as np
 import pytest
@@ -12,7 +12,6 @@ from mpi4py import MPI
 
 from test_demos import load_demo
 
-SPACING = 0.1     # the --quick spacing (m)
 T_END = 0.2       # the demo's end time (s)
 
 
@@ -41,11 +40,14 @@ def test_initial_velocities_are_honoured(impact):
     assert r["initial_kinetic_error"] < 1e-12, r["initial_kinetic_error"]
 
 
-def test_total_energy_never_grows_by_more_than_one_percent(impact):
+def test_total_energy_never_grows(impact):
     _, r = impact
-    assert r["energy_growth"] <= 0.01, r["energy_growth"]
-    # gamma = 0.6 damps the vibrations the impact leaves (measured -3.5 %); more than 5 %
-    # lost would mean the contact itself dissipates
+    # An elastic impact conserves K + U + contact; the integrator may only damp. Round-off
+    # of the energy sums is about 1e-15 of E(0): 1e-9 leaves room for it, not for a
+    # contact that adds work.
+    assert r["energy_growth"] <= 1e-9, r["energy_growth"]
+    # rho_inf = 0 damps the vibrations the impact leaves in the disks (measured -1.7 %);
+    # more than 5 % lost would mean the contact itself dissipates
     assert r["energy_final"] > -0.05, r["energy_final"]
 
 
@@ -53,23 +55,19 @@ def test_the_disks_touch_then_separate(impact):
     _, r = impact
     start, end = r["contact_interval"]
     assert 0.0 < start < end < T_END - 0.01 and r["peak_force"] > 0.0
-    assert r["closest_time"] > start and r["closest_time"] < end
-    # penalty contact: a small penetration while in contact, below 1 % of the spacing
-    assert -0.01 * SPACING < r["min_gap"] < 0.0, r["min_gap"]
-    assert r["separated"] and r["final_relative_velocity"] > 0.0 and r["final_gap"] > 0.0
-    # elastic impact, a little numerical damping: 0.9 < e <= 1
+    assert start < r["peak_force_time"] < end
+    # augmented-Lagrangian contact: the Uzawa updates stop at a penetration of at most 1 %
+    # of the interface spacing (Contact(penetration_tolerance=0.01))
+    assert 0.0 < r["penetration_max"] <= 0.01, r["penetration_max"]
+    # apart at the end: no contact force, a positive gap between the boundaries, moving
+    # apart; elastic impact with a little numerical damping: 0.9 < e <= 1
+    assert r["final_force"] == 0.0 and r["final_gap"] > 0.0, (r["final_force"], r["final_gap"])
     assert 0.9 < r["restitution"] <= 1.0, r["restitution"]
-
-
-def test_no_particle_ends_inside_the_other_disk(impact):
-    _, r = impact
-    assert r["inside"] == (0, 0), r["inside"]
 
 
 def test_outputs(impact):
     out, r = impact
-    for name in ("pfem.pvd", "history.csv", "impact.csv", "energies.png",
-                 "closest_approach.png", "impact.gif"):
+    for name in ("pfem.pvd", "history.csv", "impact.csv", "energies.png"):
         assert (out / name).stat().st_size > 0, name
     assert len((out / "history.csv").read_text().splitlines()) == r["steps"] + 1
     assert len((out / "impact.csv").read_text().splitlines()) == r["steps"] + 1
