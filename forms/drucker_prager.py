@@ -70,6 +70,13 @@ residual is monotone on [max(0, -S_0/S'), dgamma_rate_independent]). At the apex
 S is zero, so the viscous overstress is zero too: the apex (tension) return is
 rate-independent, and viscosity gives no tensile strength to cohesionless material.
 
+Multiplier derivative (``ReturnMapResult.dgamma_tangent``, d dgamma / d deps): on the cone
+(sqrt(2) G N + K eta g 1) / A (A below), at the apex K / (eta_bar (K + alpha beta H)) 1,
+at the tension cut-off sqrt(2) N. The mixed formulation returns a dilatant material at
+its trial pressure (``dilatancy_angle=0`` here) and puts the plastic volume change
+eta_bar dgamma, linearised with it, into its volumetric constraint (docs/method.md,
+section 3.1).
+
 Cone tangent (Box 8.6 generalised to the viscous residual; not symmetric if eta != eta_bar):
 
     C = 2G (1 - G dgamma/sqrt(J2_tr)) I_dev + 2G^2 dgamma/sqrt(J2_tr) N x N + K 1 x 1

@@ -40,8 +40,9 @@ def strain_increment(du):
 
 def modified_strain_increment(du, theta, mixed):
     """deps_bar = deps + mixed (theta - tr deps)/3 1: the volumetric part of the strain
-    increment replaced by the independent field theta where `mixed` = 1 (u-theta
-    formulation, free of volumetric locking); deps itself where `mixed` = 0."""
+    increment replaced by the independent field theta, the elastic volumetric strain
+    increment, where `mixed` = 1 (u-theta formulation, free of volumetric locking; the
+    trial pressure is p_n + K theta); deps itself where `mixed` = 0."""
     deps, trace = strain_increment(du)
     if theta is None:
         return deps

@@ -190,11 +190,14 @@ def test_newton_converges_superlinearly_on_dilatant_flow():
 def test_coarse_footing_reaches_collapse_with_defaults(psi):
     """Settlement 0.05a in 20 steps at a/4 with formulation="auto" (mixed for both):
     every step converges without a dt cut, median Newton iterations <= 6, and the
-    pressure levels off near c N_c. The bounds are those of a non-locking formulation at
-    this spacing, where the discretisation error is still a few per cent above c N_c:
-    associated flow 1.10 <= p/cNc <= 1.22 (1.157 measured here; BOUNDS_NOTE), against
-    1.39 in the displacement formulation, which locks; psi = 0: 1.0 <= p/cNc <= 1.1
-    (1.06 measured here, 0.99 at a/8)."""
+    pressure levels off near c N_c. Associated flow: 1.10 <= p/cNc <= 1.22. A non-locking
+    formulation leaves only the discretisation error of the spacing, which the finer
+    footings of benchmarks/results/footing_drucker_prager.md show shrinking in
+    proportion to h (+15.7 % measured here at a/4, +10.1 % at a/8, +6.6 % at a/16); the
+    displacement formulation, which locks, gives 1.39 here, so the upper bound tells the
+    two apart, and the lower one catches a formulation that lost strength (a too soft
+    volumetric response). psi = 0: 1.0 <= p/cNc <= 1.1 (1.06 measured here, 0.99 at
+    a/8)."""
     sim = pfem.Simulation(layer_scene(psi), dt=0.0025, quasi_static=True, remesh="never",
                           progress=False)
     assert sim.mixed_formulation("layer")
