@@ -255,3 +255,16 @@ def test_dilatant_granular_collapse_reaches_the_apex():
     print(f"cell-steps at the apex {at_apex}, dt cuts {retries}")
     assert retries == 0
     assert at_apex > 0
+
+
+def test_dilatant_mixed_with_generalized_alpha():
+    """The dilatant mixed forms in the generalized-alpha residual (rho_inf = 0.5: the
+    averaged balance with the step-start internal force, and the end-of-step residual
+    for the support forces): 20 steps of the collapsing dilatant column converge without
+    a dt cut, and the floor carries the column (reaction > 0 upwards, N/m)."""
+    sim = pfem.Simulation(granular_column(10.0), dt=2e-3, progress=False, rho_inf=0.5)
+    records = [sim.step() for _ in range(20)]
+    assert sim.problem.dilatant and sim.problem.forms.end_residual is not None
+    assert sum(r.retries for r in records) == 0
+    assert max(r.newton_iterations for r in records) <= 10
+    assert sim.reaction("column")[1] > 0.0
