@@ -191,8 +191,10 @@ class Simulation:
     Gauss history of triangles that survive the remesh unchanged; smoothing: how Step II
     maps Gauss increments to particles, "lumped" (the paper's lumped L2 projection) or
     "patch" (default: linearly exact least-squares patch recovery);
-    refine: None (default: the particles are the bodies' initial ones throughout) or a
-    pfem.Refinement: at every remesh, particles are inserted at the midpoints of cell
+    refine: "auto" (default: pfem.Refinement() on the plastic bodies, J2Plastic and
+    DruckerPrager, whose flow stretches the cloud, none on elastic ones), None (the
+    particles are the bodies' initial ones throughout) or a pfem.Refinement (on every
+    deformable body): at every remesh, particles are inserted at the midpoints of cell
     edges longer than refine.max_edge h and removed where two come closer than
     refine.min_distance h (remesh/insertion.py); the particle count then changes;
     coincident_distance (spacings, default 0.05; 0 switches it off): at every remesh,
@@ -222,7 +224,7 @@ class Simulation:
                  remesh="auto", remesh_interval=10, quasi_static=False, petsc_options=None,
                  transfer="persist", smoothing="patch", formulation="auto", max_retries=4,
                  min_dt=None, checkpoint_every=0, checkpoint_dir=None, progress=True,
-                 refine=None, coincident_distance=0.05, reproducible=True, conserve_mass=True,
+                 refine="auto", coincident_distance=0.05, reproducible=True, conserve_mass=True,
                  shortcuts=RemeshShortcuts(), comm=MPI.COMM_WORLD):
         self.scene, self.comm = scene, comm
         check_identical_on_ranks(comm, scene)   # before any other collective
@@ -239,9 +241,10 @@ class Simulation:
         if smoothing not in SMOOTHINGS:
             raise ValueError(f"smoothing must be one of {SMOOTHINGS}, got {smoothing!r}")
         self.smoothing = smoothing
-        if refine is not None and not isinstance(refine, Refinement):
-            raise ValueError(f"refine must be None or a pfem.Refinement(max_edge=..., "
-                             f"min_distance=...), got {refine!r}")
+        if not (refine is None or isinstance(refine, Refinement)
+                or (isinstance(refine, str) and refine == "auto")):
+            raise ValueError(f"refine must be \"auto\", None or a pfem.Refinement("
+                             f"max_edge=..., min_distance=...), got {refine!r}")
         coincident_distance = finite_number("coincident_distance", coincident_distance)
         if not 0.0 <= coincident_distance <= 0.25:
             raise ValueError(f"coincident_distance must be in [0, 0.25] spacings (0: off; a "
@@ -296,7 +299,12 @@ class Simulation:
                                  [is_rigid(m) for m in self._materials], self._contact_pairs(),
                                  self.alpha, scene.contact.alpha, transfer == "persist",
                                  shortcuts, remesh, remesh_interval)
-        self.refiner = Refiner(comm, refine, coincident_distance, ~self.remesher.rigid)
+        # "auto": a plastic flow stretches the cloud (the upset billet's cells reach twice
+        # their width at 50 %, past the alpha test); an elastic body's stays near its own
+        plastic = np.array([_is_plastic(m) for m in self._materials])
+        self.refiner = Refiner(comm, Refinement() if refine == "auto" else refine,
+                               coincident_distance, ~self.remesher.rigid,
+                               plastic if refine == "auto" else None)
         self._mesh_keys = None
         self._check_initial_overlap()
 

@@ -41,16 +41,21 @@ class Renumbering:
 
 
 class Refiner:
-    """Insertion and removal (rule: a Refinement or None) and the coincidence rule
+    """Insertion and removal (rule: a Refinement or None) on the bodies `refined`
+    ((bodies,) bool; default: all the deformable ones) and the coincidence rule
     (coincident_distance, spacings; 0: off) on the deformable bodies (deformable
     (bodies,) bool). `renumbering` holds the last refinement's Renumbering until the
     next mesh takes it (take())."""
 
     def __init__(self, comm, rule: Refinement | None, coincident_distance: float,
-                 deformable: np.ndarray):
+                 deformable: np.ndarray, refined: np.ndarray | None = None):
         self.comm, self.rule = comm, rule
         self.coincident_distance = coincident_distance
-        self.deformable = deformable
+        self.deformable = np.asarray(deformable, bool)
+        self.refined = (self.deformable if refined is None
+                        else np.asarray(refined, bool) & self.deformable)
+        if rule is not None and not self.refined.any():
+            self.rule = None          # no body to refine: the plain coincidence rule
         self.renumbering: Renumbering | None = None
 
     @property
@@ -84,7 +89,7 @@ class Refiner:
                     mass_receivers(p.x, p.body, coincident), len(coincident))
         # the initial overlap check's, on the first step (the cloud has not moved)
         triangulation = remesher.pending or remesher.triangulate(p, step=step)
-        found = refinement_plan(p, triangulation, self.deformable, self.rule, coincident)
+        found = refinement_plan(p, triangulation, self.refined, self.rule, coincident)
         # nothing to do: Step I takes this triangulation rather than redo it
         remesher.pending = triangulation if found is None else None
         if found is None:
@@ -116,4 +121,4 @@ class Refiner:
         if self.rule is None:
             return False
         coincident = coincident_removals(p, self.deformable, self.coincident_distance)
-        return refinement_plan(p, shapes, self.deformable, self.rule, coincident) is not None
+        return refinement_plan(p, shapes, self.refined, self.rule, coincident) is not None
