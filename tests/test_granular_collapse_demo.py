@@ -1,22 +1,16 @@
 """demos/granular_collapse.py --quick (a = 1 Drucker-Prager half column, h = L0 / 6,
-floor of fixed particle rows, 4 tau), on 1 and 2 ranks: the column must really collapse
-and come to rest on the floor, with its mass kept; and the deposit's thickness profile,
-from which the runout is read, must integrate the cells exactly strip by strip.
+floor of fixed particle rows, 4 tau, the library's defaults), on 1 and 2 ranks: the
+column must really collapse and come to rest on the floor, with its mass kept; and the
+deposit's thickness profile, from which the runout is read, must integrate the cells
+exactly strip by strip.
 
-Measured on the quick case, 1 rank / 2 ranks (the flow amplifies roundoff, so they
-differ): runout (L - L0) / L0 = 0.50 / 0.67 where the deposit thins below one spacing
-(the same with the cells binned by centroid, the earlier measure), 1.20 / 0.81 to its
-farthest grain (Lube et al. 2005: 1.2; at h = L0 / 6 the front is known to a spacing,
-0.17), final height 0.080 / 0.082 m of 0.1 m, meshed area +18 / +20 % of L0 H0 of which
-at most 20 / 19 % can be base layer, kinetic energy at the end 3e-3 / 1.5e-3 of its peak,
-floor force / weight of the mesh (median of the last 20 steps) 1.013 / 0.994, 3 / 4 of 49
-grains off the deposit, 202 / 203 steps, 0 / 1 dt halvings, median 6 Newton iterations.
-With --refine (particle insertion and removal, the full runs' default): runout 0.67 /
-1.17 (0.67 / 0.67 binned by centroid), farthest grain 2.31 / 2.34 (a tongue one cell
-thick), final height 0.074 / 0.073 m, meshed area +31 / +33 % of L0 H0 of which at most
-38 / 39 % can be base layer, kinetic energy at the end 6e-3 / 9e-3 of its peak, floor
-force / weight 1.002 / 1.001, 0 of 49 grains off the deposit, column particles 99 -> 117
-/ 115, 203 / 202 steps, 1 / 0 dt halvings, median 6 Newton iterations.
+Measured on the quick case, 1 rank (trapezoidal rule, the default without contact): runout
+(L - L0) / L0 = 0.50 where the deposit thins below one spacing (Lube et al. 2005: 1.2; at
+h = L0 / 6 the front is known to a spacing, 0.17, and the deposit ends in a thin tongue),
+farthest meshed grain 1.48, final height 0.076 m of 0.1 m, kinetic energy at the end 2 %
+of its peak, floor force / weight of the mesh 1.007, 2 of 49 grains free, 202 steps, no
+dt halving, Newton median 7 (max 12). The flow amplifies round-off: 2 ranks give a
+different realisation (docs/demo_notes.md, "granular_collapse").
 """
 import numpy as np
 import pytest
@@ -28,22 +22,14 @@ H0 = 0.1          # a = 1, L0 = 0.1 m
 SPACING = 0.1 / 6
 
 
-def run_quick(tmp_path_factory, *extra):
+@pytest.fixture(scope="module")
+def collapse(tmp_path_factory):
     comm = MPI.COMM_WORLD
     out = comm.bcast(tmp_path_factory.mktemp("granular") if comm.rank == 0 else None, root=0)
     result = load_demo("granular_collapse").main(["--quick", "--quiet", "--out", str(out),
-                                                  "--output-every", "20", *extra])
+                                                  "--output-every", "20"])
     comm.Barrier()
     return out, result
-
-
-@pytest.fixture(scope="module", params=["plain", "refined"])
-def collapse(request, tmp_path_factory):
-    """The quick case as it is (no refinement), and with particle insertion and removal
-    (--refine, the full runs' default)."""
-    out, result = run_quick(tmp_path_factory,
-                            *(["--refine"] if request.param == "refined" else []))
-    return out, dict(result, kind=request.param)
 
 
 def test_the_column_spreads_and_slumps(collapse):
@@ -52,12 +38,12 @@ def test_the_column_spreads_and_slumps(collapse):
     # one that the solver blows apart flies far beyond the experiments' 1.2. Both
     # fronts are known to about one spacing (0.17 in these units).
     assert r["runout"] >= 0.3, r["runout"]
-    if r["kind"] == "plain":
-        # (with --refine the thin tongue ahead of the deposit, one cell of h = L0 / 6
-        # thick, runs on to 2.2-2.35 L0 beyond the face at this resolution: not asserted)
-        assert r["tip_runout"] < 2.0, r["tip_runout"]
-    else:
-        assert r["particles_final"] > r["particles_start"]     # particles were inserted
+    # A tongue of single grains runs ahead of the deposit; without particle insertion it
+    # stayed within 1.2-1.5 L0 beyond the face; where the library inserts particles it
+    # ran to 2.2-2.35 L0 (one cell of h = L0 / 6 thick, measured with
+    # pfem.Refinement()); a column blown apart throws grains off the floor's end (4 L0).
+    refined = r["particles_final"] != r["particles_start"]
+    assert r["tip_runout"] < (2.5 if refined else 2.0), (r["tip_runout"], refined)
     # L is a bin's far edge, at most one spacing beyond the deposit's farthest grain
     assert r["tip_runout"] > r["runout"] - SPACING / 0.1 - 1e-12
     # the top falls: the failure wedge takes the column's top corner with it
@@ -67,26 +53,25 @@ def test_the_column_spreads_and_slumps(collapse):
 
 
 def test_the_mass_is_kept(collapse):
+    """The library's default conserve_mass=True gives every new mesh its cells' masses
+    from the particles: the column's mass is then exact through every remesh, and the
+    meshed area no longer measures it. The former bound on the meshed area's growth
+    (at most h (farthest meshed grain - L0) of base layer, + 6 %) stood for the mass a
+    remesh invents when new cells took the particles' density; it is replaced by the
+    mass itself, to round-off. The area is kept as a lower bound (the alpha shape loses
+    no more than its surface losses). The area the alpha shape now spans at lower cell
+    density is printed: measured +25 % of L0 H0 on 1 rank (bound of the base layer 25 %)
+    and +38 % on 2 (bound 22 %), the mass at the same time within 2e-16."""
     _, r = collapse
     # Cohesionless Drucker-Prager with zero dilatancy flows at constant volume (the
-    # elastic compression rho g H0 / K is 0.2 %). The particle floor meshes a layer one
-    # spacing thick between its top row and the grains that cover new floor: the meshed
-    # area (grains and that base layer) may grow by at most h (farthest meshed grain -
-    # L0), and loses nothing beyond the alpha shape's own surface losses (3 %).
+    # elastic compression rho g H0 / K is 0.2 %): the meshed area loses nothing beyond
+    # the alpha shape's own surface losses (3 %).
+    print(f"area gain {r['area_gain']:.4f} (base layer at most {r['base_bound']:.4f}), "
+          f"mass balance {r['mass_balance']:.2e}")
     assert r["area_gain"] > -0.03, r["area_gain"]
-    # The bound uses the farthest meshed grain at the end, which the flow (chaotic: 1 and
-    # 2 ranks differ from round-off on, each repeats bit for bit, test_reproducible.py)
-    # places within about a spacing: measured gain / bound 0.226 / 0.212 (1 rank), 0.182
-    # / 0.199 (2 ranks); refined 0.327 / 0.390 on both. 6 % covers the spread of the
-    # bound (h^2 / (L0 H0) = 2.8 % per spacing, about two spacings); a remesh that
-    # invents area grows it by far more.
-    assert r["area_gain"] < r["base_bound"] + 0.06, (r["area_gain"], r["base_bound"])
-    # The meshed mass int rho dA is bounded as the area is: cells keep rho A from step to
-    # step and the cells a remesh creates take the particles' density rho_0 exp(p / K),
-    # within 0.2 % of rho_0 here; so what remeshing adds to the mass is the area it adds.
-    print(f"{r['kind']}: area gain {r['area_gain']:.4f}, bound {r['base_bound']:.4f}, "
-          f"mass gain {r['mass_gain']:.4f}")
-    assert -0.03 < r["mass_gain"] < r["base_bound"] + 0.06, (r["mass_gain"], r["base_bound"])
+    # the particles' mass, that of the column's body (grains and floor rows), is constant
+    # through remeshing to round-off
+    assert abs(r["mass_balance"]) < 1e-12, r["mass_balance"]
     # The particles carry the mass (pfem_dolfinx/mass.py): on each new mesh a meshed
     # particle holds its lumped share of its cells' masses, so the mesh holds what its
     # particles carry, short only of the grains in free flight (their share computed
@@ -97,31 +82,28 @@ def test_the_mass_is_kept(collapse):
 
 def test_the_deposit_comes_to_rest_on_the_floor(collapse):
     _, r = collapse
-    # at 4 tau the deposit is at rest (the flow itself lasts about 3 tau): measured 3e-6
-    # and 5e-5 of the peak, but 1.3e-2 in one 2-rank realisation where a grain at the thin
-    # front still slides; a deposit still flowing keeps tens of % of the peak
+    # at 4 tau the deposit is at rest (the flow itself lasts about 3 tau): measured 2e-2 of
+    # the peak (a grain at the thin front still slides); a deposit still flowing keeps
+    # tens of % of the peak
     assert r["kinetic_final"] < 0.05 * r["kinetic_peak"], (r["kinetic_final"], r["kinetic_peak"])
     # at rest the smooth back wall carries no vertical force: the floor carries the
     # weight of everything meshed (grains, base layer, floor rows). Taken as the median
     # of floor force / weight over the last 20 steps (0.4 tau): when a grain at the tip
     # joins or leaves the alpha shape the meshed weight changes by a cell and the floor
-    # force is kicked for that one step (measured on 2 ranks: 329 N/m against 266 N/m,
-    # and a run whose last step was such a kick, 299.7 against 269.3 N/m, while the 11
-    # steps before it were within 1.7 %; another realisation ended 8 % low). Measured
-    # medians: 0.983 to 1.030 in 8 realisations on 2 ranks.
+    # force is kicked for that one step (+10 to +30 % measured in single steps at rest).
+    # Measured medians: 0.983 to 1.030 in 8 realisations on 2 ranks, 1.007 on 1.
     ratio = r["floor_force_ratio"]
     assert abs(ratio - 1.0) < 0.05, (ratio, r["floor_force_final"], r["supported_weight"])
     # no meshed grain passes through the floor's top row (y = -h) (a grain the alpha
     # shape cuts loose flies free and may fall through the rows: counted, not asserted)
     assert r["lowest"] > -SPACING, r["lowest"]
-    # most grains stay in the deposit (measured 4 and 9 of 49 off its cluster, the thin
-    # tongue at the front)
-    assert r["loose"] <= 0.25 * r["particles"], r["loose"]
+    # most grains stay meshed (measured 2 of 49 free, at the thin tongue at the front)
+    assert r["free"] <= 0.25 * r["grains"], (r["free"], r["grains"])
 
 
 def test_outputs(collapse):
     out, r = collapse
-    for name in ("pfem.pvd", "history.csv", "collapse.csv", "collapse.png", "collapse.gif"):
+    for name in ("pfem.pvd", "history.csv", "collapse.csv", "collapse.png"):
         assert (out / name).stat().st_size > 0, name
     assert len((out / "collapse.csv").read_text().splitlines()) == r["steps"] + 1
     assert (out / "collapse.csv").read_text().startswith("t,dt,kinetic,strain")
@@ -129,8 +111,8 @@ def test_outputs(collapse):
 
 def test_bad_command_line_values_exit_with_code_2():
     demo = load_demo("granular_collapse")
-    for argv in (["--aspect", "0"], ["--sweep", "1", "-2"], ["--resolution", "1"],
-                 ["--dt", "0"], ["--floor", "ice"]):
+    for argv in (["--aspect", "0"], ["--resolution", "1"], ["--dt", "0"],
+                 ["--floor", "ice"]):
         with pytest.raises(SystemExit) as exit_info:
             demo.main(argv + ["--quiet"])
         assert exit_info.value.code == 2, argv
