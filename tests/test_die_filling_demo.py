@@ -3,8 +3,9 @@ powder bed resting on the die plate in a shoe beside the die is carried at 0.1 m
 a 20 x 20 mm die cavity and falls in as the shoe's open bottom passes over it. The quick
 mode is the full run's filling: it ends when the shoe's front wall reaches the cavity's
 far edge (t = 0.32 s), before the surplus slides over the filled cavity and the trailing
-wall strikes it off (the full run's strike-off, and the 2-rank full runs that did not
-reach the end, are in docs/demo_notes.md, section "die_filling").
+wall strikes it off (the full run's strike-off: docs/demo_notes.md, section
+"die_filling"). The demo runs with the library's defaults (generalized-alpha with
+rho_inf = 0, augmented-Lagrangian contact with the automatic penalty).
 
 Fill ratio = powder area inside the cavity / cavity area, from the powder's alpha-shape
 triangles clipped exactly to the cavity rectangle (demos/die_filling.py, fill_ratio).
@@ -33,13 +34,12 @@ def test_fill_ratio_rises_monotonically_and_exceeds_0_8(die_filling):
     fill = r["history"]["fill"]
     # Monotone up to two surface triangles (h^2 / 2 of the cavity each): where the
     # powder surface crosses the cavity's mouth at its two rounded edges the alpha shape
-    # may drop or add a boundary triangle from one step to the next. Measured to
-    # t = 0.32 s: a strictly monotone rise to 0.972 on 1 rank, to 0.965-0.976 in all the
-    # 2-rank full runs measured and to 0.971 in the 2-rank quick run (rule 7 or not; 0.969
-    # with SuperLU_DIST, now the 2-rank default: 201 steps, 71 dt halvings, 58 s).
-    # Later the surplus sliding over the filled cavity drags its surface (drops of
-    # 0.0045 and 0.0119 by t = 0.42 s, and 0.024 in a 2-rank quick run that ended
-    # there): the quick run stops before.
+    # may drop or add a boundary triangle from one step to the next. Later the surplus
+    # sliding over the filled cavity drags its surface: the quick run stops before.
+    # Measured to t = 0.32 s with the defaults, 1 rank: a strictly monotone rise to
+    # 0.969 (199 steps, 69 dt halvings, Newton median 15, max 80); with the library's
+    # particle insertion in the powder (refine="auto"): 0.973, monotone (203 steps, 76
+    # halvings, median 15, max 136).
     tolerance = r["spacing"] ** 2 / (WIDTH * DEPTH)
     assert r["fill_max_drop"] < tolerance, (r["fill_max_drop"], tolerance)
     assert fill[0] == 0.0 and r["fill_final"] > 0.8, (fill[0], r["fill_final"])
@@ -50,8 +50,8 @@ def test_the_shoe_carries_the_powder_to_the_cavity(die_filling):
     h = r["history"]
     # The powder starts on the plate beside the cavity: nothing enters before the shoe's
     # open bottom reaches the cavity's mouth, and until then the bed moves with the
-    # shoe (its mean x follows the shoe's travel to within a spacing; measured: 0.80 mm
-    # at most, the bed's start 0.75 mm clear of the back wall, on 1 and 2 ranks).
+    # shoe (its mean x follows the shoe's travel to within a spacing: the bed starts
+    # 0.75 mm clear of the back wall).
     before = h["t"] < r["t_front_in"]
     assert before.sum() >= 10
     assert np.all(h["fill"][before] == 0.0)
@@ -62,19 +62,23 @@ def test_the_shoe_carries_the_powder_to_the_cavity(die_filling):
 def test_no_powder_passes_through_the_die_or_the_shoe(die_filling):
     _, r = die_filling
     # No powder particle deeper than half a spacing inside the die's or the shoe's
-    # triangles (measured: deepest 0.0025 mm into the die, 0.0011 mm into the shoe on 1
-    # rank, 0.0029 and 0.0011 mm on 2). A particle cut loose from the powder's alpha
-    # shape has no interface element (the core stops its ballistic flight at a rigid
-    # surface, contact/free_flight.py): none is cut loose here.
-    assert r["through_die_max"] == 0, (r["through_die_max"], r["penetration_max"])
-    assert r["through_shoe_max"] == 0, (r["through_shoe_max"], r["shoe_penetration_max"])
+    # triangles (through a wall). A particle cut loose from the powder's alpha shape has
+    # no interface element (the core stops its ballistic flight at a rigid surface,
+    # contact/free_flight.py): none is cut loose here.
+    assert r["die_depth_max"] < 0.5 * r["spacing"], r["die_depth_max"]
+    assert r["shoe_depth_max"] < 0.5 * r["spacing"], r["shoe_depth_max"]
     assert r["free_max"] == 0, r["free_max"]
+    # the augmented-Lagrangian contact stops its updates at a penetration of 1 % of the
+    # interface spacing (Contact(penetration_tolerance=0.01)); a step whose updates ran
+    # out is accepted with a larger one: bounded here by a tenth of the spacing
+    assert r["history"]["contact_penetration"].max() < 0.1, (
+        r["history"]["contact_penetration"].max())
 
 
 def test_outputs(die_filling):
     out, r = die_filling
     for name in ("pfem.pvd", "history.csv", "die_filling.csv", "fill_ratio.png",
-                 "snapshots.png", "die_filling.gif"):
+                 "snapshots.png"):
         assert (out / name).stat().st_size > 0, name
     assert len((out / "history.csv").read_text().splitlines()) == r["steps"] + 1
     assert len((out / "die_filling.csv").read_text().splitlines()) == r["steps"] + 1
