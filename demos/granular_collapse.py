@@ -178,10 +178,12 @@ def main(argv=None):
         if sim.step_index in (1, int(0.25 * t_end / dt), int(0.5 * t_end / dt)):
             frames.append(snapshot(sim))
 
-    def snapshot(sim):
+    def snapshot(sim):              # rank 0: the cells with a grain (not the floor's own)
+        def grain_cells():
+            cells, grains = sim.alpha_shape("column").cells, ~sim.supported("column").all(axis=1)
+            return cells[grains[cells].any(axis=1)]
         return sim.on_rank0(lambda: dict(t=sim.time, x=sim.positions("column"),
-                                          eps_p=sim.field("column", "eps_p"),
-                                          cells=sim.alpha_shape("column").cells))
+                                          eps_p=sim.field("column", "eps_p"), cells=grain_cells()))
 
     wall = run_with_output(sim, t_end, record, out, args.output_every, comm)
     frames.append(snapshot(sim))
