@@ -28,7 +28,7 @@ from .loading import LoadRamp, load_values
 from .newton import reason_name, reason_text
 from .particles import ParticleState
 from .remesh.remesher import RemeshShortcuts, Remesher
-from .remesh.insertion import Refinement
+from .remesh.insertion import AUTO_REFINEMENT, Refinement
 from .remesh.refiner import Refiner
 from .scene_checks import (check_alpha_shapes, check_boundary_conditions,
                            check_identical_on_ranks, check_loads_on_boundary,
@@ -191,8 +191,9 @@ class Simulation:
     Gauss history of triangles that survive the remesh unchanged; smoothing: how Step II
     maps Gauss increments to particles, "lumped" (the paper's lumped L2 projection) or
     "patch" (default: linearly exact least-squares patch recovery);
-    refine: "auto" (default: pfem.Refinement() on the plastic bodies, J2Plastic and
-    DruckerPrager, whose flow stretches the cloud, none on elastic ones), None (the
+    refine: "auto" (default: pfem.Refinement(max_edge=2.2, min_distance=0.35) on the
+    plastic bodies, J2Plastic and DruckerPrager, whose flow stretches the cloud, none on
+    elastic ones; remesh/insertion.py, AUTO_REFINEMENT), None (the
     particles are the bodies' initial ones throughout) or a pfem.Refinement (on every
     deformable body): at every remesh, particles are inserted at the midpoints of cell
     edges longer than refine.max_edge h and removed where two come closer than
@@ -299,10 +300,10 @@ class Simulation:
                                  [is_rigid(m) for m in self._materials], self._contact_pairs(),
                                  self.alpha, scene.contact.alpha, transfer == "persist",
                                  shortcuts, remesh, remesh_interval)
-        # "auto": a plastic flow stretches the cloud (the upset billet's cells reach twice
-        # their width at 50 %, past the alpha test); an elastic body's stays near its own
+        # "auto": a plastic flow stretches the cloud (the upset billet's side cells pass
+        # the alpha test's limit from 44 % on); an elastic body's stays near its own
         plastic = np.array([_is_plastic(m) for m in self._materials])
-        self.refiner = Refiner(comm, Refinement() if refine == "auto" else refine,
+        self.refiner = Refiner(comm, AUTO_REFINEMENT if refine == "auto" else refine,
                                coincident_distance, ~self.remesher.rigid,
                                plastic if refine == "auto" else None)
         self._mesh_keys = None

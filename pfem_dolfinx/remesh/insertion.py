@@ -55,7 +55,7 @@ from scipy.spatial import cKDTree
 from pfem_dolfinx.keys import key_digits, lookup, pair_keys
 from pfem_dolfinx.remesh.alpha_shape import triangle_areas
 
-__all__ = ["Refinement", "close_pairs", "coincident_particles", "coincident_removals",
+__all__ = ["AUTO_REFINEMENT", "Refinement", "close_pairs", "coincident_particles", "coincident_removals",
            "crowded_particles", "insertion_edges", "refinement_plan", "renumbered_cell_state",
            "interior_edges", "interpolate_on_edges", "long_edges", "mass_receivers",
            "mass_shares", "refined_arrays", "refined_masses",
@@ -96,6 +96,17 @@ class Refinement:
             raise ValueError(f"Refinement: min_distance must be <= max_edge - 1 = "
                              f"{self.max_edge - 1.0:g} spacings (the gap a removal leaves must not "
                              f"be split again), got {self.min_distance}")
+
+
+# Simulation(refine="auto")'s rule for plastic bodies: insert only where the cloud has
+# stretched well past a grid cell (the alpha test, circumradius < 1.3 h, drops a right
+# triangle whose long edge exceeds 2.6 h), remove only where particles crowd beyond a
+# halving of the spacing. The homogeneous upsetting of a square grid to 50 % (cells
+# 2 h x 0.5 h, diagonal 2.06 h) needs neither and gets neither; with max_edge 1.6 every
+# rectangle's diagonal was split at 40 %, the new centre points made flat boundary
+# triangles (circumradius 1.31 h) that the alpha test dropped (area -5 %) and SNES
+# failed; min_distance 0.5 would remove particles of a uniform 50 % compression.
+AUTO_REFINEMENT = Refinement(max_edge=2.2, min_distance=0.35)
 
 
 def interior_edges(cells):
