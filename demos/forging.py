@@ -1,57 +1,39 @@
 """Upsetting (open-die forging) of a billet between two rigid platens with Coulomb friction.
 
-A rectangular steel billet, 1.0 mm wide and 1.5 mm high (plane strain, per mm of depth),
-is squeezed to half its height between two flat pfem.Rigid() platens 3 mm wide: the
-bottom one stays put, the top one moves down at v = 1 mm/s (body.prescribe). The billet
-touches them through the penalty contact with Coulomb friction mu = 0.2 (--friction;
-scene.contact_between). Nothing else holds it but the symmetry: the particles on its
-axis x = 0 are fixed in x (what symmetry imposes anyway), which removes the horizontal
-translation and the rotation a frictionless billet would otherwise have; vertically it
-is held by the two contacts alone.
+A steel billet, 1.0 mm wide and 1.5 mm high (plane strain, per mm of depth), is squeezed
+to half its height between two flat pfem.Rigid() platens 3 mm wide: the bottom one stays
+put, the top one moves down at v = 1 mm/s (body.prescribe). Billet and platens touch
+with Coulomb friction mu = 0.2 (--friction; scene.contact_between). The particles on the
+symmetry axis x = 0 are fixed in x (what symmetry imposes; it removes the horizontal
+translation and the rotation); vertically the billet is held by the two contacts alone.
+The platens' particles lie on the billet's grid.
 
-Material: J2 plasticity with linear isotropic hardening, mild-steel-like numbers in the
-mm / MPa / tonne / s system: E = 210 GPa, nu = 0.3, sigma_y = 250 MPa + H eps_p with
-H = 400 MPa, rho = 7.85e-9 t/mm^3. Forces come out in N per mm of depth.
+Material: J2 plasticity with linear isotropic hardening in the mm / MPa / tonne / s
+system: E = 210 GPa, nu = 0.3, sigma_y = 250 MPa + H eps_p, H = 400 MPa,
+rho = 7.85e-9 t/mm^3. Forces are in N per mm of depth. Quasi-static (quasi_static=True):
+an elastic wave crosses the billet in 0.25 us, 1e6 times faster than the platen moves a
+spacing; 100 steps to 50 % reduction.
 
-Quasi-static, not dynamic: forging at platen speeds of mm/s is ~1e6 times slower than an
-elastic wave crossing the billet (c = 6 km/s = 6e6 mm/s, 1.5 mm in 0.25 us), so inertia
-is negligible. `quasi_static=True` drops the mass term; each step solves equilibrium for
-one platen increment (100 steps to 50 %: 0.0075 mm = 0.15 spacing per step). Every step
-the particles are re-triangulated (remesh="always"), with alpha = 2.0, since the cloud
-stretches 2x sideways, and the backtracking line search "bt", which passes the small
-out-of-balance force a remesh leaves.
+Platen force F = -sim.contact_force("billet", "top")[1] (the bottom platen's is equal
+and opposite), against the slab method for plane-strain upsetting with sliding Coulomb
+friction. A slab dx of the billet (height h, x from the axis) balances the friction of
+both platens: h dp/dx = -2 mu p, from p = 2k at the free edge x = w/2, so
+p = 2k exp(mu (w - 2|x|) / h) ~ 2k (1 + mu (w - 2|x|) / h), whose mean over the face is
+    p_mean = 2k (1 + mu w / (2 h)),     F = p_mean w,
+w the full contact width (the extent of the billet particles within 0.1 spacing of the
+top platen), h the current height (the platens' distance), k = sigma_y(eps) / sqrt 3 at
+the homogeneous plane-strain strain eps = (2 / sqrt 3) ln(h0 / h). With mu = 0 the
+upsetting is homogeneous and F = 2 k w exactly (to the elastic strain).
 
-Platen force: the contact force of the top platen on the billet,
-F = -sim.contact_force("billet", "top")[1]; the bottom platen's must be equal and
-opposite (quasi-static equilibrium of the free billet). It is compared with the slab
-method for plane-strain upsetting with Coulomb friction,
-F = 2 k w (1 + mu w / (4 h)), k = sigma_y(eps) / sqrt 3 at the homogeneous strain
-eps = (2 / sqrt 3) ln(h0 / h), h the current height and w the measured contact face
-width (billet particles within 0.1 spacing of the platen face). With mu = 0 the upsetting
-is homogeneous and this is exact (the test suite checks --friction 0 --quick to 1 %).
+Outputs in --out: pfem.pvd (displacement, velocity, von Mises, pressure, eps_p, stress),
+eps_p.png (deformed billet coloured by equivalent plastic strain), force.png (platen
+force against the reduction, with the slab estimate), forging.gif, history.csv (per step:
+energies, Newton iterations, stage times), forging.csv (per step: reduction, platen
+forces, billet area, row widths, contact width, penetration, energies, Newton iterations,
+slab estimate). Measured figures: docs/demo_notes.md, section "forging".
 
-Contact law of the billet-platen pairs (public options): penalty_factor 1
-(E_p = E = 210 GPa on the interface strain g / h; --penalty-factor) and
-tangential_ratio 0.01 (stick penalty E_t = 0.01 E_p; --tangential-ratio), instead of the
-library defaults 100 and 0.1. The penetration is then t_N h / E_p, 0.4 % of the spacing
-at 900 MPa contact pressure; the stiff defaults fail once the sides fold over onto the
-platens. The platens' particles lie on the billet's grid (the billet's face particles
-start on platen particles): on a shifted grid a billet particle at the end of the contact
-face can get no interface element and sink into the platen.
-
-Measured forces against the slab method, the penalty table and the shifted grids:
-docs/demo_notes.md, section "forging".
-
-Outputs in --out: pfem.pvd (pfem.Output series from t = 0: displacement, velocity,
-von Mises, pressure, eps_p, stress and the body of each particle and cell), eps_p.png (deformed
-billet coloured by equivalent plastic strain), force.png (platen force vs height
-reduction, with the slab estimate), forging.gif (animation), history.csv (per step:
-energies, Newton iterations, stage times), forging.csv (per step: reduction, top and
-bottom platen forces, billet area, row widths, penetration, energies, Newton iterations,
-slab estimate).
-
-Default: spacing 0.05 mm, 50 % reduction in 100 steps; --quick: spacing 0.1 mm, 10 %
-in 20 steps.
+Default: spacing 0.05 mm, 50 % reduction in 100 steps; --quick: spacing 0.1 mm, 10 % in
+20 steps.
 
     mpirun -n 2 python demos/forging.py --out results/forging
     python demos/forging.py --quick          # 10 % reduction, coarse (the test suite)
@@ -73,13 +55,13 @@ STEEL = dict(E=210e3, nu=0.3, rho=7.85e-9, yield_stress=250.0, hardening=400.0)
 
 
 def make_bodies(spacing, platen_rows=3):
-    """[billet, bottom platen, top platen]. The billet (first: its particles are global
-    ids 0..N-1) is held in x on its symmetry axis x = 0 only; vertically it is held by
-    the platens' contact alone. The rigid platens, PLATEN_WIDTH wide (wider than the
-    final contact face: a billet particle facing a platen's convex corner would get no
-    interface element) and `platen_rows` particle rows thick, touch the billet's faces
-    on the billet's own grid (see the module docstring). The top one moves down at
-    VELOCITY; the bottom one stays put."""
+    """[billet, bottom platen, top platen]. The billet is held in x on its symmetry axis
+    x = 0 only; vertically by the platens' contact alone. The rigid platens,
+    PLATEN_WIDTH wide (wider than the final contact face) and `platen_rows` particle
+    rows thick, touch the billet's faces on the billet's own grid (a billet particle
+    that has just slid past a platen particle of a shifted grid can miss its interface
+    element: docs/demo_notes.md, "forging"). The top one moves down at VELOCITY; the
+    bottom one stays put."""
     billet = pfem.Body.rectangle("billet", corner=(-0.5 * WIDTH, 0.0), size=(WIDTH, HEIGHT),
                                  spacing=spacing, material=pfem.J2Plastic(**STEEL))
     billet.fix(lambda x: np.abs(x[:, 0]) < 1e-9 * WIDTH, components=(0,))
@@ -93,20 +75,12 @@ def make_bodies(spacing, platen_rows=3):
     return [billet, bottom, top]
 
 
-def billet_area(x, cells, n):
-    """Area (mm^2) of the billet's triangles (all vertices < n) at positions x."""
-    c = cells[(cells < n).all(axis=1)]
-    a, b, d = x[c[:, 0]], x[c[:, 1]], x[c[:, 2]]
-    return 0.5 * float(np.abs((b[:, 0] - a[:, 0]) * (d[:, 1] - a[:, 1])
-                              - (b[:, 1] - a[:, 1]) * (d[:, 0] - a[:, 0])).sum())
-
-
-def material_rows(x0):
-    """Indices of the billet's initial top row and of its row(s) nearest mid-height."""
-    top = np.flatnonzero(x0[:, 1] > HEIGHT - 1e-9 * HEIGHT)
-    distance = np.abs(x0[:, 1] - 0.5 * HEIGHT)
-    middle = np.flatnonzero(distance < distance.min() + 1e-9 * HEIGHT)
-    return top, middle
+def material_rows(x0, y_middle):
+    """Masks of the billet's particles on its initial top row and on its row at
+    y_middle (mm), from their initial positions x0 (N, 2) (mm; interpolated for the
+    particles the library inserts)."""
+    tol = 1e-9 * HEIGHT
+    return x0[:, 1] > HEIGHT - tol, np.abs(x0[:, 1] - y_middle) < tol
 
 
 def penetration(sim):
@@ -135,9 +109,8 @@ def plot_eps_p(path, frame, title):
 
 def _draw(ax, frame, vmax):
     from matplotlib.tri import Triangulation
-    x, cells, n = frame["x"], frame["cells"], frame["n"]
-    billet_cells = cells[(cells < n).all(axis=1)]
-    tri = Triangulation(x[:n, 0], x[:n, 1], billet_cells)
+    x = frame["x"]
+    tri = Triangulation(x[:, 0], x[:, 1], frame["cells"])
     shade = ax.tripcolor(tri, frame["eps_p"], shading="gouraud", cmap="inferno", vmin=0.0,
                          vmax=vmax)
     ax.triplot(tri, lw=0.15, color="w", alpha=0.35)
@@ -189,13 +162,14 @@ def plot_force(path, h, slab):
 
 def slab_force(reduction, face_width, friction):
     """Slab-method estimate of the platen force (N/mm) for plane-strain upsetting with
-    Coulomb friction: F = 2 k w (1 + mu w / (4 h)), k = sigma_y(eps) / sqrt(3) with the
-    homogeneous plane-strain equivalent strain eps = (2 / sqrt 3) ln(h0 / h), h the
-    current height and w the contact face width (mm)."""
+    sliding Coulomb friction (module docstring): F = 2 k w (1 + mu w / (2 h)),
+    k = sigma_y(eps) / sqrt(3) at the homogeneous plane-strain equivalent strain
+    eps = (2 / sqrt 3) ln(h0 / h), h the current height and w the full contact width
+    (mm)."""
     height = HEIGHT * (1.0 - reduction)
     strain = 2.0 / np.sqrt(3.0) * np.log(HEIGHT / height)
     k = (STEEL["yield_stress"] + STEEL["hardening"] * strain) / np.sqrt(3.0)
-    return 2.0 * k * face_width * (1.0 + friction * face_width / (4.0 * height))
+    return 2.0 * k * face_width * (1.0 + friction * face_width / (2.0 * height))
 
 
 def main(argv=None):
@@ -206,19 +180,11 @@ def main(argv=None):
                         help="final height reduction (fraction of 1.5 mm)")
     parser.add_argument("--friction", type=float, default=0.2,
                         help="Coulomb coefficient billet-platens")
-    parser.add_argument("--penalty-factor", type=float, default=1.0,
-                        help="contact penalty E_p / E of the billet-platen contact")
-    parser.add_argument("--tangential-ratio", type=float, default=0.01,
-                        help="stick penalty E_t / E_p of the billet-platen contact")
-    parser.add_argument("--alpha", type=float, default=2.0, help="alpha-shape parameter")
     args = parse(parser, argv, checks=[
         (lambda a: 0 < a.spacing <= 0.25, "--spacing must be in (0, 0.25] mm"),
         (lambda a: a.steps >= 1, "--steps must be >= 1"),
         (lambda a: 0 < a.reduction <= 0.6, "--reduction must be in (0, 0.6]"),
         (lambda a: a.friction >= 0, "--friction must be >= 0"),
-        (lambda a: a.penalty_factor > 0, "--penalty-factor must be > 0"),
-        (lambda a: a.tangential_ratio > 0, "--tangential-ratio must be > 0"),
-        (lambda a: a.alpha > 1, "--alpha must be > 1"),
         (lambda a: a.output_every >= 0, "--output-every must be >= 0")])
     if args.quick:
         args.spacing, args.reduction, args.steps = 0.1, 0.1, 20
@@ -229,16 +195,14 @@ def main(argv=None):
 
     bodies = make_bodies(args.spacing)
     n = len(bodies[0].points)
-    top_row, middle_row = material_rows(bodies[0].points)
+    rows_y = np.unique(bodies[0].points[:, 1])
+    y_middle = rows_y[np.argmin(np.abs(rows_y - 0.5 * HEIGHT))]
     thickness = np.ptp(bodies[1].points[:, 1])
     scene = pfem.Scene(bodies)
     for platen in ("bottom", "top"):
-        scene.contact_between("billet", platen, friction=args.friction,
-                              penalty_factor=args.penalty_factor,
-                              tangential_ratio=args.tangential_ratio)
+        scene.contact_between("billet", platen, friction=args.friction)
     t_end = args.reduction * HEIGHT / VELOCITY
-    sim = pfem.Simulation(scene, dt=t_end / args.steps, quasi_static=True, alpha=args.alpha,
-                          petsc_options={"snes_linesearch_type": "bt"},
+    sim = pfem.Simulation(scene, dt=t_end / args.steps, quasi_static=True,
                           progress=not args.quiet, checkpoint_every=args.checkpoint_every,
                           checkpoint_dir=out)
     if args.restart:        # histories below then cover the resumed part of the run
@@ -247,28 +211,29 @@ def main(argv=None):
     rows, frames = [], []
 
     def snapshot(sim):
-        x = sim.particles.x.copy()
         top_face = HEIGHT - VELOCITY * sim.time
-        return dict(x=x, n=n, eps_p=sim.particles.eps_p[:n].copy(),
-                    cells=sim.current_cells() if comm.rank == 0 else None,
+        shape = sim.alpha_shape("billet")              # rank 0; None on the others
+        return dict(x=sim.positions("billet"), eps_p=sim.field("billet", "eps_p"),
+                    cells=shape.cells if shape is not None else None,
                     reduction=VELOCITY * sim.time / HEIGHT,
                     platens=[(-thickness, 0.0), (top_face, top_face + thickness)])
 
     def record(sim, step):
-        x = sim.particles.x
-        area = comm.bcast(billet_area(x, sim.current_cells(), n) if comm.rank == 0 else None)
+        x = sim.positions("billet")
+        top_row, middle_row = material_rows(sim.initial_positions("billet"), y_middle)
         top_force = sim.contact_force("billet", "top")
         bottom_force = sim.contact_force("billet", "bottom")
         rows.append(dict(
             t=sim.time, reduction=VELOCITY * sim.time / HEIGHT, force=-top_force[1],
             bottom_force=bottom_force[1], top_shear=top_force[0],
-            support_reaction=sim.reaction("top")[1], area=area,
+            support_reaction=sim.reaction("top")[1], area=sim.mesh_area("billet"),
             top_row_width=float(np.ptp(x[top_row, 0])),
             middle_width=float(np.ptp(x[middle_row, 0])),
-            face_width=_face_width(x[:n], HEIGHT - VELOCITY * sim.time, args.spacing),
+            face_width=_face_width(x, HEIGHT - VELOCITY * sim.time, args.spacing),
             penetration=penetration(sim), strain_energy=step.strain_energy,
             contact_energy=step.contact_energy, external_work=step.external_work,
-            newton=step.newton_iterations, retries=step.retries))
+            newton=step.newton_iterations, augmentations=step.contact_augmentations,
+            retries=step.retries))
         if sim.step_index % frame_every == 0:
             frames.append(snapshot(sim))
 
@@ -281,7 +246,8 @@ def main(argv=None):
     bulk = material.E / (3.0 * (1.0 - 2.0 * material.nu))
     eps_p = sim.field("billet", "eps_p")
     summary = dict(
-        ranks=comm.size, particles=n, steps=sim.step_index, wall_s=wall,
+        ranks=comm.size, particles=n, particles_final=len(sim.positions("billet")),
+        steps=sim.step_index, wall_s=wall,
         friction=args.friction, reduction=float(h["reduction"][-1]),
         final_force=float(h["force"][-1]),
         force_balance=float(np.max(np.abs(h["force"] - h["bottom_force"]) / h["force"])),
@@ -289,6 +255,10 @@ def main(argv=None):
         area_change_max_percent=100.0 * float(np.abs(h["area"] / (WIDTH * HEIGHT) - 1.0).max()),
         elastic_area_change_percent=-100.0 * float(np.mean(pressure)) / bulk,
         newton_median=float(np.median(h["newton"])), newton_max=int(h["newton"].max()),
+        # a step's Newton solves: the first and one after each Uzawa update of the
+        # contact multipliers (each attempt's, a dt cut's included, are in "newton")
+        newton_per_solve_median=float(np.median(h["newton"] / (1 + h["augmentations"]))),
+        augmentations_median=float(np.median(h["augmentations"])),
         retries=int(h["retries"].sum()), eps_p_max=float(eps_p.max()),
         eps_p_min=float(eps_p.min()),
         penetration_percent=100.0 * float(h["penetration"].max()) / args.spacing,
@@ -320,11 +290,13 @@ def main(argv=None):
               f"{s['area_change_percent']:+.3f} % (max {s['area_change_max_percent']:.3f} %, "
               f"elastic compression alone {s['elastic_area_change_percent']:+.3f} %); "
               f"Newton per step median {s['newton_median']:.0f} (max {s['newton_max']}, "
-              f"{s['retries']} dt halvings)\n  eps_p max {s['eps_p_max']:.2f} "
+              f"{s['retries']} dt halvings; per solve {s['newton_per_solve_median']:.1f}, "
+              f"Uzawa updates per step {s['augmentations_median']:.0f})\n  eps_p max {s['eps_p_max']:.2f} "
               f"(min {s['eps_p_min']:.4f}); widths: mid-height row {s['middle_width']:.3f}, "
               f"top row {s['top_row_width']:.3f}, contact face {s['face_width']:.3f} mm; "
               f"max penetration {s['penetration_percent']:.3f} % of the spacing\n  "
-              f"{n} billet particles, {s['steps']} steps in {wall:.1f} s on {comm.size} "
+              f"{n} billet particles ({s['particles_final']} at the end), {s['steps']} "
+              f"steps in {wall:.1f} s on {comm.size} "
               f"rank(s); results in {out}/")
     return summary
 

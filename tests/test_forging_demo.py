@@ -9,6 +9,8 @@ PLANE_STRAIN_YIELD_FORCE = 2.0 / np.sqrt(3.0) * 250.0 * 1.0   # 2k x width (N/mm
 
 
 def test_forging_demo_quick(shared_tmp):
+    """mu = 0.2 with the library defaults: the platen force is the plane-strain yield
+    load and grows with the reduction, the area is kept, the billet barrels."""
     out = shared_tmp / "forging"
     summary = load_demo("forging").main(["--quick", "--quiet", "--out", str(out),
                                          "--output-every", "5"])
@@ -40,8 +42,12 @@ def test_forging_demo_quick(shared_tmp):
     assert summary["middle_width"] - summary["top_row_width"] > 0.05
     # The penalty keeps the platens out of the billet: penetration far below a spacing.
     assert summary["penetration_percent"] < 1.0
-    # SNES: quadratic Newton with the consistent tangent, at the demo's dt.
-    assert summary["newton_median"] <= 6
+    # SNES: quadratic Newton with the consistent tangent from the last step's solution
+    # converges in 3-5 iterates per solve (rtol 1e-10). A step solves once more after each
+    # Uzawa update of the contact pressures (1 per step here, as the pressure grows by
+    # ~2 % a step): the count per step is about twice that.
+    assert summary["newton_per_solve_median"] <= 5
+    assert summary["augmentations_median"] <= 2
     MPI.COMM_WORLD.Barrier()
     for name in ("pfem.pvd", "eps_p.png", "force.png", "forging.gif", "history.csv",
                  "forging.csv"):
