@@ -6,13 +6,16 @@ import numpy as np
 from .forms.momentum import newmark_rates
 from .validation import finite_number
 
-__all__ = ["Clock", "GeneralizedAlpha", "Newmark", "time_integrator", "CONTACT_RHO_INF"]
+__all__ = ["Clock", "GeneralizedAlpha", "Newmark", "time_integrator", "DISSIPATIVE_RHO_INF"]
 
-# rho_inf of scenes with contact (or impact): the trapezoidal rule (rho_inf = 1) keeps
-# the ringing of the stiff penalty springs for ever, which biases friction and gains
-# energy over impacts; of 1, 0.5, 0.2 and 0, 0 stops an elastic block landing on an
-# incline with mu > tan(theta) soonest (docs/method.md, section 3.2).
-CONTACT_RHO_INF = 0.0
+# rho_inf of scenes with contact (or impact) or plastic flow: the trapezoidal rule
+# (rho_inf = 1) keeps the ringing of the stiff contact springs for ever, which biases
+# friction and gains energy over impacts; of 1, 0.5, 0.2 and 0, 0 stops an elastic block
+# landing on an incline with mu > tan(theta) soonest (docs/method.md, section 3.2). A
+# flowing plastic body is remeshed and refined as it goes, and the noise each new mesh
+# leaves in a_n is kept by the trapezoidal rule: the granular collapse with insertion
+# inverted a cell at t = 0.335 s with rho_inf = 1 and runs with 0.
+DISSIPATIVE_RHO_INF = 0.0
 
 
 @dataclass
@@ -173,12 +176,13 @@ def Newmark(beta: float = 0.25, gamma: float = 0.5, quasi_static: bool = False):
 
 
 def time_integrator(beta=None, gamma=None, rho_inf=None, quasi_static=False,
-                    contact=False) -> GeneralizedAlpha:
+                    dissipative=False) -> GeneralizedAlpha:
     """The time integrator of Simulation(beta=, gamma=, rho_inf=, quasi_static=): Newmark
     when beta or gamma is given (the other then 1/4 or 1/2); else generalized-alpha with
-    rho_inf, by default (None) 1 (the trapezoidal rule) without contact and
-    CONTACT_RHO_INF for a scene with contact (`contact`: it has a pair of bodies that can
-    touch). A quasi-static run takes no rho_inf but 1."""
+    rho_inf, by default (None) 1 (the trapezoidal rule) for elastic bodies without contact
+    and DISSIPATIVE_RHO_INF for a scene with contact or plastic flow (`dissipative`: it
+    has a pair of bodies that can touch, or a plastic body). A quasi-static run takes no
+    rho_inf but 1."""
     quasi_static = bool(quasi_static)
     if rho_inf is not None and (beta is not None or gamma is not None):
         given = ", ".join(f"{name}={value!r}" for name, value in (("beta", beta), ("gamma", gamma))
@@ -191,7 +195,7 @@ def time_integrator(beta=None, gamma=None, rho_inf=None, quasi_static=False,
                                         0.5 if gamma is None else finite_number("gamma", gamma),
                                         quasi_static)
     if rho_inf is None:
-        rho_inf = CONTACT_RHO_INF if contact and not quasi_static else 1.0
+        rho_inf = DISSIPATIVE_RHO_INF if dissipative and not quasi_static else 1.0
     return GeneralizedAlpha.from_rho_inf(rho_inf, quasi_static)
 
 

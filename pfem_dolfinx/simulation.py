@@ -168,9 +168,10 @@ class Simulation:
     dt (s): time step; rho_inf: generalized-alpha time integration (Chung-Hulbert,
     clock.GeneralizedAlpha), rho_inf in [0, 1] the spectral radius at omega dt ->
     infinity (1: none of the numerical dissipation; second order for every value),
-    default None: 1 (the trapezoidal rule, Newmark beta = 1/4, gamma = 1/2) for a scene
-    without contact and clock.CONTACT_RHO_INF = 0 for a scene with bodies that can
-    touch; beta, gamma: Newmark's method with these instead (alpha_m = alpha_f = 0; the one
+    default None: 1 (the trapezoidal rule, Newmark beta = 1/4, gamma = 1/2) for elastic
+    bodies without contact and clock.DISSIPATIVE_RHO_INF = 0 for a scene with bodies that
+    can touch or a plastic body; beta, gamma: Newmark's method with these instead
+    (alpha_m = alpha_f = 0; the one
     not given 1/4 or 1/2; not with rho_inf); alpha: alpha-shape parameter
     (> 1); remesh: "auto" (default: when the moved mesh is no longer the alpha shape
     Step I would build - an inverted or poor cell, a cell failing the alpha test, a
@@ -230,9 +231,10 @@ class Simulation:
         self.scene, self.comm = scene, comm
         check_identical_on_ranks(comm, scene)   # before any other collective
         dt = positive_number("dt", dt, "s")
+        contact = len(scene.bodies) > 1 and not all(is_rigid(b.material) for b in scene.bodies)
         self.integrator = time_integrator(
             beta, gamma, rho_inf, quasi_static,
-            contact=len(scene.bodies) > 1 and not all(is_rigid(b.material) for b in scene.bodies))
+            dissipative=contact or any(_is_plastic(b.material) for b in scene.bodies))
         self.alpha = finite_number("alpha", alpha)
         if self.alpha <= 1.0:
             raise ValueError(f"alpha must be > 1 (typically 1.2-1.5), got {self.alpha}")

@@ -10,7 +10,7 @@ import pytest
 from mpi4py import MPI
 
 import pfem_dolfinx as pfem
-from pfem_dolfinx.clock import CONTACT_RHO_INF, GeneralizedAlpha
+from pfem_dolfinx.clock import DISSIPATIVE_RHO_INF, GeneralizedAlpha
 
 from conftest import cantilever_body, tip_index
 
@@ -167,7 +167,7 @@ def test_landing_block_sticks_on_incline_with_defaults():
     0.7 s after the landing. The floor's
     support force balances the contact force (both end-of-step forces)."""
     sim, t, x, normal = incline()
-    assert sim.integrator == GeneralizedAlpha.from_rho_inf(CONTACT_RHO_INF)
+    assert sim.integrator == GeneralizedAlpha.from_rho_inf(DISSIPATIVE_RHO_INF)
     land = t[np.flatnonzero(normal > 0.0)[0]]
     window = (t >= land + 0.2 - 1e-9) & (t <= land + 0.7 + 1e-9)
     slip = np.ptp(x[window])
@@ -187,7 +187,7 @@ def test_dropped_disk_gains_no_energy_with_defaults():
                           pfem.LinearElastic(E=1e6, nu=0.3, rho=1000.0))
     sim = pfem.Simulation(pfem.Scene([floor, disk], gravity=(0.0, -G), contact=pfem.Contact()),
                           dt=0.005, progress=False)
-    assert sim.integrator == GeneralizedAlpha.from_rho_inf(CONTACT_RHO_INF)
+    assert sim.integrator == GeneralizedAlpha.from_rho_inf(DISSIPATIVE_RHO_INF)
     sim.run(0.5)
     mgh = sim.history[0].body_mass[1] * G * height
     total = np.array([r.total_energy for r in sim.history]) / mgh
