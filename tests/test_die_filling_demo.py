@@ -36,10 +36,9 @@ def test_fill_ratio_rises_monotonically_and_exceeds_0_8(die_filling):
     # powder surface crosses the cavity's mouth at its two rounded edges the alpha shape
     # may drop or add a boundary triangle from one step to the next. Later the surplus
     # sliding over the filled cavity drags its surface: the quick run stops before.
-    # Measured to t = 0.32 s with the defaults, 1 rank: a strictly monotone rise to
-    # 0.969 (199 steps, 69 dt halvings, Newton median 15, max 80); with the library's
-    # particle insertion in the powder (refine="auto"): 0.973, monotone (203 steps, 76
-    # halvings, median 15, max 136).
+    # Measured to t = 0.32 s with the defaults: a strictly monotone rise to 0.969 on 1
+    # rank (199 steps, 69 dt halvings, Newton median 15, max 80) and to 0.963 on 2 (201
+    # steps, 70 halvings, median 15, max 104).
     tolerance = r["spacing"] ** 2 / (WIDTH * DEPTH)
     assert r["fill_max_drop"] < tolerance, (r["fill_max_drop"], tolerance)
     assert fill[0] == 0.0 and r["fill_final"] > 0.8, (fill[0], r["fill_final"])
@@ -62,7 +61,7 @@ def test_the_shoe_carries_the_powder_to_the_cavity(die_filling):
 def test_no_powder_passes_through_the_die_or_the_shoe(die_filling):
     _, r = die_filling
     # No powder particle deeper than half a spacing inside the die's or the shoe's
-    # triangles (through a wall). A particle cut loose from the powder's alpha shape has
+    # triangles (through a wall; measured: deepest 1.2e-5 mm). A particle cut loose from the powder's alpha shape has
     # no interface element (the core stops its ballistic flight at a rigid surface,
     # contact/free_flight.py): none is cut loose here.
     assert r["die_depth_max"] < 0.5 * r["spacing"], r["die_depth_max"]

@@ -4,13 +4,13 @@ column must really collapse and come to rest on the floor, with its mass kept; a
 deposit's thickness profile, from which the runout is read, must integrate the cells
 exactly strip by strip.
 
-Measured on the quick case, 1 rank (trapezoidal rule, the default without contact): runout
-(L - L0) / L0 = 0.50 where the deposit thins below one spacing (Lube et al. 2005: 1.2; at
-h = L0 / 6 the front is known to a spacing, 0.17, and the deposit ends in a thin tongue),
-farthest meshed grain 1.48, final height 0.076 m of 0.1 m, kinetic energy at the end 2 %
-of its peak, floor force / weight of the mesh 1.007, 2 of 49 grains free, 202 steps, no
-dt halving, Newton median 7 (max 12). The flow amplifies round-off: 2 ranks give a
-different realisation (docs/demo_notes.md, "granular_collapse").
+Measured on the quick case with the library's defaults for a plastic body (generalized-
+alpha with rho_inf = 0, particle insertion refine="auto"), the same on 1 and 2 ranks:
+runout (L - L0) / L0 = 0.83 where the deposit thins below one spacing (Lube et al. 2005:
+1.2; at h = L0 / 6 the front is known to a spacing, 0.17, and the deposit ends in a thin
+tongue), farthest meshed grain 1.74, final height 0.078 m of 0.1 m, kinetic energy at the
+end 1.7 % of its peak, floor force / weight of the mesh 1.008, no grain free, 99 -> 101
+particles, 202 steps, no dt halving, Newton median 5 (max 10).
 """
 import numpy as np
 import pytest
@@ -38,10 +38,10 @@ def test_the_column_spreads_and_slumps(collapse):
     # one that the solver blows apart flies far beyond the experiments' 1.2. Both
     # fronts are known to about one spacing (0.17 in these units).
     assert r["runout"] >= 0.3, r["runout"]
-    # A tongue of single grains runs ahead of the deposit; without particle insertion it
-    # stayed within 1.2-1.5 L0 beyond the face; where the library inserts particles it
-    # ran to 2.2-2.35 L0 (one cell of h = L0 / 6 thick, measured with
-    # pfem.Refinement()); a column blown apart throws grains off the floor's end (4 L0).
+    # A tongue of single grains runs ahead of the deposit: without particle insertion it
+    # stayed within 1.2-1.5 L0 beyond the face, with the library's insertion 1.74 L0 (and
+    # 2.2-2.35 with pfem.Refinement(), one cell of h = L0 / 6 thick); a column blown
+    # apart throws grains off the floor's end (4 L0).
     refined = r["particles_final"] != r["particles_start"]
     assert r["tip_runout"] < (2.5 if refined else 2.0), (r["tip_runout"], refined)
     # L is a bin's far edge, at most one spacing beyond the deposit's farthest grain
@@ -60,8 +60,9 @@ def test_the_mass_is_kept(collapse):
     remesh invents when new cells took the particles' density; it is replaced by the
     mass itself, to round-off. The area is kept as a lower bound (the alpha shape loses
     no more than its surface losses). The area the alpha shape now spans at lower cell
-    density is printed: measured +25 % of L0 H0 on 1 rank (bound of the base layer 25 %)
-    and +38 % on 2 (bound 22 %), the mass at the same time within 2e-16."""
+    density is printed: measured +30 % of L0 H0 (the base layer's bound 29 %), the mass
+    at the same time within 2e-16; +38 % (bound 22 %) in a 2-rank realisation without
+    particle insertion."""
     _, r = collapse
     # Cohesionless Drucker-Prager with zero dilatancy flows at constant volume (the
     # elastic compression rho g H0 / K is 0.2 %): the meshed area loses nothing beyond
@@ -82,8 +83,8 @@ def test_the_mass_is_kept(collapse):
 
 def test_the_deposit_comes_to_rest_on_the_floor(collapse):
     _, r = collapse
-    # at 4 tau the deposit is at rest (the flow itself lasts about 3 tau): measured 2e-2 of
-    # the peak (a grain at the thin front still slides); a deposit still flowing keeps
+    # at 4 tau the deposit is at rest (the flow itself lasts about 3 tau): measured 1.7e-2
+    # of the peak (a grain at the thin front still slides); a deposit still flowing keeps
     # tens of % of the peak
     assert r["kinetic_final"] < 0.05 * r["kinetic_peak"], (r["kinetic_final"], r["kinetic_peak"])
     # at rest the smooth back wall carries no vertical force: the floor carries the
@@ -91,13 +92,14 @@ def test_the_deposit_comes_to_rest_on_the_floor(collapse):
     # of floor force / weight over the last 20 steps (0.4 tau): when a grain at the tip
     # joins or leaves the alpha shape the meshed weight changes by a cell and the floor
     # force is kicked for that one step (+10 to +30 % measured in single steps at rest).
-    # Measured medians: 0.983 to 1.030 in 8 realisations on 2 ranks, 1.007 on 1.
+    # Measured medians: 0.983 to 1.030 in 8 earlier realisations on 2 ranks, 1.008 now.
     ratio = r["floor_force_ratio"]
     assert abs(ratio - 1.0) < 0.05, (ratio, r["floor_force_final"], r["supported_weight"])
     # no meshed grain passes through the floor's top row (y = -h) (a grain the alpha
     # shape cuts loose flies free and may fall through the rows: counted, not asserted)
     assert r["lowest"] > -SPACING, r["lowest"]
-    # most grains stay meshed (measured 2 of 49 free, at the thin tongue at the front)
+    # most grains stay meshed (measured 0 of 49 free; 2 without particle insertion, at
+    # the thin tongue at the front)
     assert r["free"] <= 0.25 * r["grains"], (r["free"], r["grains"])
 
 
