@@ -22,16 +22,9 @@ inertia is negligible (thermal softening, which does matter at cutting speeds, i
 modelled). Each step solves equilibrium for a tool advance of spacing / 5; v only
 sets the time axis.
 
-Settings that differ from the library defaults (the default in brackets):
-
-* contact penalty_factor = 1 [100]: E_p = E keeps the penetration near 0.5 % of a
-  spacing at the ~1000 MPa rake-face pressure; with 100 E the active set cycles.
-* snes_linesearch_type = "bt" ["l2"], snes_max_it = 60 [25], max_retries = 6 [4]: the
-  stick/slip switches of the chip particles on the rake face take up to ~50 iterations.
-* a rounded cutting edge (radius one spacing, a polygon arc): a particle facing an exact
-  convex corner of the other body gets no interface element (see demos/impact.py). Real
-  tools have an edge radius of 5-50 um: 20 um here.
-* alpha = 1.5 [1.3]: the chip root is sheared to eps_p ~ 4-8 and its cells are stretched.
+The cutting edge is rounded (radius one spacing, 20 um at the default spacing; real
+tools have 5-50 um): an exact convex corner of the tool would leave the workpiece
+particle facing it without an interface element.
 
 Forces: F = sim.contact_force("tool", "workpiece"), the force the workpiece exerts on the
 tool through the interface; cutting force F_c = F_x (the tool moves in -x, the chip
@@ -48,8 +41,7 @@ in active contact with the tool; the chip length is the extent of the chip along
 face, and the curl gap the distance of the chip's end from the rake-face line: the chip
 leaves the tool beyond the contact length and its end curls away from the face.
 
-Measured forces and chip figures, what the library defaults do and the runs that stop:
-docs/demo_notes.md, section "cutting".
+Measured forces and chip figures: docs/demo_notes.md, section "cutting".
 
 Outputs in --out: pfem.pvd (ParaView series, eps_p included), history.csv (per step:
 energies, Newton iterations, stage times), cutting.csv (travel, F_c, F_t, tool reaction,
@@ -71,8 +63,7 @@ from mpi4py import MPI
 
 import pfem_dolfinx as pfem
 from pfem_dolfinx.cli import demo_parser, parse, run_with_output, run_demo
-from pfem_dolfinx.output import particle_fields, write_history_csv, pyplot
-from pfem_dolfinx.remesh.alpha_shape import triangle_areas
+from pfem_dolfinx.output import write_history_csv, pyplot
 
 STEEL = dict(E=200e3, nu=0.3, rho=7.85e-9, yield_stress=300.0, hardening=50.0,
              saturation_stress=450.0, saturation_rate=5.0)     # MPa, t/mm^3
@@ -109,7 +100,7 @@ def tool_outline(edge, rake, clearance, radius, spacing):
     return np.vstack([arc, rest]), corner, rake_dir
 
 
-def make_scene(spacing, length, height, depth, rake, clearance, radius, friction, penalty):
+def make_scene(spacing, length, height, depth, rake, clearance, radius, friction):
     """Workpiece and tool bodies and the scene; the tool's outline and rake direction."""
     material = pfem.J2Plastic(**STEEL)
     workpiece = pfem.Body.rectangle("workpiece", corner=(0.0, 0.0), size=(length, height),
@@ -121,7 +112,7 @@ def make_scene(spacing, length, height, depth, rake, clearance, radius, friction
                                              rake, clearance, radius, spacing)
     tool = pfem.Body.polygon("tool", outline, spacing, pfem.Rigid())
     scene = pfem.Scene([workpiece, tool])
-    scene.contact_between("workpiece", "tool", friction=friction, penalty=penalty)
+    scene.contact_between("workpiece", "tool", friction=friction)
     return scene, outline, corner, rake_dir
 
 
@@ -161,7 +152,9 @@ def chip_measures(x_work, meshed, surface, edge, rake_dir, contact_nodes, spacin
 
 def plastic_strain_integral(x, eps_p, cells):
     """int eps_p dA (mm^2) over the triangles `cells` (N, 3), eps_p linear per triangle."""
-    return float(np.sum(triangle_areas(x, cells) * eps_p[cells].mean(axis=1)))
+    d1, d2 = x[cells[:, 1]] - x[cells[:, 0]], x[cells[:, 2]] - x[cells[:, 0]]
+    areas = 0.5 * np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
+    return float(np.sum(areas * eps_p[cells].mean(axis=1)))
 
 
 def main(argv=None):
@@ -179,9 +172,6 @@ def main(argv=None):
                         help="cutting-edge radius, in particle spacings (0: sharp)")
     parser.add_argument("--friction", type=float, default=0.3, help="Coulomb mu, tool-chip")
     parser.add_argument("--speed", type=float, default=1000.0, help="cutting speed (mm/s)")
-    parser.add_argument("--penalty-factor", type=float, default=1.0,
-                        help="contact penalty modulus / E of the workpiece")
-    parser.add_argument("--alpha", type=float, default=1.5, help="alpha-shape parameter")
     args = parse(parser, argv, checks=[
         (lambda a: 0 < a.spacing <= 0.05, "--spacing must be in (0, 0.05] mm"),
         (lambda a: 2.0 <= a.depth <= 6.0, "--depth must be in [2, 6] spacings"),
@@ -192,8 +182,6 @@ def main(argv=None):
         (lambda a: 0 <= a.edge_radius <= 3, "--edge-radius must be in [0, 3] spacings"),
         (lambda a: 0 <= a.friction <= 1, "--friction must be in [0, 1]"),
         (lambda a: a.speed > 0, "--speed must be > 0"),
-        (lambda a: a.penalty_factor > 0, "--penalty-factor must be > 0"),
-        (lambda a: a.alpha > 1, "--alpha must be > 1"),
         (lambda a: a.output_every >= 0, "--output-every must be >= 0")])
     length, height = (0.6, 0.2) if args.quick else (1.0, 0.3)
     travel = args.travel or (0.3 if args.quick else 0.6)
@@ -207,14 +195,12 @@ def main(argv=None):
 
     depth = args.depth * spacing
     rake, clearance = np.radians(args.rake), np.radians(args.clearance)
-    penalty = args.penalty_factor * STEEL["E"]
     scene, outline, corner, rake_dir = make_scene(
         spacing, length, height, depth, rake, clearance, args.edge_radius * spacing,
-        args.friction, penalty)
+        args.friction)
     scene.bodies[1].prescribe(velocity=lambda t: (-args.speed, 0.0))
     dt = spacing / args.steps_per_spacing / args.speed
-    sim = pfem.Simulation(scene, dt=dt, quasi_static=True, alpha=args.alpha, max_retries=6,
-                          petsc_options={"snes_linesearch_type": "bt", "snes_max_it": 60},
+    sim = pfem.Simulation(scene, dt=dt, quasi_static=True,
                           progress=not args.quiet, checkpoint_every=args.checkpoint_every,
                           checkpoint_dir=out)
     if args.restart:
@@ -227,43 +213,49 @@ def main(argv=None):
         shift = np.array([-args.speed * sim.time, 0.0])
         force = sim.contact_force("tool", "workpiece")
         reaction = sim.reaction("tool")
-        cells = comm.bcast(sim.current_cells() if comm.rank == 0 else None, root=0)
-        meshed = np.zeros(len(sim.particles.x), bool)
+        x = sim.positions("workpiece")
+        cells = work_cells(sim)
+        meshed = np.zeros(len(x), bool)
         meshed[cells.ravel()] = True
         state = sim.contact_state()
         in_contact = np.zeros(0, np.int64)
-        if "active" in state:
+        if "active" in state:       # global ids: the workpiece's are 0..len(x) - 1
             nodes = np.concatenate([state["slave"][state["active"]],
                                     state["master_edge"][state["active"]].ravel()])
-            in_contact = np.unique(nodes[nodes < n_work])
-        x = sim.positions("workpiece")
+            in_contact = np.unique(nodes[nodes < len(x)])
         chip, contact, extent, free_gap = chip_measures(
-            x, meshed[:n_work], height, corner + shift, rake_dir, in_contact, spacing)
+            x, meshed, height, corner + shift, rake_dir, in_contact, spacing)
         rows.append(dict(t=sim.time, travel=args.speed * sim.time, cutting_force=force[0],
                          thrust_force=force[1], reaction_x=reaction[0], reaction_y=reaction[1],
                          chip_height=chip, contact_length=contact, chip_length=extent,
-                         curl_gap=free_gap, free_particles=int((~meshed[:n_work]).sum()),
+                         curl_gap=free_gap, free_particles=int((~meshed).sum()),
                          newton=step.newton_iterations, retries=step.retries))
         if sim.step_index % frame_every == 0:
             frames.append(snapshot(sim, cells, shift))
 
+    def work_cells(sim):
+        """The workpiece's cells (M, 3) over its own particle indices, on every rank."""
+        shape = sim.alpha_shape("workpiece")
+        return comm.bcast(shape.cells if comm.rank == 0 else None, root=0)
+
     def snapshot(sim, cells, shift):
-        return dict(t=sim.time, travel=-shift[0], x=sim.particles.x[:n_work].copy(),
-                    cells=cells[(cells < n_work).all(axis=1)], tool=outline + shift,
-                    eps_p=sim.particles.eps_p[:n_work].copy(),
-                    von_mises=particle_fields(sim.particles.stress[:n_work])["von_mises"])
+        return dict(t=sim.time, travel=-shift[0], x=sim.positions("workpiece"),
+                    cells=cells, tool=outline + shift,
+                    eps_p=sim.field("workpiece", "eps_p"),
+                    von_mises=sim.field("workpiece", "von_mises"))
 
     wall = run_with_output(sim, travel / args.speed, record, out, args.output_every, comm)
 
     h = {k: np.array([r[k] for r in rows]) for k in rows[0]}
-    cells = comm.bcast(sim.current_cells() if comm.rank == 0 else None, root=0)
-    strain_area = plastic_strain_integral(sim.particles.x, sim.particles.eps_p,
-                                          cells[(cells < n_work).all(axis=1)])
+    cells = work_cells(sim)
+    strain_area = plastic_strain_integral(sim.positions("workpiece"),
+                                          sim.field("workpiece", "eps_p"), cells)
     steady = h["travel"] >= h["travel"][-1] - travel / 3.0
     merchant = merchant_forces(depth, rake, args.friction, STEEL["yield_stress"])
     force_scale = max(float(np.abs(h["cutting_force"]).max()), 1e-300)
     summary = dict(
-        ranks=comm.size, particles=n_work, steps=sim.step_index, wall_s=wall,
+        ranks=comm.size, particles=n_work, particles_final=len(sim.positions("workpiece")),
+        steps=sim.step_index, wall_s=wall,
         spacing=spacing, depth=depth, travel=float(h["travel"][-1]),
         cutting_force=float(h["cutting_force"][steady].mean()),
         thrust_force=float(h["thrust_force"][steady].mean()),
@@ -281,7 +273,7 @@ def main(argv=None):
         tool_work=float(sim.history[-1].external_work),
         plastic_work_lower_bound=STEEL["yield_stress"] * strain_area,
         newton_median=float(np.median(h["newton"])), newton_max=int(h["newton"].max()),
-        retries=int(h["retries"].sum()), eps_p_max=float(sim.particles.eps_p[:n_work].max()),
+        retries=int(h["retries"].sum()), eps_p_max=float(sim.field("workpiece", "eps_p").max()),
         # the workpiece's meshed mass int rho dA since the first step (what remeshing
         # added or dropped) and its meshed area then and now (mm^2)
         mass_change=sim.mass_balance("workpiece"),
@@ -295,7 +287,7 @@ def main(argv=None):
             writer = csv.writer(fh)
             writer.writerow(list(h))
             writer.writerows(np.column_stack(list(h.values())).tolist())
-        final = snapshot(sim, sim.current_cells(), np.array([-args.speed * sim.time, 0.0]))
+        final = snapshot(sim, cells, np.array([-args.speed * sim.time, 0.0]))
         _plot_forces(out / "forces.png", h, steady, summary)
         _plot_state(out / "eps_p.png", final, "eps_p", height)
         _plot_state(out / "von_mises.png", final, "von_mises", height)
@@ -322,7 +314,8 @@ def main(argv=None):
               f"  eps_p max {s['eps_p_max']:.2f}; {s['free_particles']} particle(s) cut "
               f"loose; |F + reaction| / max F = {s['action_reaction']:.1e}\n"
               f"  Newton iterations per step median {s['newton_median']:.0f} (max "
-              f"{s['newton_max']}, {s['retries']} dt halvings); {n_work} particles, "
+              f"{s['newton_max']}, {s['retries']} dt halvings); {n_work} particles "
+              f"({s['particles_final']} at the end), "
               f"{s['steps']} steps in {wall:.1f} s on {comm.size} rank(s); results in {out}/")
     return summary
 

@@ -1,11 +1,6 @@
 """demos/cutting.py --quick (orthogonal cutting of a J2-hardening workpiece by a rigid tool),
 on 1 and 2 ranks: a chip forms, the forces are those of cutting, the outputs exist.
-
-Measured on the quick case (spacing 0.025 mm, depth of cut 0.0875 mm, 0.3 mm of travel,
-alpha 1.5, 61 steps, 1 rank): chip height 0.152 mm = 1.73 x the depth of cut, steady
-cutting / thrust force 101.6 / 19.3 N/mm (Merchant's perfectly plastic estimate at the
-initial yield stress: 35.3 / 5.4 N/mm), tool work 26.5 N >= 14.4 N, eps_p max 2.89,
-|F + tool reaction| / max F = 3.5e-16.
+Measured figures: docs/demo_notes.md, section "cutting".
 """
 import numpy as np
 import pytest
@@ -30,7 +25,7 @@ def test_a_chip_forms(cutting):
     # Material of the cut layer (depth d) shears up the rake face: without a chip the
     # material ahead of the tool would only bulge by the elastic-plastic pile-up of a
     # blunt indenter, well below d. Continuity of volume puts a chip of thickness t_c >= d
-    # (chip ratio >= 1) on the rake face; after 3.4 d of travel it stands 1.73 d high.
+    # (chip ratio >= 1) on the rake face.
     assert s["chip_height"] > s["depth"], (s["chip_height"], s["depth"])
     # the tool really cuts: the chip is sheared well beyond the initial yield strain
     assert s["eps_p_max"] > 1.0
@@ -46,8 +41,8 @@ def test_cutting_forces(cutting):
     assert s["tool_work"] > s["plastic_work_lower_bound"] > 0.0
     # Merchant's shear-plane estimate (perfectly plastic at the initial yield stress) sets
     # the scale: the hardening flow stress (300 -> 450+ MPa), the edge radius and the
-    # thick chip put the simulated force above it (2.9 x measured); 4 x would mean the
-    # tool ploughs rather than cuts
+    # thick chip put the simulated force above it; 4 x would mean the tool ploughs
+    # rather than cuts
     assert s["merchant_cutting_force"] < s["cutting_force"] < 4.0 * s["merchant_cutting_force"]
     # with mu = 0.3 (friction angle 16.7 deg) above the rake angle (8 deg) the thrust
     # pushes the tool away from the machined surface, and it is smaller than F_c
