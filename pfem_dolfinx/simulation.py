@@ -246,8 +246,8 @@ class Simulation:
         self.smoothing = smoothing
         if not (refine is None or isinstance(refine, Refinement)
                 or (isinstance(refine, str) and refine == "auto")):
-            raise ValueError(f"refine must be \"auto\", None or a pfem.Refinement("
-                             f"max_edge=..., min_distance=...), got {refine!r}")
+            raise ValueError(f"refine must be None or a pfem.Refinement(max_edge=..., "
+                             f"min_distance=...) or \"auto\", got {refine!r}")
         coincident_distance = finite_number("coincident_distance", coincident_distance)
         if not 0.0 <= coincident_distance <= 0.25:
             raise ValueError(f"coincident_distance must be in [0, 0.25] spacings (0: off; a "
