@@ -60,8 +60,9 @@ def reason_text(reason: int) -> str:
 # The line search a failed solve tries next. Full Newton steps ("basic") rescue a smooth
 # residual that backtracking crawls on (a quasi-static cantilever bent 3 % of its span in
 # one load step: "bt" 19 iterations, "basic" 4); backtracking rescues a full step that
-# overshoots; after the secant search ("l2", stick-slip and plasticity) full steps.
-ALTERNATE_LINE_SEARCH = {"basic": "bt", "bt": "basic", "l2": "basic", "cp": "basic"}
+# overshoots, also after the secant search ("l2", stick-slip and plasticity) diverged
+# (the die filling: full steps diverged after every one of its 69 failed l2 solves).
+ALTERNATE_LINE_SEARCH = {"basic": "bt", "bt": "basic", "l2": "bt", "cp": "bt"}
 # the exact tangent: assembled at every iterate and factorised in double precision, by LU
 # (the tangent's symmetric part, LDL^T, is not its exact linearisation)
 EXACT_TANGENT = {"snes_lag_jacobian": 1, "pc_precision": "double", "pc_type": "lu"}
