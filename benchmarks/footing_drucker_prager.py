@@ -43,6 +43,7 @@ import numpy as np
 from mpi4py import MPI
 
 import pfem_dolfinx as pfem
+from prandtl_punch import layer_nodes
 
 HERE = Path(__file__).resolve().parent
 A, WIDTH, DEPTH = 1.0, 12.0, 6.0                 # m
@@ -63,31 +64,15 @@ def footing_cloud(h, comm, width=WIDTH, depth=DEPTH, fine_x=FINE_X, fine_y=FINE_
                   coarse=COARSE):
     """gmsh nodes of the layer (m), spacing h in the box x <= fine_x, y >= -fine_y and
     up to `coarse` outside (rank 0 meshes, every rank gets the points)."""
-    points = None
-    if comm.rank == 0:
-        import gmsh
-        gmsh.initialize()
-        gmsh.option.setNumber("General.Terminal", 0)
-        gmsh.model.add("footing")
-        g = gmsh.model.geo
-        corners = [(0.0, -depth), (width, -depth), (width, 0.0), (A, 0.0), (0.0, 0.0)]
-        p = [g.addPoint(x, y, 0.0) for x, y in corners]
-        lines = [g.addLine(p[i], p[(i + 1) % 5]) for i in range(5)]
-        g.addPlaneSurface([g.addCurveLoop(lines)])
-        g.synchronize()
+    def size_field(gmsh, lines):
         field = gmsh.model.mesh.field
         box = field.add("Box")
         for key, value in dict(VIn=h, VOut=max(coarse, h), XMin=-1.0, XMax=fine_x,
                                YMin=-fine_y, YMax=1.0, Thickness=2.0).items():
             field.setNumber(box, key, value)
-        field.setAsBackgroundMesh(box)
-        for option in ("MeshSizeExtendFromBoundary", "MeshSizeFromPoints", "MeshSizeFromCurvature"):
-            gmsh.option.setNumber(f"Mesh.{option}", 0)
-        gmsh.model.mesh.generate(2)
-        _, xyz, _ = gmsh.model.mesh.getNodes()
-        points = xyz.reshape(-1, 3)[:, :2].copy()
-        gmsh.finalize()
-    return comm.bcast(points, root=0)
+        return box
+
+    return layer_nodes(comm, width, depth, A, size_field)
 
 
 def footing_scene(points, dilatancy, cohesion=COHESION, phi=PHI, width=WIDTH, depth=DEPTH):

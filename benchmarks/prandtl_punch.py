@@ -61,20 +61,36 @@ PENETRATION, STEPS, VELOCITY = 0.05 * A, 25, 1.0   # mm, -, mm/s (quasi-static: 
 COARSE, FINE_ZONE, GRADING_ZONE = 0.5 * A, 0.3 * A, 4.0 * A
 
 
-def graded_cloud(h, comm):
-    """gmsh nodes of the block, size h near the punch face growing to COARSE (rank 0)."""
+def layer_nodes(comm, width, depth, a, size_field):
+    """gmsh nodes (m or mm) of the half layer [0, width] x [-depth, 0] with a vertex at the
+    edge (a, 0) of the punch or footing face, meshed on rank 0 with the background size
+    field size_field(gmsh, lines) returns (lines: the outline's five curves, the face
+    [0, a] x {0} being lines[3]); every rank gets the points."""
     points = None
     if comm.rank == 0:
         import gmsh
         gmsh.initialize()
         gmsh.option.setNumber("General.Terminal", 0)
-        gmsh.model.add("punch")
+        gmsh.model.add("layer")
         g = gmsh.model.geo
-        corners = [(0.0, -DEPTH), (WIDTH, -DEPTH), (WIDTH, 0.0), (A, 0.0), (0.0, 0.0)]
+        corners = [(0.0, -depth), (width, -depth), (width, 0.0), (a, 0.0), (0.0, 0.0)]
         p = [g.addPoint(x, y, 0.0) for x, y in corners]
         lines = [g.addLine(p[i], p[(i + 1) % 5]) for i in range(5)]
         g.addPlaneSurface([g.addCurveLoop(lines)])
         g.synchronize()
+        gmsh.model.mesh.field.setAsBackgroundMesh(size_field(gmsh, lines))
+        for option in ("MeshSizeExtendFromBoundary", "MeshSizeFromPoints", "MeshSizeFromCurvature"):
+            gmsh.option.setNumber(f"Mesh.{option}", 0)
+        gmsh.model.mesh.generate(2)
+        _, xyz, _ = gmsh.model.mesh.getNodes()
+        points = xyz.reshape(-1, 3)[:, :2].copy()
+        gmsh.finalize()
+    return comm.bcast(points, root=0)
+
+
+def graded_cloud(h, comm):
+    """gmsh nodes of the block, size h near the punch face growing to COARSE (rank 0)."""
+    def size_field(gmsh, lines):
         field = gmsh.model.mesh.field
         distance = field.add("Distance")
         field.setNumbers(distance, "CurvesList", [lines[3]])     # the punch face
@@ -85,14 +101,9 @@ def graded_cloud(h, comm):
         field.setNumber(size, "SizeMax", COARSE)
         field.setNumber(size, "DistMin", FINE_ZONE)
         field.setNumber(size, "DistMax", GRADING_ZONE)
-        field.setAsBackgroundMesh(size)
-        for option in ("MeshSizeExtendFromBoundary", "MeshSizeFromPoints", "MeshSizeFromCurvature"):
-            gmsh.option.setNumber(f"Mesh.{option}", 0)
-        gmsh.model.mesh.generate(2)
-        _, xyz, _ = gmsh.model.mesh.getNodes()
-        points = xyz.reshape(-1, 3)[:, :2].copy()
-        gmsh.finalize()
-    return comm.bcast(points, root=0)
+        return size
+
+    return layer_nodes(comm, WIDTH, DEPTH, A, size_field)
 
 
 def punch_rows_force(sim, punch_ids):
@@ -117,9 +128,10 @@ def run(n, formulation, remesh, steps, comm):
     material = pfem.J2Plastic(E=E, nu=NU, rho=7.85e-9, yield_stress=SIGMA_Y)
     block = pfem.Body.from_points("block", points, material, spacing=COARSE)
     tol = 1e-9 * A
-    block.fix(lambda x: x[:, 0] < tol, components=(0,))
-    block.fix(lambda x: x[:, 1] < -DEPTH + tol)
     under_punch = lambda x: (x[:, 1] > -tol) & (x[:, 0] < A + tol)
+    # the corner (0, 0) is the punch's: its prescribed velocity holds u_x = 0 already
+    block.fix(lambda x: (x[:, 0] < tol) & ~under_punch(x), components=(0,))
+    block.fix(lambda x: x[:, 1] < -DEPTH + tol)
     block.prescribe(under_punch, velocity=lambda t: (0.0, -VELOCITY))
     punch_ids = np.flatnonzero(under_punch(block.points))
     sim = pfem.Simulation(pfem.Scene([block]), dt=PENETRATION / VELOCITY / steps,
