@@ -1,30 +1,35 @@
-"""The two scenes of test_reproducible.py, run for their number of steps: the granular
-column collapse of demos/granular_collapse.py --quick (a = 1 Drucker-Prager, h = L0 / 6,
-remeshed every step, optionally with particle insertion and removal) and a block sliding
-on a rigid incline with Coulomb friction (contact). As a script (under mpiexec) it runs
-one scene and writes the final particle positions to OUT/positions.npy."""
+"""The two scenes of test_reproducible.py, run for their number of steps with the library's
+defaults: a granular column collapse (a = 1 cohesionless Drucker-Prager column, 6
+particles across, against a smooth wall on a floor of fixed particles: the scene of
+demos/granular_collapse.py --quick; with particle insertion, the default for plastic
+bodies, or without) and a block sliding on a rigid incline with Coulomb friction
+(contact). As a script (under mpiexec) it runs one scene and writes the final particle
+positions to OUT/positions.npy."""
 import sys
 from pathlib import Path
 
 import numpy as np
 
 import pfem_dolfinx as pfem
+from pfem_dolfinx.clouds import rectangle_cloud
 
-DEMOS = Path(__file__).resolve().parents[1] / "demos"
 G = 9.81
 
 
-def granular_collapse(refine=False, steps=200):
-    """demos/granular_collapse.py --quick's scene and Simulation (the demo's settings)."""
-    sys.path.insert(0, str(DEMOS))
-    import granular_collapse as demo
-    spacing = demo.WIDTH / 6
-    scene, _, _ = demo.make_scene(1.0, spacing, "particles", 0.5, demo.GRANULAR["E"],
-                                  symmetric=False, refine=refine)
-    gamma = 0.6
-    sim = pfem.Simulation(scene, dt=2e-3, gamma=gamma, beta=(gamma + 0.5) ** 2 / 4,
-                          progress=False, petsc_options={"snes_linesearch_type": "bt"},
-                          refine=pfem.Refinement() if refine else None)
+def granular_collapse(refine=True, steps=200):
+    """The column (0.1 m square) on two fixed floor rows reaching 0.3 m; refine=False
+    switches the default particle insertion off."""
+    width, spacing = 0.1, 0.1 / 6
+    grid = rectangle_cloud((0.0, 0.0), (width, width), spacing)
+    floor = rectangle_cloud((0.0, -2.0 * spacing), (0.3, spacing), spacing)
+    material = pfem.DruckerPrager(E=1e6, nu=0.3, rho=1500.0, cohesion=0.0,
+                                  friction_angle=30.0)
+    column = pfem.Body.from_points("column", np.vstack([grid, floor]), material,
+                                   spacing=spacing)
+    column.fix(lambda x: x[:, 1] < -0.5 * spacing)
+    column.fix(lambda x: (x[:, 0] < 1e-12) & (x[:, 1] > -0.5 * spacing), components=(0,))
+    sim = pfem.Simulation(pfem.Scene([column], gravity=(0.0, -G)), dt=2e-3, progress=False,
+                          **({} if refine else {"refine": None}))
     return sim, steps
 
 
@@ -36,11 +41,11 @@ def sliding_block(steps=40):
                                 pfem.LinearElastic(E=1e6, nu=0.3, rho=1000.0))
     scene = pfem.Scene([floor, block], gravity=(G * np.sin(theta), -G * np.cos(theta)),
                        contact=pfem.Contact(friction=0.3))
-    return pfem.Simulation(scene, dt=0.01, gamma=0.9, beta=0.49, progress=False), steps
+    return pfem.Simulation(scene, dt=0.01, progress=False), steps
 
 
 SCENES = {"granular": granular_collapse,
-          "granular_refined": lambda: granular_collapse(refine=True),
+          "granular_unrefined": lambda: granular_collapse(refine=False),
           "sliding_block": sliding_block}
 
 

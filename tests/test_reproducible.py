@@ -20,7 +20,7 @@ RUNNER = Path(__file__).with_name("reproducibility_runner.py")
 MPIEXEC = Path(sys.executable).with_name("mpiexec")
 
 
-@pytest.mark.parametrize("scene", ["granular", "granular_refined", "sliding_block"])
+@pytest.mark.parametrize("scene", ["granular", "granular_unrefined", "sliding_block"])
 def test_twice_in_one_process(scene):
     first, second = final_positions(scene), final_positions(scene)
     assert first.shape == second.shape
