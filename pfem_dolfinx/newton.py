@@ -21,6 +21,7 @@ log = logging.getLogger("pfem_dolfinx")
 
 FACTOR_OPTION_PREFIXES = ("pc_factor_", "pc_precision", "mat_mumps_")
 SNES_CALLBACK_FAILED = -100   # our reason code: a residual or Jacobian callback raised
+CONTACT_TOO_DEEP = -101       # ours: converged, but a contact penetrates too deep (contact/augmentation.py)
 
 
 def reason_name(reason: int) -> str:
@@ -28,6 +29,8 @@ def reason_name(reason: int) -> str:
     SNES_CALLBACK_FAILED."""
     if reason == SNES_CALLBACK_FAILED:
         return "CALLBACK_FAILED"
+    if reason == CONTACT_TOO_DEEP:
+        return "CONTACT_TOO_DEEP"
     names = {value: name for name, value in vars(PETSc.SNES.ConvergedReason).items()
              if name.isupper() and name != "ITERATING"}
     return names.get(int(reason), f"UNKNOWN_{int(reason)}")
@@ -36,13 +39,17 @@ def reason_name(reason: int) -> str:
 # what each way of failing asks of the user (StepFailed's message)
 REASON_ADVICE = {
     "DIVERGED_MAX_IT": "Newton did not reach the tolerance in snes_max_it iterations",
-    "DIVERGED_LINE_SEARCH": "the line search found no decrease of the residual (try "
-                            "petsc_options={'snes_linesearch_type': 'basic'})",
+    "DIVERGED_LINE_SEARCH": "the line search found no decrease of the residual, nor did "
+                            "the recovery variants (the exact tangent, another line "
+                            "search)",
     "DIVERGED_FUNCTION_NANORINF": "the residual is not finite",
     "DIVERGED_DTOL": "the residual grew beyond snes_divergence_tolerance",
     "DIVERGED_LINEAR_SOLVE": "the linear solve failed (a singular tangent: is every body "
                              "held against rigid motion?)",
     "CALLBACK_FAILED": "a constitutive update or an assembly raised (see the log)",
+    "CONTACT_TOO_DEEP": "Newton converged, but a contact still penetrates more than half "
+                        "its interface height after the Uzawa updates (a body too soft for "
+                        "its load flattens into the surface it rests on)",
 }
 
 

@@ -199,3 +199,33 @@ def test_hertz_independent_of_penalty():
     for factor in (1.0, 100.0):
         for key in ("a_edge", "p_max", "P_measured"):
             assert abs(results[factor][key] / base[key] - 1.0) < 0.01, (factor, key)
+
+
+def test_an_attempt_whose_contact_stays_too_deep_is_refused():
+    """The Uzawa loop ends without reaching its tolerance at a penetration beyond
+    REFUSED_PENETRATION h_c: the converged solve is returned as CONTACT_TOO_DEEP, a
+    failed attempt (the caller cuts dt), and the reason is named; at a penetration below
+    it the attempt stands."""
+    from types import SimpleNamespace
+
+    from pfem_dolfinx.contact.assembly import AugmentationState
+    from pfem_dolfinx.contact.augmentation import REFUSED_PENETRATION, augmented_solve
+    from pfem_dolfinx.newton import CONTACT_TOO_DEEP, reason_text
+
+    def loop(depth):
+        state = AugmentationState()
+
+        def measure(comm):
+            state.penetration, state.converged = depth, False
+
+        def augment():
+            state.augmentations += 1
+
+        assembler = SimpleNamespace(augmentation=state, measure=measure, augment=augment,
+                                    interface=SimpleNamespace(max_augmentations=2))
+        return augmented_solve(assembler, lambda: (2, 3, np.ones(3)), lambda: None, None)
+
+    reason, iterations, _ = loop(1.5 * REFUSED_PENETRATION)
+    assert reason == CONTACT_TOO_DEEP and iterations == 9
+    assert "CONTACT_TOO_DEEP" in reason_text(reason)
+    assert loop(0.5 * REFUSED_PENETRATION)[0] == 2

@@ -217,3 +217,23 @@ def test_a_scene_of_rigid_bodies_only_steps_by_its_prescribed_motion(shared_tmp)
     np.testing.assert_allclose(history[-1].body_area, [0.2, 0.2], rtol=1e-12)
     frames = COMM.bcast(pfem.read_series(shared_tmp / "out") if COMM.rank == 0 else None)
     assert [round(t, 12) for t, _ in frames] == [0.0, 0.01, 0.02, 0.03, 0.04, 0.05]
+
+
+def test_a_body_too_soft_for_its_weight_does_not_sink_through_the_floor():
+    """A block of E = 10 Pa under gravity (its weight would strain it by rho g H / E ~ 500)
+    dropped onto a rigid floor flattens: the run either goes on with every contact at
+    most half an interface height deep (deeper attempts are refused and cut,
+    contact/augmentation.py) or stops with a StepFailed that names its reason; it never
+    sinks through the floor."""
+    floor = pfem.Body.rectangle("floor", (-1.0, -0.2), (3.0, 0.2), 0.1, pfem.Rigid())
+    block = pfem.Body.rectangle("block", (0.0, 0.0), (1.0, 0.5), 0.1,
+                                pfem.LinearElastic(E=10.0, nu=0.3, rho=1000.0))
+    sim = pfem.Simulation(pfem.Scene([floor, block], gravity=(0.0, -9.81)), dt=0.01,
+                          progress=False)
+    try:
+        sim.run(0.2)
+    except pfem.StepFailed as failed:
+        assert "SNES reason" in str(failed)
+    assert sim.step_index > 0
+    assert max(r.contact_penetration for r in sim.history) <= 0.5
+    assert sim.positions("block")[:, 1].min() > -0.5 * 0.1

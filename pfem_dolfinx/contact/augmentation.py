@@ -9,15 +9,23 @@ lambda_N, or one whose traction is still far from its limit, would bias the cont
 edge), or after `max_augmentations` updates. A solve that does
 not converge ends the loop with its SNES reason (the step's attempt failed). The
 tolerance not met still gives an accepted step: the penalty bounds the penetration, and
-the state says how deep it went.
+the state says how deep it went; only a penetration beyond REFUSED_PENETRATION h_c
+refuses the attempt (newton.CONTACT_TOO_DEEP), so that the caller cuts dt instead of
+letting a body sink through what it rests on.
 """
 import logging
 
 import numpy as np
 
+from ..newton import CONTACT_TOO_DEEP
+
 log = logging.getLogger("pfem_dolfinx")
 
-__all__ = ["augmented_solve"]
+__all__ = ["REFUSED_PENETRATION", "augmented_solve"]
+
+# deepest penetration / h_c that refuses a converged attempt: half the interface height,
+# fifty times the default tolerance (the robustness scenes stay below 1e-4)
+REFUSED_PENETRATION = 0.5
 
 
 def augmented_solve(assembler, newton_solve, respond, comm):
@@ -39,6 +47,10 @@ def augmented_solve(assembler, newton_solve, respond, comm):
         state.newton_iterations.append(its)
         all_norms.append(norms)
         iterations += its
+    if reason > 0 and state.penetration > REFUSED_PENETRATION:
+        log.info("contact: the deepest penetration %.3g h_c is beyond %.3g h_c; the attempt "
+                 "is refused", state.penetration, REFUSED_PENETRATION)
+        return CONTACT_TOO_DEEP, iterations, np.concatenate(all_norms)
     if reason > 0 and not state.converged and assembler.interface.max_augmentations:
         log.info("contact: after %d augmentations the deepest penetration is %.3g h_c, the "
                  "multiplier change %.3g max t_N", state.augmentations, state.penetration,
