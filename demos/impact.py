@@ -94,13 +94,12 @@ def main(argv=None):
         out.mkdir(parents=True, exist_ok=True)
 
     material = pfem.LinearElastic(E=args.E, nu=0.3, rho=RHO)
-    scene = pfem.Scene(make_bodies(spacing, material), gravity=(0.0, 0.0))
+    bodies = make_bodies(spacing, material)
+    for body, v in zip(bodies, args.speed):
+        body.set_velocity((v, 0.0))
+    scene = pfem.Scene(bodies, gravity=(0.0, 0.0))
     sim = pfem.Simulation(scene, dt=dt, progress=not args.quiet,
                           checkpoint_every=args.checkpoint_every, checkpoint_dir=out)
-    # the initial velocities (the library has no call for them: the first step's mesh
-    # takes its v_n from the particles)
-    for name, v in zip(NAMES, args.speed):
-        sim.particles.v[sim.particles.body_slice(scene.body_index(name))] = (v, 0.0)
     if args.restart:
         resume(sim, args.restart, args.t_end)
     # p(0), K(0) of the consistent mass on the first mesh: the initial alpha shapes' areas

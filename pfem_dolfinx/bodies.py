@@ -12,7 +12,7 @@ from mpi4py import MPI
 
 from . import clouds
 from .parallel import on_rank0  # gmsh is not MPI-aware: clouds are made on rank 0
-from .validation import finite_points, positive_number
+from .validation import finite_points, finite_vector, positive_number
 
 MaskFn = Callable[[np.ndarray], np.ndarray]
 
@@ -69,6 +69,7 @@ class Body:
     spacing: float | np.ndarray
     supports: list[Support] = field(default_factory=list)
     loads: list[BoundaryLoad] = field(default_factory=list)
+    velocity: np.ndarray = None   # (N, 2) initial velocity of each particle (m/s); None: at rest
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
@@ -138,6 +139,17 @@ class Body:
         else:
             particles = np.flatnonzero(self.select(mask_fn, "prescribe"))
         self.supports.append(Support(particles, (0, 1), velocity))
+        return self
+
+    def set_velocity(self, velocity, mask_fn: MaskFn | None = None):
+        """Start the selected particles (all, if mask_fn is None) with the initial velocity
+        (vx, vy) (m/s); particles later prescribed move as prescribed."""
+        v = finite_vector(f"body {self.name!r}: initial velocity", velocity)
+        if self.velocity is None:
+            self.velocity = np.zeros((len(self.points), 2))
+        selected = (np.ones(len(self.points), bool) if mask_fn is None
+                    else self.select(mask_fn, "set_velocity"))
+        self.velocity[selected] = v
         return self
 
     def traction(self, mask_fn: MaskFn, value):

@@ -48,7 +48,10 @@ class ParticleState:
         x0 = np.concatenate(points)
         n = len(x0)
         return cls(
-            x0=x0, x=x0.copy(), v=np.zeros((n, 2)), a=np.zeros((n, 2)),
+            x0=x0, x=x0.copy(),
+            v=np.concatenate([np.zeros((len(b.points), 2)) if b.velocity is None
+                              else b.velocity for b in bodies]),
+            a=np.zeros((n, 2)),
             stress=np.zeros((n, 4)),
             body=np.repeat(np.arange(len(bodies)), counts),
             h=np.concatenate([np.broadcast_to(np.asarray(b.spacing, np.float64), (len(b.points),))

@@ -1,5 +1,6 @@
 """Boundary loads: a traction on a free edge is carried to the supports."""
 import numpy as np
+import pytest
 
 import pfem_dolfinx as pfem
 
@@ -55,3 +56,20 @@ def test_a_prescribed_velocity_is_the_particles_velocity_from_the_first_step():
     for _ in range(4):
         sim.step()
         assert np.allclose(sim.velocities("block")[driven], (0.1, 0.0), rtol=0, atol=1e-12)
+
+
+def test_an_initial_velocity_moves_a_free_body_rigidly():
+    """A free elastic block started at v = (1, -0.5) m/s, no gravity: it translates by v t
+    (the trapezoidal rule is exact for a uniform motion), its momentum stays m v; a
+    velocity that is not two finite numbers is refused by name."""
+    material = pfem.LinearElastic(E=1e6, nu=0.3, rho=1000.0)
+    block = pfem.Body.rectangle("block", (0.0, 0.0), (1.0, 0.5), 0.1, material)
+    block.set_velocity((1.0, -0.5))
+    sim = pfem.Simulation(pfem.Scene([block]), dt=0.01, progress=False)
+    sim.run(0.05)
+    np.testing.assert_allclose(sim.displacements("block"), np.tile((0.05, -0.025),
+                               (len(block.points), 1)), rtol=0, atol=1e-12)
+    mass = 1000.0 * 0.5
+    np.testing.assert_allclose(sim.history[-1].momentum, (mass, -0.5 * mass), rtol=1e-12)
+    with pytest.raises(ValueError, match="initial velocity"):
+        block.set_velocity((float("nan"), 0.0))
