@@ -16,9 +16,10 @@ from pfem_dolfinx.clouds import rectangle_cloud
 G = 9.81
 
 
-def granular_collapse(refine=True, steps=200):
-    """The column (0.1 m square) on two fixed floor rows reaching 0.3 m; refine=False
-    switches the default particle insertion off."""
+def granular_column():
+    """The scene of a cohesionless Drucker-Prager column (0.1 m square, 6 particles across)
+    against a smooth back wall x = 0, on two fixed floor rows of the same body reaching
+    0.3 m: the scene of the granular collapse demo's quick mode."""
     width, spacing = 0.1, 0.1 / 6
     grid = rectangle_cloud((0.0, 0.0), (width, width), spacing)
     floor = rectangle_cloud((0.0, -2.0 * spacing), (0.3, spacing), spacing)
@@ -28,7 +29,13 @@ def granular_collapse(refine=True, steps=200):
                                    spacing=spacing)
     column.fix(lambda x: x[:, 1] < -0.5 * spacing)
     column.fix(lambda x: (x[:, 0] < 1e-12) & (x[:, 1] > -0.5 * spacing), components=(0,))
-    sim = pfem.Simulation(pfem.Scene([column], gravity=(0.0, -G)), dt=2e-3, progress=False,
+    return pfem.Scene([column], gravity=(0.0, -G))
+
+
+def granular_collapse(refine=True, steps=200):
+    """The column's collapse on the library's defaults; refine=False switches the default
+    particle insertion off."""
+    sim = pfem.Simulation(granular_column(), dt=2e-3, progress=False,
                           **({} if refine else {"refine": None}))
     return sim, steps
 

@@ -7,11 +7,11 @@ from mpi4py import MPI
 from scipy.spatial import Delaunay
 
 import pfem_dolfinx as pfem
-from pfem_dolfinx.clouds import rectangle_cloud
 from pfem_dolfinx.mass import densities_from_masses, initial_masses, tributary_areas
 from pfem_dolfinx.remesh.alpha_shape import triangle_areas
 from pfem_dolfinx.remesh.insertion import (interior_edges, mass_receivers, mass_shares,
                                            refined_arrays, refined_masses)
+from reproducibility_runner import granular_column
 
 
 def jittered_cloud(n=12, seed=3):
@@ -60,22 +60,11 @@ def test_cells_from_the_particles_masses_hold_their_mass():
 
 
 def granular(conserve_mass):
-    """A cohesionless Drucker-Prager column (0.1 m square, 6 particles across) against a
-    smooth back wall x = 0, on two fixed floor rows of the same body reaching 0.3 m,
-    with particle insertion and removal: the scene of the granular collapse demo's quick
-    mode, with its former solver settings (Newmark gamma 0.6, backtracking)."""
-    width, spacing = 0.1, 0.1 / 6
-    grid = rectangle_cloud((0.0, 0.0), (width, width), spacing)
-    floor = rectangle_cloud((0.0, -2.0 * spacing), (0.3, spacing), spacing)
-    material = pfem.DruckerPrager(E=1e6, nu=0.3, rho=1500.0, cohesion=0.0,
-                                  friction_angle=30.0)
-    column = pfem.Body.from_points("column", np.vstack([grid, floor]), material,
-                                   spacing=spacing)
-    column.fix(lambda x: x[:, 1] < -0.5 * spacing)
-    column.fix(lambda x: (x[:, 0] < 1e-12) & (x[:, 1] > -0.5 * spacing), components=(0,))
-    scene = pfem.Scene([column], gravity=(0.0, -9.81))
-    return pfem.Simulation(scene, dt=2e-3, gamma=0.6, beta=1.1 ** 2 / 4, progress=False,
-                           petsc_options={"snes_linesearch_type": "bt"},
+    """The granular column (reproducibility_runner.granular_column) with particle
+    insertion and removal and the demo's former solver settings (Newmark gamma 0.6,
+    backtracking)."""
+    return pfem.Simulation(granular_column(), dt=2e-3, gamma=0.6, beta=1.1 ** 2 / 4,
+                           progress=False, petsc_options={"snes_linesearch_type": "bt"},
                            refine=pfem.Refinement(), conserve_mass=conserve_mass)
 
 
