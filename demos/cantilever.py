@@ -37,13 +37,11 @@ def main(argv=None):
     parser = demo_parser(__doc__.splitlines()[0], out="results/cantilever")
     parser.add_argument("--spacing", type=float, default=0.1, help="particle spacing (m)")
     parser.add_argument("--dt", type=float, default=0.01, help="time step (s)")
-    parser.add_argument("--t-end", type=float, default=2.0, help="end time (s)")
-    args = parse(parser, argv, checks=[
+    parser.add_argument("--t-end", type=float, default=2.0, help="end time (s); --quick: 0.6")
+    args = parse(parser, argv, quick=dict(t_end=0.6), checks=[
         (lambda a: a.spacing > 0 and a.spacing <= 0.5, "--spacing must be in (0, 0.5] m"),
         (lambda a: a.dt > 0, "--dt must be > 0"),
-        (lambda a: a.t_end > 0, "--t-end must be > 0"),
-        (lambda a: a.output_every >= 0, "--output-every must be >= 0")])
-    t_end = 0.6 if args.quick else args.t_end
+        (lambda a: a.t_end > 0, "--t-end must be > 0")])
     comm = MPI.COMM_WORLD
     out = Path(args.out)
 
@@ -54,8 +52,6 @@ def main(argv=None):
     sim = pfem.Simulation(pfem.Scene([beam], gravity=(0.0, -9.81)), dt=args.dt,
                           progress=not args.quiet, checkpoint_every=args.checkpoint_every,
                           checkpoint_dir=out)
-    if args.restart:
-        sim.restart(args.restart)
     tip = int(np.argmin(np.linalg.norm(beam.points - [5.0, 0.5], axis=1)))
 
     tip_history = []
@@ -63,7 +59,7 @@ def main(argv=None):
     def record(sim, step):
         tip_history.append((sim.time, *sim.displacements("beam")[tip]))
 
-    wall = run_with_output(sim, t_end, record, out, args.output_every, comm)
+    wall = run_with_output(sim, args.t_end, record, out, args.output_every, comm, args.restart)
 
     tip_history = np.array(tip_history)
     i = first_trough(tip_history[:, 2])
@@ -74,7 +70,7 @@ def main(argv=None):
         with open(out / "tip.csv", "w", newline="") as fh:
             csv.writer(fh).writerows([("t", "ux", "uy"), *tip_history.tolist()])
         print(f"first peak u_y(5, 0.5) = {tip_history[i, 2]:.4f} m at t = {tip_history[i, 0]:.2f} s "
-              f"(Kratos: -0.634 m at 0.48 s); {sim.step_index} steps in {wall:.1f} s on "
+              f"(Kratos: -0.634 m at 0.48 s); {len(tip_history)} steps in {wall:.1f} s on "
               f"{comm.size} rank(s); results in {out}/")
     return tip_history
 

@@ -3,33 +3,48 @@ import argparse
 import logging
 import sys
 import time
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from mpi4py import MPI
 
+from .parallel import on_rank0
+
 
 def demo_parser(description: str, **defaults) -> argparse.ArgumentParser:
-    """The options every demo takes (--out, --quick, --quiet, --output-every)."""
-    parser = argparse.ArgumentParser(description=description)
+    """The options every demo takes (--out, --quick, --quiet, --output-every, --log-level,
+    --checkpoint-every, --restart); --help lists them with their defaults."""
+    parser = argparse.ArgumentParser(description=description,
+                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument("--out", default=defaults.get("out", "results/demo"),
                         help="output folder (pfem.pvd time series, PNG, CSV)")
-    parser.add_argument("--quick", action="store_true", help="short run (used by the tests)")
+    parser.add_argument("--quick", action="store_true",
+                        help="short run (used by the tests); options given explicitly keep "
+                             "their values")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--output-every", type=int, default=defaults.get("output_every", 5),
                         help="a frame of pfem.pvd every N steps, at the start, at the end (0: none)")
-    parser.add_argument("--log-level", default="WARNING", help="Python logging level")
+    parser.add_argument("--log-level", default="WARNING",
+                        help="level of the pfem_dolfinx logger (INFO: a line per step)")
     parser.add_argument("--checkpoint-every", type=int, default=0,
                         help="write a restartable checkpoint into --out every N steps (0: never)")
     parser.add_argument("--restart", default=None, metavar="FOLDER",
-                        help="resume from the checkpoint in FOLDER")
+                        help="resume from the checkpoint in FOLDER, continuing the pfem.pvd "
+                             "series in --out")
     return parser
 
 
-def parse(parser: argparse.ArgumentParser, argv=None, checks=()):
+def parse(parser: argparse.ArgumentParser, argv=None, checks=(), quick=None):
     """Parse arguments; a bad value exits with code 2 and a readable message (argparse's
-    own convention), on every rank alike. `checks`: (predicate(args), message) pairs."""
+    own convention), on every rank alike. `checks`: (predicate(args), message) pairs.
+    quick: {option dest: value} of the --quick mode, for the options not given on the
+    command line. Sets the level of the pfem_dolfinx logger (not the root logger's)."""
     args = parser.parse_args(argv)
+    if args.quick and quick:
+        parser.set_defaults(**quick)        # defaults only: explicit options win
+        args = parser.parse_args(argv)
     checks = [(lambda a: a.checkpoint_every >= 0, "--checkpoint-every must be >= 0"),
+              (lambda a: a.output_every >= 0, "--output-every must be >= 0"),
               (lambda a: a.restart is None or Path(a.restart).exists(),
                "--restart: no such checkpoint folder or file"), *checks]
     for ok, message in checks:
@@ -38,9 +53,17 @@ def parse(parser: argparse.ArgumentParser, argv=None, checks=()):
     level = getattr(logging, str(args.log_level).upper(), None)
     if not isinstance(level, int):
         parser.error(f"--log-level: unknown level {args.log_level!r}")
-    logging.basicConfig(level=level if MPI.COMM_WORLD.rank == 0 else logging.ERROR,
-                        format="%(levelname)s %(name)s: %(message)s")
+    set_log_level(level)
     return args
+
+
+def set_log_level(level: int, comm=MPI.COMM_WORLD):
+    """The pfem_dolfinx logger at `level` on rank 0 and at ERROR on the others (one copy of
+    each line), its records shown on stderr by the root logger's handler (basicConfig,
+    if the root has none). The root logger's level stays: other libraries' DEBUG and
+    INFO lines (matplotlib's) are not shown."""
+    logging.basicConfig(format="%(levelname)s %(name)s: %(message)s")
+    logging.getLogger("pfem_dolfinx").setLevel(level if comm.rank == 0 else logging.ERROR)
 
 
 def resume(sim, folder, t_end):
@@ -49,7 +72,7 @@ def resume(sim, folder, t_end):
     rank alike."""
     sim.restart(folder)
     if sim.time >= t_end * (1.0 - 1e-12):
-        if MPI.COMM_WORLD.rank == 0:
+        if sim.comm.rank == 0:
             print(f"--restart: the checkpoint in {folder} is at t = {sim.time:.6g} s, already "
                   f"at the end time {t_end:.6g} s: nothing left to run (give a later end "
                   "time or an earlier checkpoint)", file=sys.stderr)
@@ -70,14 +93,40 @@ def run_demo(main, argv=None):
         raise SystemExit(1) from None
 
 
-def run_with_output(sim, t_end, record, out, output_every, comm=MPI.COMM_WORLD):
+def listed_frames(collection: Path, until: float) -> list:
+    """(t (s), VTU file name) of the frames a .pvd collection lists at times up to `until`
+    (s); none without the file."""
+    if not collection.exists():
+        return []
+    frames = [(float(d.get("timestep")), d.get("file"))
+              for d in ET.parse(collection).getroot().iter("DataSet")]
+    return [(t, name) for t, name in frames if t <= until * (1.0 + 1e-12) + 1e-300]
+
+
+def open_series(sim, out, every, comm=MPI.COMM_WORLD):
+    """output.Output(out, every) for the run of `sim` from its current state. A run resumed
+    from a checkpoint continues the series out/pfem.pvd: the frames it lists up to the
+    checkpoint's time are kept, those of a run that went on beyond it are dropped (the
+    resumed run writes its own)."""
+    from .output import SERIES, Output
+    earlier = on_rank0(comm, lambda: listed_frames(Path(out) / SERIES, sim.time)) \
+        if sim.step_index > 0 else []
+    series = Output(out, every=every, comm=comm)
+    series.frames = earlier
+    return series
+
+
+def run_with_output(sim, t_end, record, out, output_every, comm=MPI.COMM_WORLD, restart=None):
     """Run `sim` to t_end (s), calling record(sim, step) after every step, and write the
     time series out/pfem.pvd (output.Output): the starting state (t = 0 for a new run),
-    every `output_every`-th step and the final state; output_every 0: no series. A
+    every `output_every`-th step and the final state; output_every 0: no series.
+    restart: a checkpoint folder or file to resume from first (resume(): exit code 2 if
+    it is already at t_end); the series in `out` is then continued (open_series). A
     StepFailed leaves the series readable up to its last frame and is raised on.
     Returns the run's wall time (s, the slowest rank's)."""
-    from .output import Output
-    series = Output(out, every=output_every, comm=comm) if output_every else None
+    if restart is not None:
+        resume(sim, restart, t_end)
+    series = open_series(sim, out, output_every, comm) if output_every else None
     if series is not None:
         series.write(sim)
 

@@ -12,13 +12,17 @@ Drucker-Prager body in the mixed formulation binds the residual and Jacobian wit
 plastic volume change in the theta rows (forms/momentum.py), compiled when first needed;
 every other run compiles and binds the forms without it.
 """
+import logging
+import time
 from dataclasses import dataclass
 from dataclasses import fields as dataclass_fields
 
 import basix.ufl
 import numpy as np
 import ufl
-from dolfinx import fem
+from dolfinx import fem, jit
+
+log = logging.getLogger("pfem_dolfinx")
 
 from . import mesh as pmesh
 from .forms import momentum
@@ -26,6 +30,23 @@ from .forms import momentum
 STRESS_QUADRATURE_DEGREE = 1   # one point per P1 triangle: grad(du) is cell-wise constant
 MASS_QUADRATURE_DEGREE = 2     # exact consistent mass for P1
 BODY_CELLS, CONTACT_CELLS = 1, 2   # cell subdomain ids: bodies' triangles, interface elements
+_COMPILED_FORM_SETS = set()        # the form sets this process has compiled
+
+
+def compile_forms(comm, ufl_forms: dict, jit_options, form_set: tuple) -> dict:
+    """fem.compile_form of each UFL form. The first compilation of `form_set` (a key
+    of the switches that fix the forms) in this process is announced at INFO with its
+    wall time (s): FFCx compiles C code on a cache miss, seconds to a minute, silent
+    otherwise; later ones load from the cache."""
+    say = log.debug if form_set in _COMPILED_FORM_SETS else log.info
+    say("JIT-compiling the forms %s (on an empty cache, %s, this takes seconds to a "
+        "minute)", form_set, jit.get_options(jit_options)["cache_dir"])
+    start = time.perf_counter()
+    compiled = {name: fem.compile_form(comm, form, jit_options=jit_options)
+                for name, form in ufl_forms.items()}
+    _COMPILED_FORM_SETS.add(form_set)
+    say("forms %s compiled in %.1f s", form_set, time.perf_counter() - start)
+    return compiled
 
 
 def quadrature_measures(msh, subdomain=None):
@@ -167,13 +188,17 @@ class CompiledForms:
             kinetic_energy=momentum.kinetic_energy(f.rho, f.v_n, dx_mass),
             gravity_work=momentum.gravity_work_increment(f.rho, c.gravity, c.du, dx_mass),
             momentum_x=f.rho * f.v_n[0] * dx_mass, momentum_y=f.rho * f.v_n[1] * dx_mass)
-        self.compiled = {name: fem.compile_form(comm, form, jit_options=jit_options)
-                         for name, form in ufl_forms.items()}
+        self.compiled = compile_forms(comm, ufl_forms, jit_options, self._form_set())
         self._compiled_dilatant = None
         self.arguments = dict(residual=["U"], jacobian=["U", "U"],
                               trial_stress_times_area=["DG0_4"], cell_area=["DG0"],
                               kinetic_energy=[], gravity_work=[], momentum_x=[], momentum_y=[],
                               end_residual=["U"])
+
+    def _form_set(self) -> tuple:
+        """The switches and load kinds that fix the compiled forms."""
+        switches = ("mixed", "plastic", "dynamic", "averaged")
+        return (*(name for name in switches if getattr(self, name)), *self.load_kinds)
 
     def _momentum_forms(self, dilatant: bool) -> dict:
         """The UFL residual, Jacobian (and, averaged, the end-of-step residual) on the
@@ -210,9 +235,9 @@ class CompiledForms:
         if self._compiled_dilatant is None:
             if not (self.mixed and self.plastic):
                 raise ValueError("the plastic volume change needs the mixed plastic forms")
-            self._compiled_dilatant = {
-                name: fem.compile_form(self._comm, form, jit_options=self._jit_options)
-                for name, form in self._momentum_forms(dilatant=True).items()}
+            self._compiled_dilatant = compile_forms(
+                self._comm, self._momentum_forms(dilatant=True), self._jit_options,
+                (*self._form_set(), "dilatant"))
         return self._compiled_dilatant
 
     def keep_step_start_loads(self):

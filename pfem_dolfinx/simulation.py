@@ -1020,10 +1020,19 @@ class Simulation:
         bar = None
         if self.progress and self.comm.rank == 0:
             from tqdm import tqdm
+            # disable=None: no bar unless stderr is a terminal (a redirected log would
+            # fill with carriage-return updates)
             bar = tqdm(total=t_end, initial=self.time, unit="s", desc="pfem", leave=False,
+                       disable=None,
                        bar_format="{l_bar}{bar}| t={n:.4g}/{total:.4g} s [{elapsed}<{remaining}{postfix}]")
         while self.time < t_end - 1e-12 * max(1.0, t_end):
             record = self.step(t_max=t_end)
+            contact = self._problem.contact if self._problem is not None else None
+            log.info("step %d: t=%.6g s, dt=%.3g s, %d Newton iterations, %s, %d contact "
+                     "elements, total energy %.6g J/m", record.step, record.t, record.dt,
+                     record.newton_iterations, "remeshed" if record.remeshed else "mesh kept",
+                     0 if contact is None else len(contact.interface.nodes),
+                     record.total_energy)
             if callback is not None:
                 callback(self, record)
             if bar is not None:

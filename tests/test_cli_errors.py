@@ -25,3 +25,58 @@ def test_other_errors_are_not_swallowed():
 
     with pytest.raises(ValueError, match="alpha must be > 1"):
         run_demo(broken_main)
+
+
+def quick_parser():
+    from pfem_dolfinx.cli import demo_parser
+    parser = demo_parser("a demo", out="results/a")
+    parser.add_argument("--t-end", type=float, default=2.0, help="end time (s)")
+    parser.add_argument("--spacing", type=float, default=0.1, help="particle spacing (m)")
+    return parser
+
+
+def test_explicit_options_win_over_quick():
+    from pfem_dolfinx.cli import parse
+    quick = dict(t_end=0.6, spacing=0.2)
+    args = parse(quick_parser(), ["--quick", "--t-end", "0.2"], quick=quick)
+    assert (args.t_end, args.spacing) == (0.2, 0.2)
+    args = parse(quick_parser(), ["--quick"], quick=quick)
+    assert (args.t_end, args.spacing) == (0.6, 0.2)
+    args = parse(quick_parser(), ["--t-end", "0.3"], quick=quick)
+    assert (args.t_end, args.spacing) == (0.3, 0.1)
+
+
+def test_help_shows_the_defaults(capsys):
+    from pfem_dolfinx.cli import parse
+    with pytest.raises(SystemExit) as stop:
+        parse(quick_parser(), ["--help"])
+    assert stop.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())    # argparse wraps the lines
+    assert "end time (s) (default: 2.0)" in text
+    assert "output folder (pfem.pvd time series, PNG, CSV) (default: results/a)" in text
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--log-level", "LOUD"], "--log-level: unknown level 'LOUD'"),
+    (["--output-every", "-1"], "--output-every must be >= 0"),
+    (["--restart", "/no/such/folder"], "--restart: no such checkpoint folder or file")])
+def test_bad_common_options_exit_with_code_2(capsys, argv, message):
+    from pfem_dolfinx.cli import parse
+    with pytest.raises(SystemExit) as stop:
+        parse(quick_parser(), argv)
+    assert stop.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_log_level_sets_the_pfem_dolfinx_logger_only():
+    import logging
+
+    from pfem_dolfinx.cli import parse
+    root = logging.getLogger().level
+    parse(quick_parser(), ["--log-level", "debug"])
+    on_rank_0 = MPI.COMM_WORLD.rank == 0
+    assert logging.getLogger("pfem_dolfinx").level == (logging.DEBUG if on_rank_0
+                                                       else logging.ERROR)
+    assert logging.getLogger().level == root
+    parse(quick_parser(), [])
+    assert logging.getLogger("pfem_dolfinx").level == (logging.WARNING if on_rank_0
+                                                       else logging.ERROR)

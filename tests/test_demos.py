@@ -3,7 +3,10 @@ import importlib.util
 from pathlib import Path
 
 import numpy as np
+import pytest
 from mpi4py import MPI
+
+import pfem_dolfinx as pfem
 
 DEMOS = Path(__file__).resolve().parents[1] / "demos"
 
@@ -27,3 +30,30 @@ def test_cantilever_demo_quick(shared_tmp):
         assert (out / name).stat().st_size > 0
     rows = (out / "history.csv").read_text().splitlines()
     assert len(rows) == 61 and rows[0].startswith("step,t,dt,kinetic_energy,strain_energy")
+
+
+def test_explicit_options_win_over_quick(shared_tmp):
+    tip = load_demo("cantilever").main(["--quick", "--quiet", "--t-end", "0.2", "--out",
+                                        str(shared_tmp), "--output-every", "0"])
+    assert len(tip) == 20 and abs(tip[-1, 0] - 0.2) < 1e-12
+
+
+def test_a_restart_continues_the_series_and_reports_its_own_steps(shared_tmp, capsys):
+    """Checkpointed at t = 0.05 s (step 5); restarted to the same end time: exit code 2,
+    nothing left to run; restarted to 0.1 s: 5 steps of its own, their frames appended
+    to pfem.pvd after the first run's."""
+    demo, out = load_demo("cantilever"), shared_tmp / "restarted"
+    on_rank_0 = MPI.COMM_WORLD.rank == 0
+    common = ["--quick", "--quiet", "--out", str(out), "--output-every", "2"]
+    demo.main(common + ["--t-end", "0.05", "--checkpoint-every", "5"])
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as stop:
+        demo.main(common + ["--t-end", "0.05", "--restart", str(out)])
+    assert stop.value.code == 2
+    assert ("nothing left to run" in capsys.readouterr().err) == on_rank_0
+    tip = demo.main(common + ["--t-end", "0.1", "--restart", str(out)])
+    assert len(tip) == 5 and abs(tip[0, 0] - 0.06) < 1e-12
+    assert ("; 5 steps in" in capsys.readouterr().out) == on_rank_0
+    MPI.COMM_WORLD.Barrier()
+    times = [t for t, _ in pfem.read_series(out)]
+    np.testing.assert_allclose(times, [0.0, 0.02, 0.04, 0.05, 0.06, 0.08, 0.1], atol=1e-12)
