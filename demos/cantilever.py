@@ -16,7 +16,6 @@ Default: spacing 0.1 m, dt = 0.01 s, to t = 2 s; --quick: to t = 0.6 s (the firs
     mpirun -n 2 python demos/cantilever.py --out results/cantilever
     python demos/cantilever.py --quick
 """
-import csv
 from pathlib import Path
 
 import numpy as np
@@ -24,13 +23,7 @@ from mpi4py import MPI
 
 import pfem_dolfinx as pfem
 from pfem_dolfinx.cli import demo_parser, parse, run_with_output, run_demo
-from pfem_dolfinx.output import plot_von_mises, write_history_csv
-
-
-def first_trough(values):
-    """Index of the first local minimum (the first peak of the downward swing)."""
-    falling_then_rising = np.flatnonzero((values[1:-1] <= values[:-2]) & (values[1:-1] < values[2:]))
-    return int(falling_then_rising[0] + 1) if len(falling_then_rising) else int(np.argmin(values))
+from pfem_dolfinx.postprocess import first_trough, write_columns_csv
 
 
 def main(argv=None):
@@ -63,12 +56,10 @@ def main(argv=None):
 
     tip_history = np.array(tip_history)
     i = first_trough(tip_history[:, 2])
-    write_history_csv(out / "history.csv", sim.history, comm)
-    plot_von_mises(out / "von_mises.png", sim, title=f"cantilever, t = {sim.time:.2f} s")
+    pfem.write_history_csv(out / "history.csv", sim.history, comm)
+    write_columns_csv(out / "tip.csv", dict(zip(("t", "ux", "uy"), tip_history.T)), comm)
+    pfem.plot_von_mises(out / "von_mises.png", sim, title=f"cantilever, t = {sim.time:.2f} s")
     if comm.rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
-        with open(out / "tip.csv", "w", newline="") as fh:
-            csv.writer(fh).writerows([("t", "ux", "uy"), *tip_history.tolist()])
         print(f"first peak u_y(5, 0.5) = {tip_history[i, 2]:.4f} m at t = {tip_history[i, 0]:.2f} s "
               f"(Kratos: -0.634 m at 0.48 s); {len(tip_history)} steps in {wall:.1f} s on "
               f"{comm.size} rank(s); results in {out}/")

@@ -22,14 +22,15 @@ Outputs in --out: pfem.pvd, history.csv (per step: energies, Newton iterations, 
 augmentations and penetration), impact.csv (energies, momentum, contact force, relative
 velocity per step) and energies.png. Measured runs: docs/demo_notes.md, "impact".
 """
-import csv
 from pathlib import Path
 
 import numpy as np
 from mpi4py import MPI
 
 import pfem_dolfinx as pfem
-from pfem_dolfinx.cli import demo_parser, parse, resume, run_with_output, run_demo
+from pfem_dolfinx.cli import demo_parser, parse, run_with_output, run_demo
+from pfem_dolfinx.postprocess import (boundary_gap, columns, plot_lines, triangle_areas,
+                                      write_columns_csv)
 
 NAMES = ("left", "right")
 RADIUS, RHO = 0.5, 1000.0          # m, kg/m^3
@@ -50,48 +51,27 @@ def make_bodies(spacing, material):
     return [left, right]
 
 
-def triangle_areas(x, cells):
-    """(M,) areas (m^2) of the triangles cells (M, 3) of the points x (N, 2)."""
-    d1, d2 = x[cells[:, 1]] - x[cells[:, 0]], x[cells[:, 2]] - x[cells[:, 0]]
-    return 0.5 * np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
-
-
-def boundary_gap(sim):
-    """Rank 0: the least distance (m) of the right disk's boundary particles to the left
-    disk's boundary segments (last alpha shapes)."""
-    xl, xr = sim.positions("left"), sim.positions("right")
-    edges = sim.alpha_shape("left").boundary_edges
-    a, b = xl[edges[:, 0]], xl[edges[:, 1]]
-    p = xr[sim.alpha_shape("right").boundary_particles]
-    t = np.clip(np.einsum("psd,sd->ps", p[:, None] - a, b - a)
-                / np.einsum("sd,sd->s", b - a, b - a), 0.0, 1.0)
-    return float(np.linalg.norm(p[:, None] - a - t[..., None] * (b - a), axis=2).min())
-
-
 def main(argv=None):
     parser = demo_parser(__doc__.splitlines()[0], out="results/impact")
-    parser.add_argument("--spacing", type=float, default=0.05, help="particle spacing (m)")
-    parser.add_argument("--dt", type=float, default=None,
-                        help="time step (s); default 5e-4, --quick 2e-3")
+    parser.add_argument("--spacing", type=float, default=0.05,
+                        help="particle spacing (m); --quick: 0.1")
+    parser.add_argument("--dt", type=float, default=5e-4,
+                        help="time step (s); --quick: 2e-3")
     parser.add_argument("--t-end", type=float, default=0.2, help="end time (s)")
     parser.add_argument("--speed", type=float, nargs=2, default=(1.5, -0.5),
                         metavar=("VL", "VR"), help="initial x velocities of the disks (m/s)")
     parser.add_argument("--E", type=float, default=1e6, help="Young's modulus (Pa)")
-    args = parse(parser, argv, checks=[
+    args = parse(parser, argv, quick=dict(spacing=0.1, dt=2e-3), checks=[
         (lambda a: 0 < a.spacing <= 0.25, "--spacing must be in (0, 0.25] m"),
-        (lambda a: a.dt is None or a.dt > 0, "--dt must be > 0"),
+        (lambda a: a.dt > 0, "--dt must be > 0"),
         (lambda a: a.t_end > 0, "--t-end must be > 0"),
         (lambda a: a.speed[0] > a.speed[1], "--speed: the disks must approach (VL > VR)"),
         (lambda a: a.speed[0] + a.speed[1] != 0,
          "--speed: VL + VR must not be 0 (the momentum drift is relative to |p(0)|)"),
-        (lambda a: a.E > 0, "--E must be > 0"),
-        (lambda a: a.output_every >= 0, "--output-every must be >= 0")])
-    spacing = 0.1 if args.quick else args.spacing
-    dt = args.dt or (2e-3 if args.quick else 5e-4)
+        (lambda a: a.E > 0, "--E must be > 0")])
+    spacing, dt = args.spacing, args.dt
     comm = MPI.COMM_WORLD
     out = Path(args.out)
-    if comm.rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
 
     material = pfem.LinearElastic(E=args.E, nu=0.3, rho=RHO)
     bodies = make_bodies(spacing, material)
@@ -100,8 +80,6 @@ def main(argv=None):
     scene = pfem.Scene(bodies, gravity=(0.0, 0.0))
     sim = pfem.Simulation(scene, dt=dt, progress=not args.quiet,
                           checkpoint_every=args.checkpoint_every, checkpoint_dir=out)
-    if args.restart:
-        resume(sim, args.restart, args.t_end)
     # p(0), K(0) of the consistent mass on the first mesh: the initial alpha shapes' areas
     areas = [sim.on_rank0(lambda n=n: float(triangle_areas(
         sim.positions(n), sim.alpha_shape(n).cells).sum())) for n in NAMES]
@@ -122,12 +100,12 @@ def main(argv=None):
                          augmentations=rec.contact_augmentations,
                          newton=rec.newton_iterations, retries=rec.retries))
 
-    wall = run_with_output(sim, args.t_end, record, out, args.output_every, comm)
+    wall = run_with_output(sim, args.t_end, record, out, args.output_every, comm, args.restart)
 
-    h = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+    h = columns(rows)
     force = np.hypot(h["fx"], h["fy"])
     touching = np.flatnonzero(force > 0)
-    gap = sim.on_rank0(lambda: boundary_gap(sim))
+    gap = sim.on_rank0(lambda: boundary_gap(sim, "left", "right"))
     r = dict(
         momentum_drift=float(np.linalg.norm(np.column_stack([h["px"], h["py"]]) - p0,
                                             axis=1).max() / np.linalg.norm(p0)),
@@ -143,16 +121,16 @@ def main(argv=None):
         # the deepest penetration as a fraction of the interface spacing h_c
         penetration_max=float(h["penetration"].max()),
         newton_median=float(np.median(h["newton"])), newton_max=int(h["newton"].max()),
-        retries=int(h["retries"].sum()), steps=sim.step_index, wall=wall, history=h,
+        retries=int(h["retries"].sum()), steps=len(rows), wall=wall, history=h,
         p0=p0, K0=K0, spacing=spacing)
 
     pfem.write_history_csv(out / "history.csv", sim.history, comm)
+    write_columns_csv(out / "impact.csv", h, comm)
     if comm.rank == 0:
-        with open(out / "impact.csv", "w", newline="") as fh:
-            writer = csv.writer(fh)
-            writer.writerow(list(h))
-            writer.writerows(np.column_stack(list(h.values())).tolist())
-        plot_energies(out / "energies.png", h, K0)
+        plot_lines(out / "energies.png", h["t"], {
+            "kinetic K": h["kinetic"], "strain U": h["strain"], "contact": h["contact"],
+            "total K + U + contact": h["total"], "initial": np.full(len(h["t"]), K0)},
+            "t (s)", "energy (J/m)", "two elastic disks colliding", dashed=("initial",))
         print(f"impact: spacing {spacing} m, dt {dt} s; contact {r['contact_interval'][0]:.4f}"
               f"-{r['contact_interval'][1]:.4f} s, peak force {r['peak_force']:.4g} N/m at "
               f"t = {r['peak_force_time']:.4f} s, deepest penetration "
@@ -165,24 +143,6 @@ def main(argv=None):
               f"{r['retries']} dt halvings, {r['steps']} steps in {wall:.1f} s on "
               f"{comm.size} rank(s); results in {out}/")
     return r
-
-
-def plot_energies(path, h, K0):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
-    for key, label in (("kinetic", "kinetic K"), ("strain", "strain U"),
-                       ("contact", "contact"), ("total", "total K + U + contact")):
-        ax.plot(h["t"], h[key], label=label, lw=2.0 if key == "total" else 1.2)
-    ax.axhline(K0, color="k", lw=0.6, ls=":", label="initial")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("energy (J/m)")
-    ax.set_title("two elastic disks colliding")
-    ax.legend()
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
 
 
 if __name__ == "__main__":
