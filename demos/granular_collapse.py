@@ -27,24 +27,19 @@ farthest grain, height, meshed areas, free grains, floor force, Newton iteration
 collapse.png (the column coloured by the equivalent plastic strain). Measured runouts
 and the measure's reasons: docs/demo_notes.md, section "granular_collapse".
 """
-import csv
 from pathlib import Path
 
 import numpy as np
 from mpi4py import MPI
 
 import pfem_dolfinx as pfem
-from pfem_dolfinx.cli import demo_parser, parse, resume, run_with_output, run_demo
+from pfem_dolfinx.cli import demo_parser, parse, run_with_output, run_demo
+from pfem_dolfinx.postprocess import (columns, deposit, lube_runout, plot_frames,
+                                      step_statistics, write_columns_csv)
 
 G = 9.81                 # m/s^2
 WIDTH = 0.1              # L0 (m)
 GRANULAR = dict(E=1e6, nu=0.3, rho=1500.0, cohesion=0.0, friction_angle=30.0)
-
-
-def lube_runout(a):
-    """(L_inf - L0) / L0 of Lube et al. (2005): 1.2 a below a = 2.3, 1.9 a^(2/3) above."""
-    a = np.asarray(a, dtype=float)
-    return np.where(a < 2.3, 1.2 * a, 1.9 * a ** (2.0 / 3.0))
 
 
 def make_scene(aspect, spacing, floor, floor_friction, E):
@@ -71,57 +66,15 @@ def make_scene(aspect, spacing, floor, floor_friction, E):
                       contact=pfem.Contact(friction=floor_friction)), column
 
 
-def triangle_areas(x, cells):
-    d1, d2 = x[cells[:, 1]] - x[cells[:, 0]], x[cells[:, 2]] - x[cells[:, 0]]
-    return 0.5 * np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
-
-
-def area_left_of(x, cells, edges):
-    """(cells, edges): the area (m^2) of each triangle left of each line x = edge (m).
-    With its vertices sorted by x, x1 <= x2 <= x3, and A its area: 0 for c <= x1,
-    A (c - x1)^2 / ((x2 - x1)(x3 - x1)) up to x2 (the tip cut off is similar to the part
-    left of x2), A - A (x3 - c)^2 / ((x3 - x1)(x3 - x2)) up to x3, then A."""
-    x1, x2, x3 = np.sort(x[cells, 0], axis=1).T[:, :, None]
-    area = triangle_areas(x, cells)[:, None]
-    c = np.asarray(edges, dtype=float)[None, :]
-    with np.errstate(divide="ignore", invalid="ignore"):     # the unused branches
-        rising = area * (c - x1) ** 2 / ((x2 - x1) * (x3 - x1))
-        falling = area - area * (x3 - c) ** 2 / ((x3 - x1) * (x3 - x2))
-    return np.where(c <= x1, 0.0, np.where(c >= x3, area, np.where(c <= x2, rising, falling)))
-
-
-def thickness_profile(x, cells, grains, spacing):
-    """Deposit thickness (m) on strips [k h, (k + 1) h), k = 0, 1, ...: the area of the
-    cells of grains only (not the layer a particle floor meshes between its rows and the
-    grains) inside each strip, over h."""
-    cells = cells[grains[cells].all(axis=1)]
-    edges = spacing * np.arange(int(np.ceil(x[cells, 0].max(initial=0.0) / spacing)) + 2)
-    return np.diff(area_left_of(x, cells, edges).sum(axis=0)) / spacing
-
-
-def deposit(x, cells, grains, spacing):
-    """Rank 0: front L_inf (m, the far edge of the last strip at least h thick), farthest
-    and highest meshed grain (m), lowest meshed grain y (m), meshed area of the grains'
-    cells and of the cells joining grains to the floor rows (m^2)."""
-    thin = np.flatnonzero(thickness_profile(x, cells, grains, spacing) < spacing)
-    meshed = np.zeros(len(x), bool)
-    meshed[cells.ravel()] = True
-    meshed &= grains
-    own = grains[cells]
-    return dict(front=spacing * thin[0] if len(thin) else np.nan, tip=x[meshed, 0].max(),
-                height=x[meshed, 1].max(), lowest=x[meshed, 1].min(),
-                area=triangle_areas(x, cells[own.all(axis=1)]).sum(),
-                base_layer=triangle_areas(x, cells[own.any(axis=1) & ~own.all(axis=1)]).sum())
-
-
 def main(argv=None):
     parser = demo_parser(__doc__.splitlines()[0], out="results/granular_collapse",
                          output_every=10)
-    parser.add_argument("--aspect", type=float, default=1.0, help="aspect ratio a = H0 / L0")
+    parser.add_argument("--aspect", type=float, default=1.0,
+                        help="aspect ratio a = H0 / L0; --quick: 1")
     parser.add_argument("--resolution", type=int, default=10,
-                        help="particles across the column: spacing h = L0 / N")
+                        help="particles across the column: spacing h = L0 / N; --quick: 6")
     parser.add_argument("--dt", type=float, default=None,
-                        help="time step (s); default 1 ms x 10 / resolution")
+                        help="time step (s); default 1 ms x 10 / resolution, --quick: 2e-3")
     parser.add_argument("--duration", type=float, default=4.0,
                         help="run length in units of tau = sqrt(H0 / g)")
     parser.add_argument("--floor", choices=("particles", "contact"), default="particles",
@@ -130,24 +83,19 @@ def main(argv=None):
     parser.add_argument("--floor-friction", type=float, default=0.5,
                         help="Coulomb friction coefficient of the contact floor")
     parser.add_argument("--E", type=float, default=GRANULAR["E"], help="Young's modulus (Pa)")
-    args = parse(parser, argv, checks=[
+    args = parse(parser, argv, quick=dict(aspect=1.0, resolution=6, dt=2e-3), checks=[
         (lambda a: 0.25 <= a.aspect <= 8.0, "--aspect must be in [0.25, 8]"),
         (lambda a: 3 <= a.resolution <= 60, "--resolution must be in [3, 60]"),
         (lambda a: a.dt is None or a.dt > 0, "--dt must be > 0"),
         (lambda a: a.duration > 0, "--duration must be > 0"),
         (lambda a: a.floor_friction >= 0, "--floor-friction must be >= 0"),
-        (lambda a: a.E > 0, "--E must be > 0"),
-        (lambda a: a.output_every >= 0, "--output-every must be >= 0")])
-    if args.quick:
-        args.aspect, args.resolution, args.dt = 1.0, 6, 2e-3
+        (lambda a: a.E > 0, "--E must be > 0")])
     spacing = WIDTH / args.resolution
     dt = args.dt or 1e-3 * 10 / args.resolution       # in proportion to h
     height = args.aspect * WIDTH
     t_end = args.duration * np.sqrt(height / G)
     comm = MPI.COMM_WORLD
     out = Path(args.out)
-    if comm.rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
 
     scene, column = make_scene(args.aspect, spacing, args.floor, args.floor_friction, args.E)
     on_floor = args.floor == "particles"
@@ -155,8 +103,6 @@ def main(argv=None):
     floor_top = -spacing if on_floor else 0.0
     sim = pfem.Simulation(scene, dt=dt, progress=not args.quiet,
                           checkpoint_every=args.checkpoint_every, checkpoint_dir=out)
-    if args.restart:
-        resume(sim, args.restart, t_end)
     body = scene.body_index("column")
     rows, frames = [], []
 
@@ -182,13 +128,14 @@ def main(argv=None):
         def grain_cells():
             cells, grains = sim.alpha_shape("column").cells, ~sim.supported("column").all(axis=1)
             return cells[grains[cells].any(axis=1)]
-        return sim.on_rank0(lambda: dict(t=sim.time, x=sim.positions("column"),
-                                          eps_p=sim.field("column", "eps_p"), cells=grain_cells()))
+        return sim.on_rank0(lambda: dict(
+            title=f"t = {sim.time:.3f} s", x=sim.positions("column"),
+            values=sim.field("column", "eps_p"), cells=grain_cells()))
 
-    wall = run_with_output(sim, t_end, record, out, args.output_every, comm)
+    wall = run_with_output(sim, t_end, record, out, args.output_every, comm, args.restart)
     frames.append(snapshot(sim))
 
-    h = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+    h = columns(rows)
     law = float(lube_runout(args.aspect))
     runout = (h["front"][-1] - WIDTH) / WIDTH
     area0 = h["area"][0] + h["base_layer"][0]
@@ -213,16 +160,24 @@ def main(argv=None):
         lowest=float(h["lowest"].min()), floor_top=floor_top, free=int(h["free"][-1]),
         grains=int(np.sum(column.points[:, 1] > -0.5 * spacing)),
         particles_start=len(column.points), particles_final=int(h["particles"][-1]),
-        newton_median=float(np.median(h["newton"])), newton_max=int(h["newton"].max()),
-        retries=int(h["retries"].sum()), steps=sim.step_index, wall=wall, history=h)
+        **step_statistics(h), steps=len(rows), wall=wall, history=h)
 
     pfem.write_history_csv(out / "history.csv", sim.history, comm)
+    write_columns_csv(out / "collapse.csv", h, comm)
     if comm.rank == 0:
-        with open(out / "collapse.csv", "w", newline="") as fh:
-            writer = csv.writer(fh)
-            writer.writerow(list(h))
-            writer.writerows(np.column_stack(list(h.values())).tolist())
-        plot_snapshots(out / "collapse.png", frames, r, floor_top)
+        # the column at four times coloured by eps_p, the law's and the computed front
+        left, right = -0.02 * WIDTH, max(r["tip_runout"], law) * WIDTH + 1.1 * WIDTH
+        bottom = floor_top - 0.05 * WIDTH
+        floor_band = [(left, bottom), (right, bottom), (right, floor_top), (left, floor_top)]
+        for f in frames:
+            f.update(xlim=(left, right), ylim=(bottom, 1.04 * height), polygons=[floor_band])
+        frames[-1]["vlines"] = [(WIDTH * (1 + law), "Lube et al. 2005", "tab:cyan"),
+                                (r["front"], "computed front", "tab:green")]
+        plot_frames(out / "collapse.png", frames, "equivalent plastic strain",
+                    vmax=max(1e-3, float(np.percentile(frames[-1]["values"], 98))),
+                    panel_size=(8.0, 8.0 * 1.04 * height / right), xlabel="x (m)",
+                    ylabel="y (m)", title=f"granular column collapse, a = {args.aspect:g}: "
+                    f"runout {runout:.2f} (law {law:.2f})")
         print(f"granular collapse a = {args.aspect:g} (L0 = {WIDTH} m, H0 = {height:.3g} m, "
               f"h = {spacing:.3g} m, floor: {args.floor}):\n"
               f"  runout (L_inf - L0)/L0 = {runout:.3f}, Lube et al. 2005: {law:.3f} "
@@ -236,37 +191,6 @@ def main(argv=None):
               f"{r['newton_median']:.0f} (max {r['newton_max']}), {wall:.1f} s on "
               f"{comm.size} rank(s); results in {out}/", flush=True)
     return r
-
-
-def plot_snapshots(path, frames, r, floor_top):
-    """The column at four times, coloured by the equivalent plastic strain."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.tri import Triangulation
-
-    vmax = max(1e-3, float(np.percentile(frames[-1]["eps_p"], 98)))
-    right = max(r["tip_runout"], r["law"]) * WIDTH + 1.1 * WIDTH
-    top = r["aspect"] * WIDTH * 1.04
-    fig, axes = plt.subplots(len(frames), 1, sharex=True, constrained_layout=True,
-                             figsize=(8.0, 1.6 + len(frames) * 8.0 * top / right))
-    for ax, f in zip(np.atleast_1d(axes), frames):
-        shade = ax.tripcolor(Triangulation(f["x"][:, 0], f["x"][:, 1], f["cells"]), f["eps_p"],
-                             shading="gouraud", cmap="inferno", vmin=0.0, vmax=vmax)
-        ax.axhspan(floor_top - 0.05 * WIDTH, floor_top, color="0.75", lw=0)
-        ax.set_xlim(-0.02 * WIDTH, right)
-        ax.set_ylim(floor_top - 0.05 * WIDTH, top)
-        ax.set_aspect("equal")
-        ax.set_title(f"t = {f['t']:.3f} s", fontsize=9, loc="left")
-    ax.axvline(WIDTH * (1 + r["law"]), color="tab:cyan", ls="--", label="Lube et al. 2005")
-    ax.axvline(r["front"], color="tab:green", label="computed front")
-    ax.legend(fontsize=8, loc="upper right")
-    ax.set_xlabel("x (m)")
-    fig.colorbar(shade, ax=list(np.atleast_1d(axes)), label="equivalent plastic strain")
-    fig.suptitle(f"granular column collapse, a = {r['aspect']:g}: runout {r['runout']:.2f} "
-                 f"(law {r['law']:.2f})")
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
 
 
 if __name__ == "__main__":

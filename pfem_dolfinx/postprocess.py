@@ -17,7 +17,7 @@ import numpy as np
 from .output import pyplot
 from .parallel import on_rank0
 
-__all__ = ["columns", "write_columns_csv", "triangle_areas", "cell_integral",
+__all__ = ["columns", "step_statistics", "write_columns_csv", "triangle_areas", "cell_integral",
            "depth_inside", "area_fraction_inside", "deepest_penetration",
            "active_contact_particles", "boundary_gap", "first_trough", "merchant_forces",
            "chip_measures", "slab_force", "contact_face_width", "lube_runout",
@@ -29,6 +29,13 @@ __all__ = ["columns", "write_columns_csv", "triangle_areas", "cell_integral",
 def columns(rows: list[dict]) -> dict:
     """{key: (steps,) array} of a list of per-step rows (dicts with the same keys)."""
     return {k: np.array([r[k] for r in rows]) for k in rows[0]} if rows else {}
+
+
+def step_statistics(table: dict) -> dict:
+    """newton_median, newton_max (Newton iterations per step, of all its attempts) and
+    retries (dt halvings, summed) of a table with the columns newton and retries."""
+    return dict(newton_median=float(np.median(table["newton"])),
+                newton_max=int(table["newton"].max()), retries=int(table["retries"].sum()))
 
 
 def write_columns_csv(path, table: dict, comm):

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
+from pfem_dolfinx.postprocess import thickness_profile
 from test_demos import load_demo
 
 H0 = 0.1          # a = 1, L0 = 0.1 m
@@ -125,11 +126,10 @@ def test_thickness_profile_cuts_cells_at_the_strip_edges():
     must go to the strips it covers, in proportion, so that a particle moving a little
     moves a little thickness (a cell put whole in the strip of its centroid moves ~h / 2
     of thickness at once when the centroid crosses a strip's edge)."""
-    demo = load_demo("granular_collapse")
     # right triangle (0, 0), (3, 0), (0, 3): the parts on strips [0, 1), [1, 2), [2, 3)
     # are 3 - 1/2, (4 - 1) / 2 and 1/2 (areas of the similar tips cut off at x = 1, 2, 3)
     x = np.array([[0.0, 0.0], [3.0, 0.0], [0.0, 3.0]])
-    thickness = demo.thickness_profile(x, np.array([[0, 1, 2]]), np.ones(3, bool), 1.0)
+    thickness = thickness_profile(x, np.array([[0, 1, 2]]), np.ones(3, bool), 1.0)
     assert np.allclose(thickness[:3], [2.5, 1.5, 0.5]) and np.allclose(thickness[3:], 0.0)
     # a Delaunay mesh of scattered points: the strips add up to the area of the cells of
     # grains only (a cell touching a non-grain, floor particle is not counted)
@@ -141,12 +141,12 @@ def test_thickness_profile_cuts_cells_at_the_strip_edges():
     own = cells[grains[cells].all(axis=1)]
     (ux, uy), (vx, vy) = (x[own[:, 1]] - x[own[:, 0]]).T, (x[own[:, 2]] - x[own[:, 0]]).T
     area = 0.5 * np.abs(ux * vy - uy * vx).sum()
-    thickness = demo.thickness_profile(x, cells, grains, 0.01)
+    thickness = thickness_profile(x, cells, grains, 0.01)
     assert thickness.sum() * 0.01 == pytest.approx(area, rel=1e-12)
     # continuity: a triangle whose centroid sits on a strip's edge (x = 0.01), its right
     # vertex moved by 1e-9 m either way: the strips change by about 1e-9 of their value
     # (the centroid binning would move the whole cell from one strip to the next)
     x = np.array([[0.0, 0.0], [0.03, 0.0], [0.0, 0.03]])
-    left, right = (demo.thickness_profile(x + [[0, 0], [shift, 0], [0, 0]], np.array([[0, 1, 2]]),
+    left, right = (thickness_profile(x + [[0, 0], [shift, 0], [0, 0]], np.array([[0, 1, 2]]),
                                           np.ones(3, bool), 0.01) for shift in (-1e-9, 1e-9))
     assert np.abs(left[:3] - right[:3]).max() < 1e-6 * left[:3].max()
