@@ -10,8 +10,13 @@ each row measures what the defaults do. Each scene has a reference value:
                      t = 0). Sliding (mu < tan theta): acceleration of the block's bottom,
                      least-squares parabola after the first 5 steps, against
                      g (sin theta - mu cos theta) (m/s^2). Sticking (mu > tan theta): slip
-                     of the bottom after the first step (landing), against 0; target
-                     < 1 % of the spacing.
+                     of the bottom from t_end / 2 to t_end (after landing), against 0;
+                     target < 1 % of the spacing. The slip while it lands (0 to
+                     t_end / 2: the base normal traction rings between 0 and twice the
+                     weight when gravity is switched on) is in the JSON (landing_slip).
+    landing_*        the same block released one spacing above the incline, to 1 s; it
+                     lands, hops and slides to rest (sticking) or on (sliding: the
+                     acceleration fitted over the second half).
     drop_*           elastic disk / block / tilted block dropped from rest onto a rigid
                      floor: energy gain max_t (E(t) - E0) / E0, E = K + U + contact energy
                      + sum m_i g y_i (datum: the floor's top), E0 = sum m_i g y_i(0);
@@ -125,20 +130,20 @@ def depth_below(y, surface):
 # ---------------------------------------------------------------- scene families
 
 
-def incline(theta, mu, t_end, spacing=0.05):
+def incline(theta, mu, t_end, spacing=0.05, height=0.0):
     """Elastic block (0.5 x 0.25 m, E 1 MPa, nu 0.3, rho 1000 kg/m^3) at rest on a rigid
-    incline of `theta` deg with Coulomb friction mu, dt 0.01 s to t_end (s). Sliding:
-    fitted acceleration (m/s^2) against g (sin - mu cos); sticking: slip (m) after the
-    first step against 0, reported in spacings."""
+    incline of `theta` deg, or released `height` (m) above it to land on it, with Coulomb
+    friction mu, dt 0.01 s to t_end (s). Sliding: fitted acceleration (m/s^2) against
+    g (sin - mu cos); sticking: slip (m) after landing against 0, in spacings."""
     import pfem_dolfinx as pfem
     th = np.radians(theta)
     floor = pfem.Body.rectangle("floor", (-0.5, -0.2), (4.0, 0.2), 0.1, pfem.Rigid())
-    block = pfem.Body.rectangle("block", (0.0, 0.0), (0.5, 0.25), spacing,
+    block = pfem.Body.rectangle("block", (0.0, height), (0.5, 0.25), spacing,
                                 pfem.LinearElastic(E=1e6, nu=0.3, rho=1000.0))
     scene = pfem.Scene([floor, block], gravity=(G * np.sin(th), -G * np.cos(th)),
                        contact=pfem.Contact(friction=mu))
     sim = pfem.Simulation(scene, dt=0.01, progress=False)
-    bottom = np.flatnonzero(block.points[:, 1] < 1e-9)
+    bottom = np.flatnonzero(block.points[:, 1] < height + 1e-9)
     t, x, depth = [0.0], [block.points[bottom, 0].mean()], [0.0]
 
     def record(sim, rec):
@@ -152,13 +157,21 @@ def incline(theta, mu, t_end, spacing=0.05):
     out = dict(failure=failure, penetration_h=max(depth) / spacing, **newton_stats(sim.history))
     if mu < np.tan(th):
         ref = G * (np.sin(th) - mu * np.cos(th))
-        a = fitted_acceleration(t, x) if len(t) > 8 else float("nan")
+        # landing: fitted once it has landed, over the second half of the run
+        skip = len(t) // 2 if height > 0.0 else 5
+        a = fitted_acceleration(t, x, skip=skip) if len(t) > skip + 3 else float("nan")
         out.update(quantity="acceleration (m/s^2)", value=a, reference=ref,
                    reference_text="g (sin - mu cos)", error=a / ref - 1.0)
     else:
-        slip = abs(x[-1] - x[1]) / spacing if len(x) > 1 else float("nan")
-        out.update(quantity="slip after landing (spacings)", value=slip, reference=0.0,
-                   reference_text="sticks", error=slip,
+        # Gravity switched on at t = 0 on a block resting without preload: the base normal
+        # traction rings between 0 and twice the weight while the block's waves decay, so
+        # the base slips while it lands (so would the exact continuum). Landed: the second
+        # half of the run, several of the block's vertical periods 4 H / c_p after t = 0.
+        half = len(x) // 2
+        slip = abs(x[-1] - x[half]) / spacing if len(x) > 2 else float("nan")
+        out.update(quantity="slip after landing, t_end/2 to t_end (spacings)", value=slip,
+                   reference=0.0, reference_text="sticks", error=slip,
+                   landing_slip=abs(x[half] - x[0]) / spacing if len(x) > 2 else float("nan"),
                    checks=dict(stick=bool(slip < STICK_SLIP_MAX)))
     sim.close()
     return out
@@ -485,6 +498,10 @@ def scene_table(quick):
     t_inc = 0.3 if quick else 0.5
     s = {f"incline_{th}_mu{mu:g}": (incline, dict(theta=th, mu=mu, t_end=t_inc))
          for th, mu in ((15, 0.1), (30, 0.0), (30, 0.3), (15, 0.5), (30, 0.7))}
+    # released a spacing above the incline: it lands at ~0.11 s with the along-slope
+    # speed of its fall, hops once and, sticking, has slid to rest by ~0.5 s (mu 0.7)
+    s.update({f"landing_{th}_mu{mu:g}": (incline, dict(theta=th, mu=mu, t_end=1.0, height=0.05))
+              for th, mu in ((30, 0.3), (30, 0.7))})
     for shape in ("disk", "block", "tilted"):
         s[f"drop_{shape}"] = (drop, dict(shape=shape, t_end=0.2 if quick else 0.4,
                                          spacing=0.1 if quick else 0.05,
@@ -610,7 +627,7 @@ def markdown(rows, meta):
         ref = r.get("reference")
         out.append("| " + " | ".join([
             r["scene"], "yes" if r.get("failure") is None else short_failure(r["failure"]),
-            f"{fmt(r.get('newton_median'), '.0f')} / {fmt(r.get('newton_max'), 'd')}",
+            f"{fmt(r.get('newton_median'), 'g')} / {fmt(r.get('newton_max'), 'd')}",
             fmt(r.get("retries"), "d"), fmt(r.get("penetration_h"), ".2%"),
             fmt(r.get("energy_gain"), ".2e"), r.get("quantity", "-"), fmt(r.get("value"), ".4g"),
             f"{fmt(ref, '.4g')} ({r.get('reference_text', '')})" if ref is not None
@@ -653,7 +670,7 @@ def main(argv=None):
         print(f"{name}: {'ran' if row.get('failure') is None else short_failure(row['failure'])}; "
               f"{row.get('quantity', '')} {fmt(row.get('value'), '.4g')} vs "
               f"{fmt(row.get('reference'), '.4g')} ({fmt(row.get('error'), '+.2%')}); "
-              f"Newton {fmt(row.get('newton_median'), '.0f')}/{fmt(row.get('newton_max'), 'd')}, "
+              f"Newton {fmt(row.get('newton_median'), 'g')}/{fmt(row.get('newton_max'), 'd')}, "
               f"{fmt(row.get('wall'), '.1f')} s; "
               + ", ".join(f"{k} {'pass' if ok else 'FAIL'}" for k, ok in c.items()), flush=True)
     total = time.perf_counter() - t0

@@ -136,10 +136,25 @@ def resting_block(steps=2, comm=MPI.COMM_WORLD, **law):
     return sim
 
 
-def test_uzawa_on_a_resting_block():
-    """Penetration < 1 % of h after the Uzawa updates; the floor carries the weight
-    within 0.5 %; the next step starts from the carried multipliers and needs no update."""
+def test_default_penalty_on_a_resting_block():
+    """With the default penalty 10 E* the weight (2 % of E*) presses the block in by
+    ~0.2 % of h_c at lambda_N = 0: one Uzawa update brings the gap change of the next
+    below 1e-3 h_c, and the second (identical) step, started from the carried
+    multipliers, needs none; the floor carries the weight within 0.5 %."""
     sim = resting_block()
+    first, second = sim.history
+    weight = RHO * G * 0.5 * 0.25
+    assert first.contact_converged and second.contact_converged
+    assert first.contact_augmentations <= 1 and second.contact_augmentations == 0
+    assert max(first.contact_penetration, second.contact_penetration) < 0.01
+    assert abs(abs(sim.reaction("floor")[1]) / weight - 1.0) < 0.005
+
+
+def test_uzawa_on_a_resting_block():
+    """A penalty of E* (penalty_factor 1) alone lets the block sink ~2 % of h_c: the
+    Uzawa updates bring the penetration below 1 % of h; the floor carries the weight
+    within 0.5 %; the next step starts from the carried multipliers and needs no update."""
+    sim = resting_block(penalty_factor=1.0)
     first, second = sim.history
     weight = RHO * G * 0.5 * 0.25
     print(f"augmentations {first.contact_augmentations}, {second.contact_augmentations}; "
@@ -154,16 +169,18 @@ def test_uzawa_on_a_resting_block():
     # carried multipliers: the second (identical) step is converged at its first solve
     assert second.contact_augmentations == 0
     assert second.newton_iterations <= first.newton_iterations
-    np.testing.assert_allclose(state["normal_multiplier"][state["active"]],
-                               state["normal_traction"][state["active"]],
-                               rtol=0.01, atol=0.01 * state["normal_traction"].max())
+    # settled multipliers: a further update would move no gap by more than the
+    # multiplier tolerance (1e-3 h_c), |t_N - lambda_N| <= 1e-3 E_p with E_p = E* here
+    e_star = 1e5 / (1.0 - 0.3**2)
+    change = np.abs(state["normal_multiplier"] - state["normal_traction"])[state["active"]]
+    assert change.max() <= pfem.Contact().multiplier_tolerance * e_star
 
 
 def test_pure_penalty_is_the_zero_augmentation_limit():
     """augmentations=0: the penalty alone, penetration = weight / E_p h_c-scaled, much
     deeper than with the updates."""
-    penalty = resting_block(steps=1, augmentations=0)
-    augmented = resting_block(steps=1)
+    penalty = resting_block(steps=1, augmentations=0, penalty_factor=1.0)
+    augmented = resting_block(steps=1, penalty_factor=1.0)
     assert penalty.history[0].contact_augmentations == 0
     assert penalty.history[0].contact_penetration > 10 * augmented.history[0].contact_penetration
 

@@ -25,15 +25,17 @@ class InterfaceData:
     penalty: np.ndarray        # (E,) normal penalty E_p (Pa)
     friction: np.ndarray       # (E,) Coulomb mu
     tangential_penalty: np.ndarray  # (E,) E_t (Pa)
-    traction_start: np.ndarray  # (E,) tangential traction carried from the last step (Pa)
+    # (E,) tangential multiplier lambda_T the step starts from: last step's t_T (Pa)
+    traction_start: np.ndarray
     characteristic_length: np.ndarray  # (E,) h_c of the interface strain g / h_c (m)
     tributary_length: np.ndarray  # (E,) length of boundary the element's force acts on (m)
     # (E,) normal multiplier lambda_N the step starts from (Pa): last step's t_N
     multiplier_start: np.ndarray = None
     # (E,) Uzawa tolerance on the deepest penetration <-g_N> / h_c
     penetration_tolerance: np.ndarray = None
-    # Uzawa tolerance on max |t_N - lambda_N| / max t_N over the interface
-    multiplier_tolerance: float = 0.01
+    # Uzawa tolerance on max |t - lambda| / penalty over the interface, normal and
+    # tangential (the gap or stick-slip change of the next update, per h_c)
+    multiplier_tolerance: float = 0.001
     max_augmentations: int = 0    # Uzawa updates per step at most (0: pure penalty)
 
     def __post_init__(self):
@@ -61,7 +63,7 @@ class InterfaceData:
 class AugmentationState:
     """The Uzawa loop of one step (all ranks): augmentations done; at the last converged
     solve the deepest penetration max <-g_N> / h_c, the multiplier change
-    max |t_N - lambda_N| / max t_N, and whether both met their tolerances; the Newton
+    max |t_N - lambda_N| / E_p, and whether both met their tolerances; the Newton
     iterations of each solve."""
 
     augmentations: int = 0
@@ -96,37 +98,39 @@ class ContactAssembler:
         self.start_multipliers()
 
     def start_multipliers(self):
-        """lambda_N of the owned elements <- the step-start values (Pa)."""
+        """lambda_N and lambda_T of the owned elements <- the step-start values (Pa)."""
         self.multiplier = self.interface.multiplier_start[self.elements].copy()
+        self.tangential_multiplier = self.interface.traction_start[self.elements].copy()
         self.augmentation = AugmentationState()
 
     def augment(self):
-        """The Uzawa update lambda_N <- t_N of the last response (Pa)."""
+        """The Uzawa update lambda_N <- t_N, lambda_T <- t_T of the last response (Pa)."""
         self.multiplier = self.last.normal_traction.copy()
+        self.tangential_multiplier = self.last.tangential_traction.copy()
         self.augmentation.augmentations += 1
 
     def measure(self, comm) -> AugmentationState:
         """Collective: record in `augmentation` the deepest penetration <-g_N> / h_c and
-        the multiplier change max |t_N - lambda_N| / max t_N of the last response, and
-        whether they meet the tolerances."""
+        the multiplier change max(|t_N - lambda_N| / E_p, |t_T - lambda_T| / E_t) of the
+        last response, and whether they meet the tolerances."""
         i, r = self.elements, self.last
-        local = np.zeros(3)        # penetration / tolerance, max |t_N - lambda_N|, max t_N
-        penetration = 0.0
+        local = np.zeros(3)    # penetration / tolerance, max |t_N - lambda_N| / E_p, penetration
         if r is not None and len(self):
             d = self.interface
             depth = np.maximum(-r.normal_gap, 0.0) / d.characteristic_length[i]
-            penetration = float(depth.max())
-            local[:] = ((depth / d.penetration_tolerance[i]).max(),
-                        np.abs(r.normal_traction - self.multiplier).max(),
-                        r.normal_traction.max())
-        local = np.append(local, penetration)
+            # the next update lambda_N <- t_N moves the element's gap by at most
+            # |t_N - lambda_N| h_c / E_p (the interface spring in series with the bodies)
+            change = np.abs(r.normal_traction - self.multiplier) / d.penalty[i]
+            if d.friction[i].any():     # likewise the stick slip of the step, per h_c
+                change = np.maximum(change, np.abs(
+                    r.tangential_traction - self.tangential_multiplier) / d.tangential_penalty[i])
+            local[:] = (depth / d.penetration_tolerance[i]).max(), change.max(), depth.max()
         comm.Allreduce(MPI.IN_PLACE, local, op=MPI.MAX)
-        ratio, change, traction, penetration = (float(v) for v in local)
+        ratio, change, penetration = (float(v) for v in local)
         state = self.augmentation
         state.penetration = penetration
-        state.multiplier_change = change / traction if traction > 0.0 else 0.0
-        state.converged = bool(ratio <= 1.0 and
-                               change <= self.interface.multiplier_tolerance * traction)
+        state.multiplier_change = change
+        state.converged = bool(ratio <= 1.0 and change <= self.interface.multiplier_tolerance)
         return state
 
     def __len__(self):
@@ -139,7 +143,7 @@ class ContactAssembler:
         self.last = contact_response(
             self.x_start + du_particles, self.x_start, d.penalty[i],
             friction_coefficient=d.friction[i], tangential_penalty=d.tangential_penalty[i],
-            tangential_traction_start=d.traction_start[i],
+            tangential_traction_start=self.tangential_multiplier,
             characteristic_length=d.characteristic_length[i], tributary_length=d.tributary_length[i],
             normal_multiplier=self.multiplier)
         return self.last

@@ -3,9 +3,11 @@
 Each Newton solve holds the normal multipliers lambda_N (Pa) fixed (law.py). After a
 converged solve, lambda_N <- t_N, and Newton starts again from that solution; the loop
 ends when the deepest penetration <-g_N> / h_c is at most the law's
-`penetration_tolerance` and the multipliers have settled, max |t_N - lambda_N| at most
-`multiplier_tolerance` x max t_N (an element at an open gap still pushed by its carried
-lambda_N, or one whose traction is still far from its limit, would bias the contact
+`penetration_tolerance` and the multipliers have settled: the next update would move no
+element's gap by more than `multiplier_tolerance` x h_c, max |t_N - lambda_N| / E_p at
+most that fraction (an update changes an element's gap by at most |t_N - lambda_N| h_c /
+E_p, its interface spring in series with the bodies; this also bounds the open gap at an
+element still pushed by its carried lambda_N, which would bias the contact
 edge), or after `max_augmentations` updates. A solve that does
 not converge ends the loop with its SNES reason (the step's attempt failed). The
 tolerance not met still gives an accepted step: the penalty bounds the penetration, and
@@ -53,6 +55,6 @@ def augmented_solve(assembler, newton_solve, respond, comm):
         return CONTACT_TOO_DEEP, iterations, np.concatenate(all_norms)
     if reason > 0 and not state.converged and assembler.interface.max_augmentations:
         log.info("contact: after %d augmentations the deepest penetration is %.3g h_c, the "
-                 "multiplier change %.3g max t_N", state.augmentations, state.penetration,
+                 "multiplier change %.3g E_p", state.augmentations, state.penetration,
                  state.multiplier_change)
     return reason, iterations, np.concatenate(all_norms)

@@ -35,8 +35,8 @@ class Contact:
         (0: pure penalty, t_N = E_p <-g> / h_c).
     penetration_tolerance: the updates stop once the deepest penetration is at most this
         fraction of the interface spacing h_c ...
-    multiplier_tolerance: ... and the multipliers change by at most this fraction of
-        the largest normal traction, max |t_N - lambda_N| <= tol max t_N.
+    multiplier_tolerance: ... and the next update would move no element's gap by more
+        than this fraction of h_c: max |t_N - lambda_N| <= tol E_p.
     """
 
     friction: float = 0.0
@@ -46,7 +46,9 @@ class Contact:
     alpha: float = 1.4
     augmentations: int = 8
     penetration_tolerance: float = 0.01
-    multiplier_tolerance: float = 0.01
+    # 1e-2 let the edge of a Hertz contact at penalty_factor 1 move by one spacing,
+    # 3e-3 and below did not (benchmarks/results/uzawa_tolerance.md)
+    multiplier_tolerance: float = 0.001
 
     def __post_init__(self):
         friction = finite_number("friction", self.friction)

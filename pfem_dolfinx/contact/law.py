@@ -70,7 +70,8 @@ tangent. With c_T = (1, -w1_n, -w2_n) and beta = n . Delta:
     d2g_T/dx_i dx_j = (c_T,i e_j + e_i c_T,j) n (x) n / L
                       - e_i e_j [g_T n (x) n + beta (n (x) t + t (x) n)] / L^2
 
-Trial traction t_T,tr = t_T,n + E_t g_T / h_c (Pa), t_T,n the step-start traction; the
+Trial traction t_T,tr = t_T,n + E_t g_T / h_c (Pa), t_T,n the step-start traction (or
+the tangential multiplier lambda_T of the last Uzawa update, which starts from it); the
 slip limit mu t_N takes the augmented normal traction t_N, dt_N/dx = -H(t_tr) (E_p / h_c)
 dg_N/dx.
 
@@ -241,7 +242,8 @@ def contact_response(
             friction work is done.
         tangential_penalty: E_t [Pa]; None = E_p.
         tangential_traction_start: (E,) t_T at step start [Pa] (the ``tangential_traction``
-            of the previous step's response, carried along the same faces); None = 0.
+            of the previous step's response, carried along the same faces), or the
+            tangential multiplier lambda_T of the last Uzawa update; None = 0.
         characteristic_length: (E,) h_c [m]; None = step-start segment length.
         tributary_length: (E,) L_c [m]; None = h_c / 2.
         normal_multiplier: (E,) lambda_N >= 0 [Pa], the normal traction of the last Uzawa
