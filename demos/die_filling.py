@@ -30,14 +30,16 @@ bed position, penetrations, energies, Newton iterations), fill_ratio.png and
 snapshots.png (the powder coloured by its speed). Measured runs: docs/demo_notes.md,
 section "die_filling".
 """
-import csv
 from pathlib import Path
 
 import numpy as np
 from mpi4py import MPI
 
 import pfem_dolfinx as pfem
-from pfem_dolfinx.cli import demo_parser, parse, resume, run_with_output, run_demo
+from pfem_dolfinx.cli import demo_parser, parse, run_with_output, run_demo
+from pfem_dolfinx.postprocess import (area_fraction_inside, columns, depth_inside,
+                                      plot_frames, plot_lines, step_statistics,
+                                      write_columns_csv)
 
 MM = 1e-3
 W = D = 20 * MM                         # the cavity's width and depth (m)
@@ -95,66 +97,14 @@ def make_scene(args, h):
                        t_back_out=reach(back, W), stop=stop)
 
 
-def clip(polygon, axis, bound, sign):
-    """Sutherland-Hodgman: the part of `polygon` (list of points) where
-    sign x[axis] <= sign bound."""
-    out = []
-    for p, q in zip(polygon, polygon[1:] + polygon[:1]):
-        sp, sq = sign * (p[axis] - bound), sign * (q[axis] - bound)
-        if sp <= 0:
-            out.append(p)
-        if (sp <= 0) != (sq <= 0):
-            out.append(p + sp / (sp - sq) * (q - p))
-    return out
-
-
-def fill_ratio(x, cells):
-    """Area (m^2) of the triangles x[cells] inside the cavity [0, W] x [-D, 0], over W D."""
-    tri = x[cells]
-    lo, hi = tri.min(axis=1), tri.max(axis=1)
-    inside = (lo[:, 0] >= 0) & (hi[:, 0] <= W) & (lo[:, 1] >= -D) & (hi[:, 1] <= 0)
-    cut = ~inside & (hi[:, 0] > 0) & (lo[:, 0] < W) & (hi[:, 1] > -D) & (lo[:, 1] < 0)
-    area = triangle_areas(tri[inside]).sum()
-    for t in tri[cut]:
-        poly = list(t)
-        for axis, bound, sign in ((0, 0.0, -1), (0, W, 1), (1, -D, -1), (1, 0.0, 1)):
-            poly = clip(poly, axis, bound, sign) if poly else poly
-        if len(poly) > 2:       # the shoelace area of the clipped polygon
-            x0, y0 = np.array(poly).T
-            area += 0.5 * abs(x0 @ np.roll(y0, -1) - y0 @ np.roll(x0, -1))
-    return float(area / (W * D))
-
-
-def triangle_areas(tri):
-    d1, d2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
-    return 0.5 * np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
-
-
-def depth_inside(points, x, shape):
-    """(P,) depth (m) of each point inside the body meshed by `shape` (an alpha shape over
-    the particles x): its distance to the body's boundary if it lies in a cell, else 0."""
-    tri = x[shape.cells]
-    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
-    cross = lambda u, v: u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]      # noqa: E731
-    p = points[:, None]
-    s = np.sign(cross(b - a, c - a))
-    inside = ((s * cross(b - a, p - a) >= 0) & (s * cross(c - b, p - b) >= 0)
-              & (s * cross(a - c, p - c) >= 0)).any(axis=1)
-    e0, e1 = x[shape.boundary_edges[:, 0]], x[shape.boundary_edges[:, 1]]
-    q, d = points[inside][:, None], e1 - e0
-    t = np.clip(np.einsum("psd,sd->ps", q - e0, d) / np.einsum("sd,sd->s", d, d), 0.0, 1.0)
-    depth = np.zeros(len(points))
-    depth[inside] = np.linalg.norm(q - e0 - t[..., None] * d, axis=2).min(axis=1)
-    return depth
-
-
 def measure(sim):
     """Rank 0: fill ratio, the powder's mean x (m), free powder particles, and the deepest
     powder particle inside the die and inside the shoe (m)."""
     x = sim.positions("powder")
     shape = sim.alpha_shape("powder")
     depth = {n: depth_inside(x, sim.positions(n), sim.alpha_shape(n)) for n in ("die", "shoe")}
-    return dict(fill=fill_ratio(x, shape.cells), powder_x=float(x[:, 0].mean()),
+    return dict(fill=area_fraction_inside(x, shape.cells, (0.0, -D), (W, 0.0)),
+                powder_x=float(x[:, 0].mean()),
                 free=len(shape.isolated), die_depth=float(depth["die"].max()),
                 shoe_depth=float(depth["shoe"].max()))
 
@@ -181,20 +131,15 @@ def main(argv=None):
         (lambda a: a.shoe_speed > 0, "--shoe-speed must be > 0"),
         (lambda a: a.cohesion >= 0, "--cohesion must be >= 0"),
         (lambda a: 0 <= a.friction_angle < 90, "--friction-angle must be in [0, 90) degrees"),
-        (lambda a: a.wall_friction >= 0, "--wall-friction must be >= 0"),
-        (lambda a: a.output_every >= 0, "--output-every must be >= 0")])
-    h = 3 * MM if args.quick else args.spacing
+        (lambda a: a.wall_friction >= 0, "--wall-friction must be >= 0")])
+    h = args.spacing
     comm = MPI.COMM_WORLD
     out = Path(args.out)
-    if comm.rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
 
     scene, times = make_scene(args, h)
     t_end = args.t_end or (times["t_front_out"] if args.quick else times["stop"] + 0.05)
     sim = pfem.Simulation(scene, dt=args.dt, progress=not args.quiet,
                           checkpoint_every=args.checkpoint_every, checkpoint_dir=out)
-    if args.restart:
-        resume(sim, args.restart, t_end)
     shoe0 = sim.positions("shoe")[:, 0].mean()
     snapshot_times = list(np.linspace(0.0, t_end, 6))
     rows, frames = [], []
@@ -211,20 +156,20 @@ def main(argv=None):
         if snapshot_times and rec.t >= snapshot_times[0] - 1e-9:
             while snapshot_times and rec.t >= snapshot_times[0] - 1e-9:
                 snapshot_times.pop(0)
-            frames.append(sim.on_rank0(lambda: dict(
-                t=rec.t, fill=m["fill"], speed=np.linalg.norm(sim.velocities("powder"), axis=1),
-                **{n: (sim.positions(n), sim.alpha_shape(n).cells) for n in NAMES})))
+            frames.append(sim.on_rank0(lambda: dict(    # in mm, the powder's speed in mm/s
+                title=f"t = {rec.t:.3f} s, fill ratio {m['fill']:.3f}",
+                x=sim.positions("powder") / MM, cells=sim.alpha_shape("powder").cells,
+                values=np.linalg.norm(sim.velocities("powder"), axis=1) / MM,
+                rigid=[(sim.positions(n) / MM, sim.alpha_shape(n).cells) for n in NAMES[:2]],
+                xlim=(-60, 75), ylim=(-25, 45))))
 
     try:
-        wall = run_with_output(sim, t_end, record, out, args.output_every, comm)
+        wall = run_with_output(sim, t_end, record, out, args.output_every, comm, args.restart)
     finally:        # a run that stops keeps its measured history
-        if comm.rank == 0 and rows:
-            with open(out / "die_filling.csv", "w", newline="") as fh:
-                writer = csv.writer(fh)
-                writer.writerow(list(rows[0]))
-                writer.writerows([list(r.values()) for r in rows])
+        if rows:
+            write_columns_csv(out / "die_filling.csv", columns(rows), comm)
 
-    hist = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+    hist = columns(rows)
     fill = hist["fill"]
     r = dict(fill_final=float(fill[-1]), fill_max=float(fill.max()),
              # the largest fall of the fill ratio below its running maximum
@@ -232,13 +177,17 @@ def main(argv=None):
              fill_at_strike_off=float(np.interp(times["t_back_out"], hist["t"], fill)),
              die_depth_max=float(hist["die_depth"].max()),
              shoe_depth_max=float(hist["shoe_depth"].max()), free_max=int(hist["free"].max()),
-             newton_median=float(np.median(hist["newton"])), newton_max=int(hist["newton"].max()),
-             retries=int(hist["retries"].sum()), steps=sim.step_index, wall=wall, spacing=h,
+             **step_statistics(hist), steps=len(rows), wall=wall, spacing=h,
              t_end=t_end, history=hist, **times)
 
     pfem.write_history_csv(out / "history.csv", sim.history, comm)
     if comm.rank == 0:
-        plot(out, hist, frames, times)
+        plot_lines(out / "fill_ratio.png", hist["t"], {
+            "powder area in the cavity / cavity area": hist["fill"]}, "t (s)", "fill ratio",
+            "die filling", ylim=(0.0, 1.05),
+            span=(DWELL, min(times["stop"], hist["t"][-1]), "shoe moving"))
+        plot_frames(out / "snapshots.png", frames, "powder speed (mm/s)", cmap="viridis",
+                    columns=2, panel_size=(5.0, 3.0), xlabel="x (mm)", ylabel="y (mm)")
         print(f"die filling: h {h * 1e3:g} mm, dt {args.dt:g} s, shoe {args.shoe_speed:g} m/s "
               f"until t = {times['stop']:.3f} s, run to {t_end:.3f} s\n"
               f"  fill ratio {r['fill_final']:.3f} at the end (max {r['fill_max']:.3f}, "
@@ -251,42 +200,6 @@ def main(argv=None):
               f"{r['retries']} dt halvings, {r['steps']} steps in {wall:.1f} s on "
               f"{comm.size} rank(s); results in {out}/")
     return r
-
-
-def plot(out, hist, frames, times):
-    """fill_ratio.png (against time) and snapshots.png (die and shoe grey, the powder
-    coloured by its speed in mm/s)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.tri import Triangulation
-
-    fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
-    ax.plot(hist["t"], hist["fill"], lw=1.8, label="powder area in the cavity / cavity area")
-    ax.axvspan(DWELL, min(times["stop"], hist["t"][-1]), color="0.9", label="shoe moving")
-    ax.set(xlabel="t (s)", ylabel="fill ratio", ylim=(0.0, 1.05), title="die filling")
-    ax.legend(loc="lower right")
-    fig.savefig(out / "fill_ratio.png", dpi=150)
-    plt.close(fig)
-
-    vmax = max(float(f["speed"].max()) for f in frames) / MM or 1.0
-    fig, axes = plt.subplots((len(frames) + 1) // 2, 2, figsize=(10, 1.5 * len(frames)),
-                             sharex=True, sharey=True, constrained_layout=True, squeeze=False)
-    for ax, f in zip(axes.ravel(), frames):
-        for name, colour in (("die", 0.6), ("shoe", 0.35)):
-            x, cells = f[name]
-            ax.tripcolor(Triangulation(x[:, 0] / MM, x[:, 1] / MM, cells),
-                         facecolors=np.full(len(cells), colour), cmap="gray", vmin=0.0, vmax=1.0)
-        x, cells = f["powder"]
-        shade = ax.tripcolor(Triangulation(x[:, 0] / MM, x[:, 1] / MM, cells), f["speed"] / MM,
-                             shading="gouraud", vmin=0.0, vmax=vmax)
-        ax.set_title(f"t = {f['t']:.3f} s, fill ratio {f['fill']:.3f}", fontsize=10)
-        ax.set_aspect("equal")
-        ax.set_xlim(-60, 75)
-        ax.set_ylim(-25, 45)
-    fig.colorbar(shade, ax=axes, label="powder speed (mm/s)", shrink=0.6)
-    fig.savefig(out / "snapshots.png", dpi=130)
-    plt.close(fig)
 
 
 if __name__ == "__main__":

@@ -8,7 +8,7 @@ wall strikes it off (the full run's strike-off: docs/demo_notes.md, section
 rho_inf = 0, augmented-Lagrangian contact with the automatic penalty).
 
 Fill ratio = powder area inside the cavity / cavity area, from the powder's alpha-shape
-triangles clipped exactly to the cavity rectangle (demos/die_filling.py, fill_ratio).
+triangles clipped exactly to the cavity rectangle (postprocess.area_fraction_inside).
 """
 import numpy as np
 import pytest
