@@ -39,13 +39,14 @@ def compile_forms(comm, ufl_forms: dict, jit_options, form_set: tuple) -> dict:
     wall time (s): FFCx compiles C code on a cache miss, seconds to a minute, silent
     otherwise; later ones load from the cache."""
     say = log.debug if form_set in _COMPILED_FORM_SETS else log.info
-    say("JIT-compiling the forms %s (on an empty cache, %s, this takes seconds to a "
-        "minute)", form_set, jit.get_options(jit_options)["cache_dir"])
+    name = ", ".join(map(str, form_set)) or "quasi-static elastic"
+    say("JIT-compiling the forms (%s; on an empty cache, %s, this takes seconds to a "
+        "minute)", name, jit.get_options(jit_options)["cache_dir"])
     start = time.perf_counter()
-    compiled = {name: fem.compile_form(comm, form, jit_options=jit_options)
-                for name, form in ufl_forms.items()}
+    compiled = {key: fem.compile_form(comm, form, jit_options=jit_options)
+                for key, form in ufl_forms.items()}
     _COMPILED_FORM_SETS.add(form_set)
-    say("forms %s compiled in %.1f s", form_set, time.perf_counter() - start)
+    say("forms (%s) compiled in %.1f s", name, time.perf_counter() - start)
     return compiled
 
 

@@ -87,3 +87,32 @@ def test_demo_log_level_and_redirected_progress_bar(tmp_path):
     assert steps == ["1", "2", "3", "4", "5"], err[-2000:]
     assert "DEBUG matplotlib" not in err and "matplotlib" not in err, err[-2000:]
     assert "\r" not in err and "pfem:" not in err, err[-2000:]
+
+
+@pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="spawns its own demo run")
+def test_the_progress_bar_shows_on_a_terminal(tmp_path):
+    """The same run with stderr on a pseudo-terminal: tqdm draws its bar there."""
+    import fcntl
+    import pty
+    import struct
+    import termios
+    cmd = [sys.executable, str(DEMOS / "cantilever.py"), "--quick", "--t-end", "0.05",
+           "--output-every", "0", "--out", str(tmp_path)]
+    leader, follower = pty.openpty()
+    # 24 rows of 80 columns: a new pseudo-terminal is 0 columns wide, where tqdm draws nothing
+    fcntl.ioctl(follower, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 80, 0, 0))
+    run = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=follower)
+    os.close(follower)
+    err = b""
+    while True:                 # read while it runs: a full terminal would block it
+        try:
+            chunk = os.read(leader, 4096)
+        except OSError:         # EIO: the run has closed the terminal
+            break
+        if not chunk:
+            break
+        err += chunk
+    os.close(leader)
+    assert run.wait(timeout=300) == 0
+    assert b"\r" in err and b"pfem:" in err, err[-500:]
+
