@@ -57,3 +57,37 @@ def test_a_restart_continues_the_series_and_reports_its_own_steps(shared_tmp, ca
     MPI.COMM_WORLD.Barrier()
     times = [t for t, _ in pfem.read_series(out)]
     np.testing.assert_allclose(times, [0.0, 0.02, 0.04, 0.05, 0.06, 0.08, 0.1], atol=1e-12)
+
+
+# -- the demos' measures (pfem_dolfinx.postprocess) on cases with known answers ---------
+def test_area_fraction_inside_clips_triangles_to_the_rectangle():
+    from pfem_dolfinx.postprocess import area_fraction_inside
+    # the unit square in two triangles, against [0, 2] x [0, 0.5] (area 1): half of it
+    # inside; one triangle straddles the edge y = 0.5 and is clipped
+    x = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    cells = np.array([[0, 1, 2], [0, 2, 3]])
+    assert abs(area_fraction_inside(x, cells, (0.0, 0.0), (2.0, 0.5)) - 0.5) < 1e-15
+    assert area_fraction_inside(x, cells, (0.0, 0.0), (1.0, 1.0)) == 1.0
+    assert area_fraction_inside(x + 5.0, cells, (0.0, 0.0), (1.0, 1.0)) == 0.0
+
+
+def test_merchant_and_slab_references():
+    from pfem_dolfinx.postprocess import merchant_forces, slab_force
+    # rake 0, mu 0: shear angle 45 deg, F_c = k d / (sin 45 cos 45) = 2 k d, no thrust
+    cutting, thrust, phi = merchant_forces(0.1, 0.0, 0.0, 300.0)
+    assert abs(phi - 45.0) < 1e-12 and abs(thrust) < 1e-12
+    assert abs(cutting - 2.0 * 300.0 / np.sqrt(3.0) * 0.1) < 1e-12
+    # mu 0 at no reduction: the plane-strain yield load 2 k w; friction adds mu w / (2 h)
+    w, h0, sy = 1.0, 1.5, 250.0
+    assert abs(slab_force(0.0, w, 0.0, h0, sy, 400.0) - 2.0 * sy / np.sqrt(3.0) * w) < 1e-12
+    assert abs(slab_force(0.0, w, 0.2, h0, sy, 0.0)
+               / slab_force(0.0, w, 0.0, h0, sy, 0.0) - (1.0 + 0.2 * w / (2.0 * h0))) < 1e-14
+
+
+def test_first_trough_runout_law_and_face_width():
+    from pfem_dolfinx.postprocess import contact_face_width, first_trough, lube_runout
+    t = np.linspace(0.0, 2.0, 201)
+    assert t[first_trough(-np.sin(np.pi * t))] == 0.5     # the first minimum, not the last
+    assert np.allclose(lube_runout([1.0, 8.0]), [1.2, 1.9 * 4.0])
+    x = np.array([[-0.5, 1.0], [0.5, 0.995], [0.0, 0.5]])
+    assert contact_face_width(x, 1.0, 0.1) == 1.0 and contact_face_width(x, 2.0, 0.1) == 0.0
