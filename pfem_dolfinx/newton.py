@@ -162,12 +162,15 @@ class Newton:
 
     residual(snes, x, b) and jacobian(snes, x, A, P, symmetric) are the callbacks
     (symmetric: factorise the symmetric part, decided from the options, the same on
-    every rank); petsc_options under `prefix`; factor_on_rank0: a MUMPS factorisation
-    runs on rank 0 alone (factor_on_rank0_options). `x` is the solution vector."""
+    every rank); precheck(x, y), if given, may shorten the Newton direction y in place
+    before every line search (collective); petsc_options under `prefix`;
+    factor_on_rank0: a MUMPS factorisation runs on rank 0 alone
+    (factor_on_rank0_options). `x` is the solution vector."""
 
     def __init__(self, comm, residual, jacobian, b, A, petsc_options: dict, prefix: str,
-                 factor_on_rank0: bool = False):
+                 factor_on_rank0: bool = False, precheck=None):
         self.comm, self._residual, self._jacobian = comm, residual, jacobian
+        self._precheck = precheck
         self.b, self.A = b, A
         self.x = b.duplicate()
         self._options, self._prefix = petsc_options, prefix
@@ -190,6 +193,8 @@ class Newton:
         snes.setFunction(self._residual, self.b)
         snes.setJacobian(partial(self._jacobian, symmetric=symmetric), self.A)
         snes.setFromOptions()
+        if self._precheck is not None:
+            snes.setLineSearchPreCheck(self._precheck)
         _report_unused(options, prefix, petsc_options, self.comm.rank == 0)
         snes.setConvergenceHistory(reset=True)   # one history per solve
         for key in petsc_options:     # keep the global options table clean for other runs
@@ -263,4 +268,4 @@ class Newton:
         for obj in (self.snes, *self._variant_snes.values(), self.x):
             obj.destroy()
         self._variant_snes = {}
-        self._residual = self._jacobian = None
+        self._residual = self._jacobian = self._precheck = None

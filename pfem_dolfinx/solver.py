@@ -163,7 +163,8 @@ class StepProblem:
         self._owned_u_dofs = self.spaces.u_dofs[: 2 * self.n_owned_blocks]
         self._last_residual = None
         self.newton = Newton(self.comm, self._residual, self._jacobian, self.b, self.A,
-                             petsc_options, prefix, factor_on_rank0)
+                             petsc_options, prefix, factor_on_rank0,
+                             precheck=None if self.contact is None else self._limit_contact_step)
         n_cells = len(pmesh.cell_particles)
         self.eps_p_n = np.zeros(n_cells)          # equivalent plastic strain, step start
         self.eps_p_new = np.zeros(n_cells)
@@ -335,6 +336,25 @@ class StepProblem:
         x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
         x.copy(self.fields.unknown.x.petsc_vec)
         self.fields.unknown.x.scatter_forward()
+
+    def _limit_contact_step(self, x, y):
+        """SNES line-search pre-check (collective): shorten the Newton direction y (the
+        update is x - lambda y) so that no slave goes deeper than
+        contact.assembly.STEP_PENETRATION h_c behind its face by the step's linearised
+        gap."""
+        work = self.b.duplicate()
+        try:
+            values = []
+            for vec, sign in ((x, 1.0), (y, -1.0)):
+                vec.copy(work)
+                work.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+                with work.localForm() as local:
+                    values.append(sign * local.array[self.contact.dofs].reshape(-1, 6))
+        finally:
+            work.destroy()
+        scale = self.contact.step_scale(values[0], values[1], self.comm)
+        if scale < 1.0:
+            y.scale(scale)
 
     def _residual(self, snes, x, b):
         self._copy_to_unknown(x)

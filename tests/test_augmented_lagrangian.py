@@ -246,3 +246,29 @@ def test_an_attempt_whose_contact_stays_too_deep_is_refused():
     assert reason == CONTACT_TOO_DEEP and iterations == 9
     assert "CONTACT_TOO_DEEP" in reason_text(reason)
     assert loop(0.5 * REFUSED_PENETRATION)[0] == 2
+
+
+def test_newton_step_is_shortened_before_it_carries_a_slave_deep():
+    """penetration_step_scale: a slave 0.05 h_c in front of a horizontal face (h_c = 1)
+    whose step would carry it 0.45 h_c behind it gets s = (0.05 + 0.1) / 0.5 = 0.3 (it
+    ends at STEP_PENETRATION = 0.1 h_c); a step that stays shallower, one moving away,
+    and a slave already deeper than the limit are not limited."""
+    from pfem_dolfinx.contact.assembly import STEP_PENETRATION, penetration_step_scale
+
+    # the face Q1 = (0, 0) -> Q2 = (1, 0) has the outward normal (t_y, -t_x) = (0, -1):
+    # the gap g = n . (P - Q1) = -y_P, so a slave at y < 0 is in front of it
+    def element(y):
+        return np.array([[0.5, y, 0.0, 0.0, 1.0, 0.0]])
+
+    def step(dy):
+        return np.array([[0.0, dy, 0.0, 0.0, 0.0, 0.0]])
+
+    assert STEP_PENETRATION == 0.1
+    assert penetration_step_scale(element(-0.05), step(0.5), [1.0]) == pytest.approx(0.3)
+    assert penetration_step_scale(element(-0.05), step(0.1), [1.0]) == 1.0
+    assert penetration_step_scale(element(-0.05), step(-0.5), [1.0]) == 1.0
+    assert penetration_step_scale(element(0.2), step(0.5), [1.0]) == 1.0
+    # the smallest scale over the elements: 0.3 against (0.2 + 0.1) / 0.6 = 0.5
+    both = np.vstack([element(-0.05), element(-0.2)])
+    assert penetration_step_scale(both, np.vstack([step(0.5), step(0.6)]),
+                                  [1.0, 1.0]) == pytest.approx(0.3)

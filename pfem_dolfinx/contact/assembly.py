@@ -13,7 +13,29 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from ..keys import ordered_triple_keys
-from .law import contact_response, total_contact_force
+from .law import contact_response, normal_gap_derivatives, total_contact_force
+
+# A Newton iterate may press a slave at most this far behind a face (times h_c): an
+# element open at the iterate adds no stiffness to its linearisation, so the full step
+# can carry its slave deep behind the face; the next iterate then pushes it back out
+# with the penalty force of that depth, and the contact set cycles
+# (benchmarks/results/contact_step_limit.md)
+STEP_PENETRATION = 0.1
+MIN_STEP_SCALE = 0.05      # a step is never cut below this fraction (no stalled Newton)
+
+
+def penetration_step_scale(x: np.ndarray, step: np.ndarray, h_c: np.ndarray) -> float:
+    """The largest s in (0, 1] with which the step x -> x + s step (element positions
+    and their change, (E, 6), m) carries no slave, by its linearised gap
+    g + s dg/dx . step, deeper than STEP_PENETRATION h_c (m) behind a face it is in
+    front of, or shallower behind, at x; 1 when no element is so limited."""
+    gap, gradient, _ = normal_gap_derivatives(x)
+    change = np.einsum("ei,ei->e", gradient, step)
+    limit = -STEP_PENETRATION * np.asarray(h_c, dtype=np.float64)
+    limited = (gap > limit) & (gap + change < limit)
+    if not limited.any():
+        return 1.0
+    return float(np.min((gap[limited] - limit[limited]) / -change[limited]))
 
 
 @dataclass
@@ -135,6 +157,17 @@ class ContactAssembler:
 
     def __len__(self):
         return len(self.elements)
+
+    def step_scale(self, du_particles: np.ndarray, step_particles: np.ndarray,
+                   comm) -> float:
+        """Collective: penetration_step_scale of the Newton step du -> du + step (per
+        element node, (e, 6), m) over every rank's elements, at least MIN_STEP_SCALE."""
+        scale = 1.0
+        if len(self):
+            scale = penetration_step_scale(
+                self.x_start + du_particles, step_particles,
+                self.interface.characteristic_length[self.elements])
+        return max(comm.allreduce(scale, op=MPI.MIN), MIN_STEP_SCALE)
 
     def response(self, du_particles: np.ndarray):
         """Contact law at x_start + du (du per element node, (e, 6))."""
