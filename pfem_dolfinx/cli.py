@@ -3,12 +3,9 @@ import argparse
 import logging
 import sys
 import time
-import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from mpi4py import MPI
-
-from .parallel import on_rank0
 
 
 def demo_parser(description: str, **defaults) -> argparse.ArgumentParser:
@@ -93,40 +90,21 @@ def run_demo(main, argv=None):
         raise SystemExit(1) from None
 
 
-def listed_frames(collection: Path, until: float) -> list:
-    """(t (s), VTU file name) of the frames a .pvd collection lists at times up to `until`
-    (s); none without the file."""
-    if not collection.exists():
-        return []
-    frames = [(float(d.get("timestep")), d.get("file"))
-              for d in ET.parse(collection).getroot().iter("DataSet")]
-    return [(t, name) for t, name in frames if t <= until * (1.0 + 1e-12) + 1e-300]
-
-
-def open_series(sim, out, every, comm=MPI.COMM_WORLD):
-    """output.Output(out, every) for the run of `sim` from its current state. A run resumed
-    from a checkpoint continues the series out/pfem.pvd: the frames it lists up to the
-    checkpoint's time are kept, those of a run that went on beyond it are dropped (the
-    resumed run writes its own)."""
-    from .output import SERIES, Output
-    earlier = on_rank0(comm, lambda: listed_frames(Path(out) / SERIES, sim.time)) \
-        if sim.step_index > 0 else []
-    series = Output(out, every=every, comm=comm)
-    series.frames = earlier
-    return series
-
-
 def run_with_output(sim, t_end, record, out, output_every, comm=MPI.COMM_WORLD, restart=None):
     """Run `sim` to t_end (s), calling record(sim, step) after every step, and write the
     time series out/pfem.pvd (output.Output): the starting state (t = 0 for a new run),
     every `output_every`-th step and the final state; output_every 0: no series.
     restart: a checkpoint folder or file to resume from first (resume(): exit code 2 if
-    it is already at t_end); the series in `out` is then continued (open_series). A
-    StepFailed leaves the series readable up to its last frame and is raised on.
-    Returns the run's wall time (s, the slowest rank's)."""
+    it is already at t_end); the series in `out` is then continued (Output(...,
+    append=True): its frames up to the checkpoint's time kept, those of a run that went
+    on beyond it dropped, the resumed run's appended). A StepFailed leaves the series
+    readable up to its last frame and is raised on. Returns the run's wall time (s, the
+    slowest rank's)."""
+    from .output import Output
     if restart is not None:
         resume(sim, restart, t_end)
-    series = open_series(sim, out, output_every, comm) if output_every else None
+    series = Output(out, every=output_every, append=restart is not None, comm=comm) \
+        if output_every else None
     if series is not None:
         series.write(sim)
 

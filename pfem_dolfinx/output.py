@@ -21,7 +21,10 @@ on any rank count, and before the first step the initial cloud and its alpha sha
 t = 0 frame). Every file is written under a temporary name and renamed when complete, the
 collection rewritten after each frame: a failed write (a folder that cannot be made, a full
 disk) removes its temporary file, leaves the earlier frames and a readable collection, and
-raises its error on every rank (parallel.on_rank0).
+raises its error on every rank (parallel.on_rank0). A run resumed from a checkpoint
+continues an existing series (`Output(folder, append=True)`): the collection on disk is
+left as it is until the first frame of the resumed run replaces it, in one rename, by its
+frames up to the resumed time and the new frame, so no moment lists an empty series.
 """
 import contextlib
 import csv
@@ -108,13 +111,23 @@ def write_collection(path: Path, frames):
         tmp, encoding="utf-8", xml_declaration=True))
 
 
+def read_collection(path: Path) -> list[tuple[float, str]]:
+    """The frames a .pvd collection `path` lists, in its order: (t (s), VTU file name
+    relative to it). A file that is not a collection raises ValueError naming it."""
+    try:
+        datasets = list(ET.parse(path).getroot().iter("DataSet"))
+        return [(float(d.get("timestep")), str(d.get("file"))) for d in datasets
+                if d.get("file") is not None]
+    except (ET.ParseError, TypeError, ValueError) as error:
+        raise ValueError(f"{path} is not a .pvd collection of time steps ({error})") from None
+
+
 def read_series(path) -> list[tuple[float, meshio.Mesh]]:
     """The frames of a .pvd collection (or of the folder holding pfem.pvd), in the
     order written: (t (s), meshio.Mesh)."""
     path = Path(path)
     path = path / SERIES if path.is_dir() else path
-    datasets = ET.parse(path).getroot().iter("DataSet")
-    return [(float(d.get("timestep")), meshio.read(path.parent / d.get("file"))) for d in datasets]
+    return [(t, meshio.read(path.parent / name)) for t, name in read_collection(path)]
 
 
 class Output:
@@ -123,33 +136,49 @@ class Output:
     `write(sim)` adds a frame of the current state (any time, before the first step
     included: the t = 0 frame; a second write at the same step is skipped); the object
     is a `sim.run` callback that writes after every `every`-th step (step index a
-    multiple of `every`). The folder is made (parents too) and a previous pfem.pvd in it
-    replaced by an empty series (an earlier run's VTU files that this one does not
-    overwrite stay, unlisted). Collective over `comm` (the simulation's communicator):
-    rank 0 writes, and its errors are raised on every rank.
+    multiple of `every`). The folder is made (parents too). append=False: a previous
+    pfem.pvd in it is replaced by an empty series (an earlier run's VTU files that this
+    one does not overwrite stay, unlisted). append=True (a run resumed from a
+    checkpoint): an existing pfem.pvd is continued. Its frames at times up to the
+    simulation's time at the first `write` are kept, later ones (of a run that went on
+    beyond the checkpoint) are dropped from the collection, and the new frames follow;
+    a frame it lists for the current step and time (the t = 0 frame of a run at t = 0,
+    the checkpoint's step) is not rewritten. The collection on disk is unchanged until
+    that first write replaces it whole. Without a pfem.pvd, append=True starts a series
+    as append=False does. Collective over `comm` (the simulation's communicator): rank 0
+    writes, and its errors are raised on every rank.
 
         out = pfem.Output("results/beam", every=5)
         out.write(sim)                      # t = 0
         sim.run(2.0, callback=out)          # steps 5, 10, ...
         out.write(sim)                      # the final state, if not written
         out.close()
+
+        sim.restart("results/beam")         # later, a new process: on from a checkpoint
+        out = pfem.Output("results/beam", every=5, append=True)
     """
 
-    def __init__(self, folder, every: int = 1, comm=MPI.COMM_WORLD):
+    def __init__(self, folder, every: int = 1, append: bool = False, comm=MPI.COMM_WORLD):
         if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
             raise ValueError(f"every must be an integer >= 1 (steps between frames), "
                              f"got {every!r}")
         if not isinstance(folder, (str, os.PathLike)):
             raise ValueError(f"folder must be a path (str or pathlib.Path), got {folder!r}")
+        if not isinstance(append, (bool, np.bool_)):
+            raise ValueError(f"append must be True or False, got {append!r}")
         self.folder, self.every, self.comm = Path(folder), int(every), comm
         self.frames: list[tuple[float, str]] = []  # (t (s), file name), as in the collection
         self._last = None                           # (step, t) of the last frame
         self._closed = False
+        self._continued = None   # append: the collection's frames, until the first write
 
         def start():
             self.folder.mkdir(parents=True, exist_ok=True)
-            write_collection(self.folder / SERIES, [])
-        on_rank0(comm, start)
+            if append and self.path.exists():
+                return read_collection(self.path)
+            write_collection(self.path, [])
+            return None
+        self._continued = on_rank0(comm, start)
 
     @property
     def path(self) -> Path:
@@ -173,6 +202,9 @@ class Output:
         if key == self._last:
             return False
         name = f"pfem_{sim.step_index:06d}.vtu"
+        if self._continued is not None:
+            if self._continue(sim, name):
+                return False
         listed = any(f[1] == name for f in self.frames)   # this step again (a restart)
         frames = [f for f in self.frames if f[1] != name] + [(sim.time, name)]
 
@@ -191,6 +223,22 @@ class Output:
         on_rank0(self.comm, frame)
         self.frames, self._last = frames, key
         return True
+
+    def _continue(self, sim, name) -> bool:
+        """The first write of an appended series: keep the frames the collection lists at
+        times up to sim.time. When the last of them is this step's frame (name and time),
+        it is not rewritten: the collection is rewritten without the later frames, if it
+        had any, and True returned."""
+        earlier, self._continued = self._continued, None
+        until = sim.time * (1.0 + 1e-12)
+        kept = [(t, file) for t, file in earlier if t <= until]
+        self.frames = kept
+        if kept and kept[-1][1] == name and abs(kept[-1][0] - sim.time) <= 1e-12 * sim.time:
+            if len(kept) < len(earlier):
+                on_rank0(self.comm, lambda: write_collection(self.path, kept))
+            self._last = (sim.step_index, sim.time)
+            return True
+        return False
 
     def close(self):
         """No more frames (every frame and the collection are complete on disk already)."""

@@ -159,6 +159,148 @@ def test_run_with_output_writes_start_every_nth_and_end(shared_tmp):
     assert times == pytest.approx([0.0, 3 * DT, 4 * DT]) and len(steps) == 4
 
 
+def listing(folder):
+    """(t, file) of folder/pfem.pvd as on disk, each VTU it lists read back by meshio
+    directly: {file: particle count}."""
+    frames = [(float(d.get("timestep")), d.get("file"))
+              for d in ET.parse(folder / "pfem.pvd").getroot().iter("DataSet")]
+    return frames, {name: len(meshio.read(folder / name).points) for _, name in frames}
+
+
+def assert_once_increasing(frames):
+    times, names = [t for t, _ in frames], [name for _, name in frames]
+    assert len(set(names)) == len(names) and np.all(np.diff(times) > 0), frames
+
+
+def test_a_restarted_run_appends_to_the_series(shared_tmp):
+    """Frames every 2nd step, a checkpoint after step 3, the run on to step 6. A new
+    Simulation restarted from the checkpoint with Output(append=True): the collection
+    stays as it was until the resumed run's first frame (step 3), which lists the frames
+    at t <= 3 dt and itself; the first run's frames 4 and 6 are dropped and written anew.
+    Each frame once, in increasing time, read back by read_series and by meshio."""
+    folder = shared_tmp / "appended"
+    first = simulation()
+    out = pfem.Output(folder, every=2)
+    out.write(first)
+    first.run(3 * DT, callback=out)
+    checkpoint = first.checkpoint(shared_tmp / "checkpoint")
+    checkpoint_x = first.particles.x.copy()
+    first.run(6 * DT, callback=out)
+    MPI.COMM_WORLD.Barrier()
+    before = (folder / "pfem.pvd").read_bytes()
+    assert [t for t, _ in listing(folder)[0]] == pytest.approx([0.0, 2 * DT, 4 * DT, 6 * DT])
+
+    resumed = simulation()
+    resumed.restart(checkpoint)
+    assert resumed.step_index == 3
+    appended = pfem.Output(folder, every=2, append=True)
+    MPI.COMM_WORLD.Barrier()
+    assert (folder / "pfem.pvd").read_bytes() == before     # nothing rewritten yet
+    assert appended.write(resumed)
+    MPI.COMM_WORLD.Barrier()
+    frames, points = listing(folder)
+    assert frames == [(0.0, "pfem_000000.vtu"), (pytest.approx(2 * DT), "pfem_000002.vtu"),
+                      (pytest.approx(3 * DT), "pfem_000003.vtu")]
+    MPI.COMM_WORLD.Barrier()       # every rank has read before the next frame is written
+    resumed.run(6 * DT, callback=appended)
+    appended.write(resumed)        # step 6 is written already: skipped
+    appended.close()
+    MPI.COMM_WORLD.Barrier()
+    frames, points = listing(folder)
+    assert [name for _, name in frames] == [f"pfem_{s:06d}.vtu" for s in (0, 2, 3, 4, 6)]
+    assert [t for t, _ in frames] == pytest.approx([0.0, 2 * DT, 3 * DT, 4 * DT, 6 * DT])
+    assert_once_increasing(frames)
+    assert set(points.values()) == {len(resumed.particles.x)}
+    series = pfem.read_series(folder)
+    assert [t for t, _ in series] == [t for t, _ in frames]
+    assert np.allclose(series[2][1].points[:, :2], checkpoint_x)
+    assert np.allclose(series[-1][1].points[:, :2], resumed.particles.x)
+    assert np.allclose(resumed.particles.x, first.particles.x, rtol=0.0, atol=1e-12)
+    assert leftovers(folder) == []
+
+
+def test_an_appended_series_keeps_a_listed_frame_of_the_current_step(shared_tmp):
+    """Resumed at a step the collection lists (the checkpoint's step 4, the t = 0 frame
+    of a run at t = 0): that frame's file is not rewritten (same inode and mtime), the
+    later frames leave the collection at that first write."""
+    folder = shared_tmp / "kept"
+    sim = simulation()
+    out = pfem.Output(folder, every=2)
+    out.write(sim)
+    sim.run(4 * DT, callback=out)
+    checkpoint = sim.checkpoint(shared_tmp / "checkpoint")
+    sim.run(6 * DT, callback=out)
+    MPI.COMM_WORLD.Barrier()
+
+    def stamps():
+        return {name: ((folder / name).stat().st_ino, (folder / name).stat().st_mtime_ns)
+                for name in ("pfem_000000.vtu", "pfem_000004.vtu")}
+    before = stamps()
+    resumed = simulation()
+    resumed.restart(checkpoint)
+    appended = pfem.Output(folder, every=2, append=True)
+    assert appended.write(resumed) is False                           # step 4: listed
+    MPI.COMM_WORLD.Barrier()
+    assert [name for _, name in listing(folder)[0]] == [f"pfem_{s:06d}.vtu" for s in (0, 2, 4)]
+    assert stamps() == before
+    MPI.COMM_WORLD.Barrier()
+    resumed.run(6 * DT, callback=appended)
+    MPI.COMM_WORLD.Barrier()
+    frames, _ = listing(folder)
+    assert [name for _, name in frames] == [f"pfem_{s:06d}.vtu" for s in (0, 2, 4, 6)]
+    assert_once_increasing(frames)
+    MPI.COMM_WORLD.Barrier()
+    assert pfem.Output(folder, append=True).write(simulation()) is False   # t = 0: listed
+    MPI.COMM_WORLD.Barrier()
+    assert [name for _, name in listing(folder)[0]] == ["pfem_000000.vtu"]
+    assert stamps()["pfem_000000.vtu"] == before["pfem_000000.vtu"]
+
+
+def test_append_without_a_series_starts_one(shared_tmp):
+    folder = shared_tmp / "new" / "series"
+    sim = simulation()
+    out = pfem.Output(folder, append=True)
+    MPI.COMM_WORLD.Barrier()
+    assert listing(folder)[0] == []                  # an empty collection, as append=False
+    MPI.COMM_WORLD.Barrier()
+    assert out.write(sim)
+    sim.step()
+    assert out.write(sim)
+    MPI.COMM_WORLD.Barrier()
+    assert [t for t, _ in pfem.read_series(folder)] == pytest.approx([0.0, DT])
+
+
+def test_append_to_a_file_that_is_no_collection_raises_on_every_rank(shared_tmp):
+    folder = shared_tmp / "broken"
+    if MPI.COMM_WORLD.rank == 0:
+        folder.mkdir()
+        (folder / "pfem.pvd").write_text("<VTKFile><Collection>")      # cut short
+    MPI.COMM_WORLD.Barrier()
+    error = raised_everywhere(ValueError, lambda: pfem.Output(folder, append=True))
+    assert "pfem.pvd is not a .pvd collection" in str(error)
+    raised_everywhere(ValueError, lambda: pfem.Output(folder, append="yes"))
+
+
+def test_run_with_output_restarted_continues_the_series(shared_tmp):
+    """The demos' loop: a run to step 5 with checkpoints every 3 steps and frames every
+    2nd, resumed from the step-3 checkpoint to step 7: frames 0, 2, 3 (the resumed
+    start), 4, 6, 7, each once; the resumed run's callback sees its own 4 steps only."""
+    folder = shared_tmp / "demo_restart"
+    sim = pfem.Simulation(beam_over_floor_scene(), dt=DT, progress=False,
+                          checkpoint_every=3, checkpoint_dir=folder)
+    cli.run_with_output(sim, 5 * DT, lambda sim, record: None, folder, 2)
+    resumed = pfem.Simulation(beam_over_floor_scene(), dt=DT, progress=False)
+    steps = []
+    cli.run_with_output(resumed, 7 * DT, lambda sim, record: steps.append(record.step),
+                        folder, 2, restart=folder)
+    MPI.COMM_WORLD.Barrier()
+    assert steps == [4, 5, 6, 7]
+    frames, points = listing(folder)
+    assert [t for t, _ in frames] == pytest.approx([s * DT for s in (0, 2, 3, 4, 6, 7)])
+    assert_once_increasing(frames)
+    assert [t for t, _ in pfem.read_series(folder)] == [t for t, _ in frames]
+
+
 def test_history_csv_and_plot(shared_tmp):
     sim = simulation()
     sim.step()
