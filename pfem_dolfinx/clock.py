@@ -22,8 +22,8 @@ DISSIPATIVE_RHO_INF = 0.0
 class Clock:
     """t (s) and the number of committed steps; dt (s), the nominal time step; dt_next
     (s), the one the next step tries first: a failed attempt halves it (down to min_dt,
-    at most max_retries times), and after a step of dt_taken it grows back to
-    min(dt, 2 dt_taken)."""
+    at most max_retries times); the step after one that needed a cut tries its dt_taken
+    again, and after a step without a cut dt_next grows back to min(dt, 2 dt_taken)."""
 
     dt: float
     min_dt: float
@@ -44,11 +44,14 @@ class Clock:
         """Whether an attempt with this dt (after `retries` halvings) is allowed."""
         return retries <= self.max_retries and (retries == 0 or dt >= self.min_dt * (1 - 1e-12))
 
-    def advance(self, dt_taken: float):
-        """Commit a step of dt_taken (s)."""
+    def advance(self, dt_taken: float, cut: bool = False):
+        """Commit a step of dt_taken (s); cut: its dt was halved after a failed attempt
+        (then the next step keeps dt_taken: trying the failed dt again at once failed
+        again in most steps of the cutting and die-filling demos,
+        benchmarks/results/dt_after_a_cut.md)."""
         self.t += dt_taken
         self.step += 1
-        self.dt_next = min(self.dt, 2.0 * dt_taken)
+        self.dt_next = min(self.dt, dt_taken if cut else 2.0 * dt_taken)
 
 
 @dataclass(frozen=True)

@@ -824,7 +824,7 @@ class Simulation:
         if self.load_ramp is not None:
             self.load_ramp.applied = [*self._attempt_loads,
                                       self.forms.constants["gravity"].value.copy()]
-        self.clock.advance(dt)
+        self.clock.advance(dt, cut=retries > 0)
         self.remesher.steps_since_remesh += 1
         record = self._step_record(prob, end, dt, iterations, remeshed, retries, times,
                                    contact_energy)

@@ -99,3 +99,18 @@ def test_a_cut_quasi_static_step_applies_part_of_the_load():
     reference.run(1.0)
     assert tip_deflection(sim, beam) == pytest.approx(tip_deflection(reference, other),
                                                       rel=0.01)
+
+
+def test_dt_is_kept_after_a_cut_and_grows_after_a_step_without_one():
+    """Clock: the step after a cut tries the dt that worked again; a step without a cut
+    lets it double, up to the nominal dt."""
+    from pfem_dolfinx.clock import Clock
+
+    clock = Clock(dt=1.0, min_dt=1e-3, max_retries=4)
+    clock.advance(0.25, cut=True)
+    assert clock.dt_next == 0.25
+    clock.advance(0.25)
+    assert clock.dt_next == 0.5
+    clock.advance(0.5)
+    clock.advance(1.0)
+    assert clock.dt_next == 1.0 and clock.step == 4 and clock.t == 2.0
