@@ -44,11 +44,12 @@ each row measures what the defaults do. Each scene has a reference value:
                      x <= a, half model, block 10a x 5a, graded cloud a/16 at the punch),
                      J2 perfectly plastic as upset: mean pressure over the last 20 % of
                      the 0.05a penetration against Prandtl's (2 + pi) k.
-    footing_dp_*     the same footing on a weightless Drucker-Prager soil (c 10 kPa,
-                     phi 30 deg, E 100 MPa), associated (psi = phi) and not (psi = 0),
-                     0.05a settlement in 25 steps: mean pressure over the last 20 % against c N_c,
-                     N_c = (exp(pi tan phi) tan^2(45 + phi / 2) - 1) cot phi = 30.14.
-                     Target (associated): within 10 %.
+    footing_dp_*     the strip footing of benchmarks/footing_drucker_prager.py (layer
+                     12a x 6a, Drucker-Prager c 20 kPa, phi 20 deg, E 100 MPa, rough
+                     footing, spacing a/16; a/8 in --quick), associated (psi = phi) and
+                     not (psi = 0), settled 0.05a in 40 steps: the limit pressure (mean
+                     over the last 20 % of the settlement) against c N_c (N_c = 14.835).
+                     Target (associated, a/16): within 10 %.
     demo_*           the demos' --quick runs as subprocesses; the reference is the demo's
                      own printed comparison (forging: slab force; cutting: Merchant's
                      cutting force; granular collapse: Lube et al.'s runout; impact:
@@ -356,25 +357,16 @@ def graded_block(n, a=1.0, width=10.0, depth=5.0):
     return points, local
 
 
-def footing(material, n, penetration, steps):
+def footing(n, penetration, steps):
     """Rough rigid footing of half-width a = 1 (prescribed velocity 1 per s on the top
     particles x <= a, half model, x fixed on x = 0 below it, bottom fixed), quasi-static, to
-    `penetration` x a in `steps` steps; graded cloud a / n at the footing. material
-    "j2": E 200 GPa, sigma_y 200 MPa (mm, MPa), reference (2 + pi) k; "dp_assoc" /
-    "dp_nonassoc": Drucker-Prager c 10 kPa, phi 30 deg, psi 30 / 0 deg, E 100 MPa (m, kPa),
-    reference c N_c. Mean footing pressure over the last 20 % of the penetration."""
+    `penetration` x a in `steps` steps; graded cloud a / n at the footing; J2 perfectly
+    plastic, E 200 GPa, sigma_y 200 MPa (mm, MPa). Mean footing pressure over the last
+    20 % of the penetration against Prandtl's (2 + pi) k."""
     import pfem_dolfinx as pfem
     a, v = 1.0, 1.0
-    if material == "j2":
-        mat = pfem.J2Plastic(E=200e3, nu=0.3, rho=7.85e-9, yield_stress=200.0)
-        ref, text = (2 + np.pi) * 200.0 / np.sqrt(3.0), "(2 + pi) k"
-    else:
-        c, phi = 10.0, 30.0
-        mat = pfem.DruckerPrager(E=1e5, nu=0.3, rho=2.0, cohesion=c, friction_angle=phi,
-                                 dilatancy_angle=phi if material == "dp_assoc" else 0.0)
-        t = np.radians(phi)
-        ref = c * (np.exp(np.pi * np.tan(t)) * np.tan(np.pi / 4 + t / 2) ** 2 - 1) / np.tan(t)
-        text = "c N_c"
+    mat = pfem.J2Plastic(E=200e3, nu=0.3, rho=7.85e-9, yield_stress=200.0)
+    ref, text = (2 + np.pi) * 200.0 / np.sqrt(3.0), "(2 + pi) k"
     points, local = graded_block(n, a)
     under = lambda x: (x[:, 1] > -1e-9) & (x[:, 0] < a + 1e-9)       # noqa: E731
     block = pfem.Body.from_points("block", points, mat, spacing=local)
@@ -399,8 +391,42 @@ def footing(material, n, penetration, steps):
         out.update(quantity="mean pressure, last 20 % of the penetration", value=p,
                    reference=float(ref), reference_text=text, error=p / ref - 1.0,
                    reached_penetration=float(c[-1, 0]), curve=c.tolist())
-        if material == "dp_assoc":
-            out["checks"] = dict(footing=bool(abs(p / ref - 1.0) <= FOOTING_TOL))
+    return out
+
+
+def footing_dp(dilatancy, n):
+    """The Drucker-Prager strip footing of benchmarks/footing_drucker_prager.py (layer
+    12a x 6a, E 100 MPa, nu 0.3, c 20 kPa, phi 20 deg, rough footing of half-width a,
+    spacing a / n under it), settled 0.05a in 40 quasi-static steps with the library's
+    defaults; the limit pressure (mean over the last 20 % of the settlement reached)
+    against c N_c (Prandtl, N_c = 14.835)."""
+    from mpi4py import MPI
+    import footing_drucker_prager as fdp
+    import pfem_dolfinx as pfem
+    comm = MPI.COMM_WORLD
+    scene = fdp.footing_scene(fdp.footing_cloud(fdp.A / n, comm), dilatancy)
+    sim = pfem.Simulation(scene, dt=fdp.SETTLEMENT / fdp.VELOCITY / fdp.STEPS,
+                          quasi_static=True, progress=False, comm=comm)
+    reference = fdp.COHESION * fdp.prandtl_nc(fdp.PHI)
+    curve, work = [], [0.0]
+
+    def pressure(sim, record):
+        force_y = -(record.external_work - work[0]) / (fdp.VELOCITY * record.dt)
+        work[0] = record.external_work
+        curve.append((sim.time * fdp.VELOCITY / fdp.A, -force_y / fdp.A / reference))
+
+    failure = run_sim(sim, fdp.SETTLEMENT / fdp.VELOCITY, pressure)
+    sim.close()
+    out = dict(failure=failure, **newton_stats(sim.history))
+    if curve:
+        c = np.array(curve)
+        last = c[:, 0] >= 0.8 * c[-1, 0] - 1e-12
+        ratio = float(c[last, 1].mean())
+        out.update(quantity="limit pressure / c N_c, last 20 % of the settlement",
+                   value=ratio * reference, reference=reference, reference_text="c N_c",
+                   error=ratio - 1.0, reached_settlement=float(c[-1, 0]))
+        if dilatancy > 0.0:
+            out["checks"] = dict(footing=bool(abs(ratio - 1.0) <= FOOTING_TOL))
     return out
 
 
@@ -427,10 +453,12 @@ def _cutting(text):
 
 
 def _die_filling(text):
-    deepest = _number(r"deepest ([-\d.]+) mm", text)
-    return dict(quantity="final fill ratio", value=_number(r"cavity, final ([-\d.]+)", text),
+    h = _number(r"die filling: h ([-\d.e]+) mm", text)
+    depths = [_number(rf"inside the {wall} ([-\d.e]+) mm", text) for wall in ("die", "shoe")]
+    known = [d for d in depths if d is not None]
+    return dict(quantity="final fill ratio", value=_number(r"fill ratio ([-\d.]+) at the end", text),
                 reference=None, reference_text="(none printed)",
-                penetration_h=None if deepest is None else deepest / 3.0)
+                penetration_h=max(known) / h if known and h else None)
 
 
 def _granular(text):
@@ -513,10 +541,10 @@ def scene_table(quick):
         for n in ((10, 16) if mu == 0.0 else (10,)) if quick else UPSET_SPACINGS:
             s[f"upset_mu{mu:g}_h{n}"] = (upset, dict(mu=mu, n=n, reduction=reduction,
                                                      steps=steps))
-    s["punch_j2_a16"] = (footing, dict(material="j2", n=16, penetration=0.05, steps=25))
-    for kind in ("assoc", "nonassoc"):
-        s[f"footing_dp_{kind}_a16"] = (footing, dict(material=f"dp_{kind}", n=16,
-                                                     penetration=0.05, steps=25))
+    s["punch_j2_a16"] = (footing, dict(n=16, penetration=0.05, steps=25))
+    n_dp = 8 if quick else 16
+    for kind, psi in (("assoc", 20.0), ("nonassoc", 0.0)):
+        s[f"footing_dp_{kind}_a{n_dp}"] = (footing_dp, dict(dilatancy=psi, n=n_dp))
     for name in DEMOS:
         s[name] = (None, {})
     return s
