@@ -13,17 +13,19 @@ def demo_parser(description: str, **defaults) -> argparse.ArgumentParser:
     --checkpoint-every, --restart); --help lists them with their defaults."""
     parser = argparse.ArgumentParser(description=description,
                                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    parser.add_argument("--out", default=defaults.get("out", "results/demo"),
+    parser.add_argument("--out", default=defaults.get("out", "results/demo"), metavar="FOLDER",
                         help="output folder (pfem.pvd time series, PNG, CSV)")
     parser.add_argument("--quick", action="store_true",
                         help="short run (used by the tests); options given explicitly keep "
                              "their values")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress bar (drawn only when stderr is a terminal)")
     parser.add_argument("--output-every", type=int, default=defaults.get("output_every", 5),
-                        help="a frame of pfem.pvd every N steps, at the start, at the end (0: none)")
-    parser.add_argument("--log-level", default="WARNING",
-                        help="level of the pfem_dolfinx logger (INFO: a line per step)")
-    parser.add_argument("--checkpoint-every", type=int, default=0,
+                        metavar="N", help="a frame of pfem.pvd every N steps, at the start, at the end (0: none)")
+    parser.add_argument("--log-level", default="WARNING", metavar="LEVEL",
+                        help="level of the pfem_dolfinx logger only (DEBUG, INFO: a line per "
+                             "step, WARNING, ERROR)")
+    parser.add_argument("--checkpoint-every", type=int, default=0, metavar="N",
                         help="write a restartable checkpoint into --out every N steps (0: never)")
     parser.add_argument("--restart", default=None, metavar="FOLDER",
                         help="resume from the checkpoint in FOLDER, continuing the pfem.pvd "

@@ -4,14 +4,21 @@ Every ```python block of README.md and docs/guide.md is run as it stands, in a f
 shared by the ranks (each rank runs the whole script, as under mpirun), and what it
 prints or computes is checked against what the text beside it states. Each block has
 its own check below: a block added without one fails `test_every_block_is_checked`.
-The README's option tables and the signatures its API table writes out are compared
-with the code's (inspect.signature), defaults included.
+The ```bash blocks' demo commands are run as they stand (1 rank: they are processes of
+their own); the others (make, mpirun of a script) are compared with the Makefile and the
+python blocks they run. The README's option tables and the signatures its API table
+writes out are compared with the code's (inspect.signature), defaults included, and the
+guide's table of the demos' options with the demos' parser; the README stays short.
 """
 import contextlib
 import dataclasses
 import inspect
 import io
 import re
+import shlex
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
@@ -26,10 +33,17 @@ from pfem_dolfinx.solver import DEFAULT_PETSC_OPTIONS
 ROOT = Path(__file__).resolve().parents[1]
 DOCUMENTS = ("README.md", "docs/guide.md")
 FENCE = re.compile(r"^```python\n(.*?)^```", re.S | re.M)
+BASH = re.compile(r"^```bash\n(.*?)^```", re.S | re.M)
 
 
 def python_blocks(document):
     return FENCE.findall((ROOT / document).read_text())
+
+
+def bash_commands(document):
+    """The command lines of the ```bash blocks of `document`, without their comments."""
+    return [line.split("#")[0].strip() for block in BASH.findall((ROOT / document).read_text())
+            for line in block.splitlines() if line.split("#")[0].strip()]
 
 
 def run_block(document, index, folder, monkeypatch):
@@ -230,3 +244,104 @@ def test_api_table_signatures_are_the_code_s():
                 assert eval(default, NAMES) == default_of(parameter, owner), call
             else:
                 assert parameter.default is inspect.Parameter.empty, call
+
+
+# -- the shell commands ------------------------------------------------------------------
+def makefile_recipe(target):
+    """The prerequisites and recipe lines of a Makefile target, as one string."""
+    text = (ROOT / "Makefile").read_text()
+    match = re.search(rf"^{target}:(.*?)(?=^\S)", text + "\nend:", re.S | re.M)
+    assert match, f"no target {target!r} in the Makefile"
+    return " ".join(match[1].split())
+
+
+# The commands that are not run here, with how what the text says of them is checked.
+NOT_RUN = {
+    # README: the forging demo on 2 ranks into results/forging/
+    "make demo": lambda: all(part in makefile_recipe("demo") for part in
+                             ("-n 2", "demos/forging.py", "--out results/forging")),
+    # README: the suite on 1 rank and on 2 ranks (mpiexec -n 2)
+    "make test": lambda: (makefile_recipe("test").split() == ["test-serial", "test-mpi"]
+                          and "-n 2" in makefile_recipe("test-mpi")
+                          and "pytest" in makefile_recipe("test-serial")),
+    # guide: a python block of the guide on 2 ranks, which this suite does with --with-mpi
+    "mpirun -n 2 python script.py": lambda: len(python_blocks("docs/guide.md")) > 0,
+}
+DEMO_COMMAND = re.compile(r"python demos/\w+\.py( .*)?")
+
+
+def test_every_shell_command_is_run_or_checked():
+    for document in DOCUMENTS:
+        for command in bash_commands(document):
+            if DEMO_COMMAND.fullmatch(command):
+                continue                  # run by test_demo_commands_do_what_the_guide_says
+            assert command in NOT_RUN, f"{document}: {command!r} is neither run nor checked"
+            assert NOT_RUN[command](), f"{document}: {command!r} does not do what it says"
+
+
+def run_command(command, folder):
+    """A documented `python demos/....py ...` line, run in `folder` with this interpreter."""
+    argv = shlex.split(command)
+    argv = [sys.executable, str(ROOT / argv[1]), *argv[2:]]
+    return subprocess.run(argv, cwd=folder, capture_output=True, text=True, timeout=600)
+
+
+@pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="spawns its own demo runs")
+def test_demo_commands_do_what_the_guide_says(tmp_path):
+    """The guide's run, continuation and repeat: exit codes 0, 0 and 2; the continuation
+    reports its own 20 steps; the series lists every 5th step from 0 to 0.8 s once, in
+    order, each frame readable by meshio; the repeat has nothing left to run."""
+    import meshio
+
+    commands = [c for c in bash_commands("docs/guide.md") if DEMO_COMMAND.fullmatch(c)]
+    assert len(commands) == 3
+    first, resumed, again = (run_command(c, tmp_path) for c in commands)
+    assert first.returncode == 0, first.stderr[-2000:]
+    assert "; 60 steps in" in first.stdout, first.stdout
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert "; 20 steps in" in resumed.stdout, resumed.stdout
+    assert again.returncode == 2 and "nothing left to run" in again.stderr, again.stderr
+    assert "Traceback" not in again.stderr
+    folder = tmp_path / "results" / "cantilever"
+    frames = [(float(d.get("timestep")), d.get("file"))
+              for d in ET.parse(folder / "pfem.pvd").getroot().iter("DataSet")]
+    np.testing.assert_allclose([t for t, _ in frames], np.arange(17) * 0.05, atol=1e-12)
+    assert [name for _, name in frames] == [f"pfem_{5 * i:06d}.vtu" for i in range(17)]
+    counts = {len(meshio.read(folder / name).points) for _, name in frames}
+    assert counts == {len(pfem.read_series(folder)[-1][1].points)}
+    # sim.history comes back with the checkpoint: history.csv has both runs' steps
+    rows = (folder / "history.csv").read_text().splitlines()[1:]
+    assert [int(row.split(",")[0]) for row in rows] == list(range(1, 81))
+
+
+def test_the_demo_options_table_is_the_parser_s():
+    """The guide's table of the demos' options: every option of cli.demo_parser, none
+    more, with its metavar and its default (granular collapse's own --output-every)."""
+    from pfem_dolfinx.cli import demo_parser
+
+    rows = table_rows((ROOT / "docs/guide.md").read_text(), "## Running the demos")
+    parser = demo_parser("a demo", out="results/<demo>")
+    actions = {a.option_strings[0]: a for a in parser._actions if a.option_strings[0] != "-h"}
+    listed = {}
+    for row in rows:
+        option, *metavar = code_spans(row[0])[0].split()
+        listed[option] = row
+        action = actions[option]
+        assert metavar == ([] if action.metavar is None else [action.metavar]), row
+        defaults = code_spans(row[1])
+        if action.default is None or action.default is False:
+            assert row[1] in ("none", "off"), row
+        else:
+            assert defaults[0] == str(action.default), row
+    assert set(listed) == set(actions)
+    granular = (ROOT / "demos" / "granular_collapse.py").read_text()
+    assert "output_every=10" in granular and "`10`" in listed["--output-every"][1]
+
+
+def test_the_readme_is_short_with_the_two_commands_first():
+    """Under 12 kB, `make demo` and `make test` on its first screen (24 lines)."""
+    text = (ROOT / "README.md").read_text()
+    assert len(text.encode()) < 12000
+    first_screen = text.splitlines()[:24]
+    for command in ("make demo", "make test"):
+        assert any(line.startswith(command) for line in first_screen), command
