@@ -78,6 +78,11 @@ class Body:
         if len(self.points) < 3:
             raise ValueError(f"body {self.name!r} has {len(self.points)} particle(s); "
                              "a body needs at least 3 particles to be triangulated")
+        if not hasattr(self.material, "lame"):       # every pfem material has its Lame pair
+            raise ValueError(f"body {self.name!r}: material must be a pfem material "
+                             "(LinearElastic, J2Plastic, DruckerPrager, Rigid), got "
+                             f"{self.material!r}; e.g. material=pfem.LinearElastic(E=2.1e11, "
+                             "nu=0.3, rho=7850.0) (Pa, -, kg/m^3)")
         self.spacing = _spacing(self.name, self.spacing, len(self.points))
 
     # -- initial clouds ---------------------------------------------------------------

@@ -53,8 +53,17 @@ def finite_points(name: str, points) -> np.ndarray:
 
 
 def finite_vector(name: str, value, size: int = 2) -> np.ndarray:
-    """A finite float vector of the given size (a load value, gravity, velocity)."""
-    array = np.asarray(value, dtype=np.float64).reshape(-1)
+    """A finite float vector of the given size (a load value, gravity, velocity); strings
+    and bools are refused, as by finite_number, even where float() would take them."""
+    if isinstance(value, (str, bytes)) or any(
+            isinstance(v, (str, bytes, bool, np.bool_, np.str_))
+            for v in np.asarray(value, dtype=object).reshape(-1)):
+        raise ValueError(f"{name} must be {size} real numbers, got {value!r}; pass the "
+                         "numbers themselves")
+    try:
+        array = np.asarray(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be {size} finite numbers, got {value!r}") from None
     if array.size != size or not np.isfinite(array).all():
         raise ValueError(f"{name} must be {size} finite numbers, got {value!r}")
     return array

@@ -1,4 +1,7 @@
-"""pfem_dolfinx.cli.run_demo: a failed run is reported once and ends with exit code 1."""
+"""pfem_dolfinx.cli, the demos' command line: a failed run is reported once and ends with
+exit code 1; --quick's values give way to explicit options; --help shows the defaults; a
+bad option value, and a restart with nothing left to run, exit with code 2 and a message;
+--log-level sets the pfem_dolfinx logger only."""
 import pytest
 from mpi4py import MPI
 
@@ -80,3 +83,33 @@ def test_log_level_sets_the_pfem_dolfinx_logger_only():
     parse(quick_parser(), [])
     assert logging.getLogger("pfem_dolfinx").level == (logging.WARNING if on_rank_0
                                                        else logging.ERROR)
+
+
+def test_a_restart_at_the_end_time_exits_2_and_leaves_the_series(shared_tmp, capsys):
+    """run_with_output(restart=...) from a checkpoint at t_end: exit code 2 on every rank,
+    the message on rank 0 only, and out/pfem.pvd byte for byte as the first run left it;
+    a later t_end goes on from the checkpoint."""
+    import pfem_dolfinx as pfem
+    from pfem_dolfinx.cli import run_with_output
+
+    from conftest import cantilever_body
+
+    def simulation(**kwargs):
+        return pfem.Simulation(pfem.Scene([cantilever_body(0.25)], gravity=(0.0, -9.81)),
+                               dt=0.01, progress=False, **kwargs)
+    out = shared_tmp / "ended"
+    run_with_output(simulation(checkpoint_every=2, checkpoint_dir=out), 0.02,
+                    lambda sim, record: None, out, 1)
+    MPI.COMM_WORLD.Barrier()
+    listing = (out / "pfem.pvd").read_bytes()
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as stop:
+        run_with_output(simulation(), 0.02, lambda sim, record: None, out, 1, restart=out)
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert ("nothing left to run" in err and "t = 0.02 s" in err) == (MPI.COMM_WORLD.rank == 0)
+    assert (out / "pfem.pvd").read_bytes() == listing
+    steps = []
+    run_with_output(simulation(), 0.03, lambda sim, record: steps.append(record.step), out, 1,
+                    restart=out)
+    assert steps == [3]

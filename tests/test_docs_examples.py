@@ -246,6 +246,25 @@ def test_api_table_signatures_are_the_code_s():
                 assert parameter.default is inspect.Parameter.empty, call
 
 
+def test_the_guide_s_reasons_are_the_ones_step_failed_names():
+    """The guide's table of SNES reasons: each code with the name StepFailed's message
+    gives it (newton.reason_text, PETSc's names and ours), every reason that has a
+    meaning in the message listed, and the meaning in the message of each."""
+    from pfem_dolfinx.newton import REASON_ADVICE, reason_text
+
+    rows = table_rows((ROOT / "docs/guide.md").read_text(), "The reasons it names:")
+    named = {}
+    for row in rows:
+        if row[0] == "a positive reason":
+            assert "inverts a cell" in row[1] and "inverts a cell" in reason_text(2)
+            continue
+        code, name = code_spans(row[0])[0].split()
+        assert reason_name(int(code)) == name, row
+        assert reason_text(int(code)).startswith(f"{code} {name}: {REASON_ADVICE[name]}")
+        named[name] = row[1]
+    assert set(named) == set(REASON_ADVICE)
+
+
 # -- the shell commands ------------------------------------------------------------------
 def makefile_recipe(target):
     """The prerequisites and recipe lines of a Makefile target, as one string."""

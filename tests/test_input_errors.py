@@ -255,3 +255,73 @@ def test_a_misspelled_petsc_option_is_reported(caplog):
         assert len(reported) == 1 and reported[0].endswith(": snes_rtoll"), reported
     else:
         assert not reported
+
+
+def same_error_on_every_rank(fn, pattern):
+    """fn() raises a ValueError matching `pattern`, with the same message on every rank."""
+    with pytest.raises(ValueError, match=pattern) as info:
+        fn()
+    messages = MPI.COMM_WORLD.allgather(str(info.value))
+    assert len(set(messages)) == 1, messages
+    return str(info.value)
+
+
+def test_a_material_given_by_name_lists_the_valid_ones():
+    """material="steel" (a name, not a material) is refused where the body is made, and
+    a body whose material was replaced afterwards where the Simulation is; both messages
+    list the materials, Rigid included."""
+    valid = r"material must be a pfem material \(LinearElastic, J2Plastic, DruckerPrager, Rigid\)"
+    message = same_error_on_every_rank(
+        lambda: pfem.Body.rectangle("billet", (0, 0), (1, 1), 0.25, "steel"),
+        rf"body 'billet': {valid}, got 'steel'")
+    assert "pfem.LinearElastic(" in message
+    body = pfem.Body.rectangle("billet", (0, 0), (1, 1), 0.25, GOOD)
+    body.material = "steel"
+    same_error_on_every_rank(lambda: pfem.Simulation(pfem.Scene([body]), dt=0.01,
+                                                     progress=False),
+                             rf"body 'billet': {valid}, got 'steel'")
+
+
+@pytest.mark.parametrize("make, pattern", [
+    (lambda: pfem.Scene([cantilever_body()], gravity=("0", "-9.81")),
+     r"gravity must be 2 real numbers, got \('0', '-9.81'\); pass the numbers themselves"),
+    (lambda: cantilever_body().set_velocity(("1", 0.0)),
+     r"initial velocity must be 2 real numbers"),
+    (lambda: pfem.Contact(friction="0.3"), r"friction must be a real number, got '0.3' \(str\)"),
+    (lambda: pfem.Simulation(pfem.Scene([cantilever_body()]), dt="0.01", progress=False),
+     r"dt must be a real number, got '0.01' \(str\)"),
+    (lambda: pfem.Body.rectangle("b", (0, 0), (1, 1), "0.25", GOOD),
+     r"spacing must be a real number, got '0.25' \(str\)"),
+    (lambda: pfem.J2Plastic(**{**J2, "yield_stress": "2.5e8"}),
+     r"yield_stress must be a real number, got '2.5e8' \(str\)"),
+    (lambda: pfem.DruckerPrager(**{**DP, "friction_angle": "30"}),
+     r"friction_angle must be a real number, got '30' \(str\)"),
+    (lambda: pfem.Rigid(rho="1000"), r"Rigid rho must be a real number, got '1000' \(str\)"),
+], ids=["gravity", "velocity", "friction", "dt", "spacing", "yield_stress", "angle", "rigid"])
+def test_other_numbers_given_as_strings_are_refused(make, pattern):
+    same_error_on_every_rank(make, pattern)
+
+
+def test_a_prescribed_velocity_given_as_strings_is_refused():
+    """A velocity function returning strings is refused when the Simulation evaluates it
+    (at t = 0), naming it."""
+    block = pfem.Body.rectangle("block", (0.0, 0.0), (1.0, 0.5), 0.25, GOOD)
+    block.fix(lambda x: x[:, 1] < 1e-9)
+    block.prescribe(lambda x: x[:, 1] > 0.5 - 1e-9, velocity=lambda t: ("0", "-1"))
+    same_error_on_every_rank(lambda: pfem.Simulation(pfem.Scene([block]), dt=0.01,
+                                                     progress=False),
+                             r"prescribed velocity must be 2 real numbers")
+
+
+def test_duplicate_points_are_named_by_their_indices():
+    body = pfem.Body.from_points("cloud", [[0, 0], [1, 0], [0, 1], [0.5, 0.5], [1, 0]], GOOD,
+                                 spacing=1.0)
+    same_error_on_every_rank(lambda: pfem.Simulation(pfem.Scene([body]), dt=0.01,
+                                                     progress=False),
+                             r"body 'cloud': 1 duplicate point\(s\).*indices 1 and 4 at "
+                             r"\[1.0, 0.0\]")
+
+
+def test_a_dilatancy_angle_that_looks_like_radians_warns():
+    with pytest.warns(UserWarning, match=r"dilatancy_angle=0.2 is in degrees.*pass 11.46"):
+        pfem.DruckerPrager(**{**DP, "dilatancy_angle": 0.2})
