@@ -189,6 +189,7 @@ def test_a_restarted_run_appends_to_the_series(shared_tmp):
     MPI.COMM_WORLD.Barrier()
     before = (folder / "pfem.pvd").read_bytes()
     assert [t for t, _ in listing(folder)[0]] == pytest.approx([0.0, 2 * DT, 4 * DT, 6 * DT])
+    MPI.COMM_WORLD.Barrier()
 
     resumed = simulation()
     resumed.restart(checkpoint)
@@ -196,6 +197,7 @@ def test_a_restarted_run_appends_to_the_series(shared_tmp):
     appended = pfem.Output(folder, every=2, append=True)
     MPI.COMM_WORLD.Barrier()
     assert (folder / "pfem.pvd").read_bytes() == before     # nothing rewritten yet
+    MPI.COMM_WORLD.Barrier()       # every rank has read before the next frame is written
     assert appended.write(resumed)
     MPI.COMM_WORLD.Barrier()
     frames, points = listing(folder)
