@@ -75,12 +75,22 @@ def footing_cloud(h, comm, width=WIDTH, depth=DEPTH, fine_x=FINE_X, fine_y=FINE_
     return layer_nodes(comm, width, depth, A, size_field)
 
 
-def footing_scene(points, dilatancy, cohesion=COHESION, phi=PHI, width=WIDTH, depth=DEPTH):
-    """The half-model scene: layer, symmetry, sides, base, footing velocity (0, -VELOCITY)."""
+def cloud_spacing(points, h, fine_x=FINE_X, fine_y=FINE_Y, coarse=COARSE):
+    """The gmsh size field of footing_cloud at the points (m): h in the box, growing
+    linearly to `coarse` over the 2 m of the box's thickness outside it."""
+    dx = np.maximum(points[:, 0] - fine_x, 0.0)
+    dy = np.maximum(-fine_y - points[:, 1], 0.0)
+    return h + (max(coarse, h) - h) * np.clip(np.hypot(dx, dy) / 2.0, 0.0, 1.0)
+
+
+def footing_scene(points, dilatancy, cohesion=COHESION, phi=PHI, width=WIDTH, depth=DEPTH,
+                  spacing=COARSE):
+    """The half-model scene: layer, symmetry, sides, base, footing velocity (0, -VELOCITY).
+    spacing: the layer's declared spacing (m), one value or per particle; COARSE, the
+    largest, makes the alpha test keep every gmsh triangle."""
     material = pfem.DruckerPrager(E=E, nu=NU, rho=2000.0, cohesion=cohesion,
                                   friction_angle=phi, dilatancy_angle=dilatancy)
-    # the alpha test against the largest spacing keeps every gmsh triangle
-    layer = pfem.Body.from_points("layer", points, material, spacing=COARSE)
+    layer = pfem.Body.from_points("layer", points, material, spacing=spacing)
     tol = 1e-9 * A
     under = lambda x: (x[:, 1] > -tol) & (x[:, 0] < A + tol)
     base = lambda x: x[:, 1] < -depth + tol
@@ -96,8 +106,11 @@ def run_footing(scene, settlement, steps, comm, formulation="auto", cohesion=COH
     """Settle the footing; returns the pressure curve (delta/a, p/(c N_c), Newton
     iterations, retries) per step, the failure message (None if it reached the end)
     and the simulation."""
+    # the cloud is graded but declared with its coarsest spacing (every gmsh triangle
+    # kept): particle removal against that spacing would thin it, so none
     sim = pfem.Simulation(scene, dt=settlement / VELOCITY / steps, quasi_static=True,
-                          remesh="never", formulation=formulation, progress=False, comm=comm)
+                          remesh="never", refine=None, formulation=formulation,
+                          progress=False, comm=comm)
     reference = cohesion * prandtl_nc(phi)
     curve, work, failure = [], [0.0], None
 

@@ -134,9 +134,11 @@ def run(n, formulation, remesh, steps, comm):
     block.fix(lambda x: x[:, 1] < -DEPTH + tol)
     block.prescribe(under_punch, velocity=lambda t: (0.0, -VELOCITY))
     punch_ids = np.flatnonzero(under_punch(block.points))
+    # the graded cloud is declared with its coarsest spacing: particle removal against
+    # it would thin the cloud, so none
     sim = pfem.Simulation(pfem.Scene([block]), dt=PENETRATION / VELOCITY / steps,
-                          quasi_static=True, remesh=remesh, formulation=formulation,
-                          progress=False, comm=comm)
+                          quasi_static=True, remesh=remesh, refine=None,
+                          formulation=formulation, progress=False, comm=comm)
     if remesh != "never":
         # A Body has one spacing, but this cloud is graded: with h = COARSE everywhere the
         # alpha shape would accept triangles up to 1.3 * 0.5a and bridge the surface dent

@@ -397,14 +397,16 @@ def footing(n, penetration, steps):
 def footing_dp(dilatancy, n):
     """The Drucker-Prager strip footing of benchmarks/footing_drucker_prager.py (layer
     12a x 6a, E 100 MPa, nu 0.3, c 20 kPa, phi 20 deg, rough footing of half-width a,
-    spacing a / n under it), settled 0.05a in 40 quasi-static steps with the library's
-    defaults; the limit pressure (mean over the last 20 % of the settlement reached)
+    spacing a / n under it, declared per particle), settled 0.05a in 40 quasi-static
+    steps with the library's defaults; the limit pressure (mean over the last 20 % of the settlement reached)
     against c N_c (Prandtl, N_c = 14.835)."""
     from mpi4py import MPI
     import footing_drucker_prager as fdp
     import pfem_dolfinx as pfem
     comm = MPI.COMM_WORLD
-    scene = fdp.footing_scene(fdp.footing_cloud(fdp.A / n, comm), dilatancy)
+    points = fdp.footing_cloud(fdp.A / n, comm)
+    # the cloud's own spacing per particle, as a user declares a graded cloud
+    scene = fdp.footing_scene(points, dilatancy, spacing=fdp.cloud_spacing(points, fdp.A / n))
     sim = pfem.Simulation(scene, dt=fdp.SETTLEMENT / fdp.VELOCITY / fdp.STEPS,
                           quasi_static=True, progress=False, comm=comm)
     reference = fdp.COHESION * fdp.prandtl_nc(fdp.PHI)

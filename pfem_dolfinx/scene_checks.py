@@ -239,3 +239,30 @@ def check_alpha_shapes(scene, triangulations, alpha):
                 f"their supports do nothing: the spacing is too small for them "
                 f"({_spacing_numbers(body, alpha)}); declare a larger spacing, or support "
                 "particles of the body's mesh")
+
+
+def check_refinement_keeps_the_cloud(scene, refined, min_distance, coincident_distance=0.0):
+    """Raise a ValueError naming the body if particle removal (a Refinement with this
+    min_distance, on the bodies `refined` (bodies,) bool) finds particles of its initial
+    cloud closer than min_distance x their declared spacing: the cloud is denser than
+    declared (a graded cloud declared with its coarsest spacing, say), and the first
+    step would thin it out to the declared spacing without a word. Pairs closer than
+    coincident_distance x the spacing are the coincidence rule's (removed, and logged)."""
+    from .remesh.insertion import close_pairs
+    for body, on in zip(scene.bodies, refined):
+        if not on:
+            continue
+        h = np.broadcast_to(np.asarray(body.spacing, np.float64), (len(body.points),))
+        pairs = close_pairs(body.points, h, min_distance)
+        d = np.linalg.norm(body.points[pairs[:, 0]] - body.points[pairs[:, 1]], axis=1)
+        ratio = d / (0.5 * (h[pairs[:, 0]] + h[pairs[:, 1]]))
+        pairs, ratio = pairs[ratio >= coincident_distance], ratio[ratio >= coincident_distance]
+        if len(pairs):
+            raise ValueError(
+                f"body {body.name!r}: {len(np.unique(pairs))} of its {len(h)} particles are "
+                f"closer to a neighbour than the particle removal allows ({min_distance:g} x "
+                f"the declared spacing; the closest pair at {ratio.min():.3g} x), so the "
+                f"first step would remove particles of the initial cloud "
+                f"({_spacing_numbers(body, 1.0).split('; a cell')[0]}): declare the spacing "
+                "the cloud has, per particle for a graded cloud (Body.from_points(..., "
+                "spacing=array)), or switch the removal off (Simulation(refine=None))")

@@ -32,7 +32,7 @@ from .remesh.insertion import AUTO_REFINEMENT, Refinement
 from .remesh.refiner import Refiner
 from .scene_checks import (check_alpha_shapes, check_boundary_conditions,
                            check_identical_on_ranks, check_loads_on_boundary,
-                           overlapping_bodies)
+                           check_refinement_keeps_the_cloud, overlapping_bodies)
 from .solver import (DEFAULT_PETSC_OPTIONS, SMALL_PROBLEM_LU, SMALL_PROBLEM_UNKNOWNS,
                      SMOOTH_DISPLACEMENT_MUMPS, SMOOTH_PROBLEM_OPTIONS, StepProblem)
 from .keys import cell_keys, key_digits
@@ -308,6 +308,10 @@ class Simulation:
         self.refiner = Refiner(comm, AUTO_REFINEMENT if refine == "auto" else refine,
                                coincident_distance, ~self.remesher.rigid,
                                plastic if refine == "auto" else None)
+        if self.refiner.rule is not None:
+            check_refinement_keeps_the_cloud(scene, self.refiner.refined,
+                                             self.refiner.rule.min_distance,
+                                             coincident_distance)
         self._mesh_keys = None
         self._check_initial_overlap()
 

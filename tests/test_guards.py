@@ -237,3 +237,28 @@ def test_a_body_too_soft_for_its_weight_does_not_sink_through_the_floor():
     assert sim.step_index > 0
     assert max(r.contact_penetration for r in sim.history) <= 0.5
     assert sim.positions("block")[:, 1].min() > -0.5 * 0.1
+
+
+def test_a_cloud_denser_than_its_declared_spacing_is_refused_where_particles_are_removed():
+    """A plastic body (particle removal on by default) whose grid of 0.05 m is declared
+    with spacing 0.5 m: the first step would remove its particles down to the declared
+    spacing; Simulation() refuses it on every rank, naming the body and both fixes. The
+    same cloud declared with its own spacing, or with refine=None, or elastic (not
+    refined by default), is accepted."""
+    x, y = np.meshgrid(np.arange(11) * 0.05, np.arange(5) * 0.05)
+    points = np.column_stack([x.ravel(), y.ravel()])
+    plastic = pfem.J2Plastic(E=200e9, nu=0.3, rho=7800.0, yield_stress=2e8)
+
+    def simulation(material, spacing, **options):
+        body = pfem.Body.from_points("billet", points, material, spacing=spacing)
+        body.fix(lambda p: p[:, 1] < 1e-9)
+        return pfem.Simulation(pfem.Scene([body]), dt=1e-3, quasi_static=True,
+                               progress=False, **options)
+
+    with pytest.raises(ValueError, match=r"'billet': 55 of its 55 particles.*0\.35 x.*"
+                                         r"spacing=array.*refine=None"):
+        simulation(plastic, 0.5, alpha=20.0)
+    for sim in (simulation(plastic, 0.05), simulation(plastic, 0.5, alpha=20.0, refine=None),
+                simulation(ELASTIC, 0.5, alpha=20.0)):
+        assert len(sim.particles.x) == len(points)
+        sim.close()
