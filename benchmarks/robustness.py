@@ -427,7 +427,7 @@ def footing_dp(dilatancy, n):
         out.update(quantity="limit pressure / c N_c, last 20 % of the settlement",
                    value=ratio * reference, reference=reference, reference_text="c N_c",
                    error=ratio - 1.0, reached_settlement=float(c[-1, 0]))
-        if dilatancy > 0.0:
+        if dilatancy > 0.0 and n >= 16:       # the target is at a/16
             out["checks"] = dict(footing=bool(abs(ratio - 1.0) <= FOOTING_TOL))
     return out
 
