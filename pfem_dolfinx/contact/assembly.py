@@ -85,7 +85,8 @@ class InterfaceData:
 class AugmentationState:
     """The Uzawa loop of one step (all ranks): augmentations done; at the last converged
     solve the deepest penetration max <-g_N> / h_c, the multiplier change
-    max |t_N - lambda_N| / E_p, and whether both met their tolerances; the Newton
+    max |t - lambda| / penalty (normal and tangential: the gap or stick slip the next
+    update would make, per h_c), and whether both met their tolerances; the Newton
     iterations of each solve."""
 
     augmentations: int = 0
@@ -136,7 +137,7 @@ class ContactAssembler:
         the multiplier change max(|t_N - lambda_N| / E_p, |t_T - lambda_T| / E_t) of the
         last response, and whether they meet the tolerances."""
         i, r = self.elements, self.last
-        local = np.zeros(3)    # penetration / tolerance, max |t_N - lambda_N| / E_p, penetration
+        local = np.zeros(3)    # penetration / tolerance, multiplier change, penetration
         if r is not None and len(self):
             d = self.interface
             depth = np.maximum(-r.normal_gap, 0.0) / d.characteristic_length[i]
