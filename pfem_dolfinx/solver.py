@@ -162,6 +162,8 @@ class StepProblem:
         self.b = create_vector(self.spaces.U)
         self._owned_u_dofs = self.spaces.u_dofs[: 2 * self.n_owned_blocks]
         self._last_residual = None
+        # ghosted copy of an iterate or a Newton direction for the contact step limit
+        self._step_work = None if self.contact is None else self.b.duplicate()
         self.newton = Newton(self.comm, self._residual, self._jacobian, self.b, self.A,
                              petsc_options, prefix, factor_on_rank0,
                              precheck=None if self.contact is None else self._limit_contact_step)
@@ -342,16 +344,12 @@ class StepProblem:
         update is x - lambda y) so that no slave goes deeper than
         contact.assembly.STEP_PENETRATION h_c behind its face by the step's linearised
         gap."""
-        work = self.b.duplicate()
-        try:
-            values = []
-            for vec, sign in ((x, 1.0), (y, -1.0)):
-                vec.copy(work)
-                work.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
-                with work.localForm() as local:
-                    values.append(sign * local.array[self.contact.dofs].reshape(-1, 6))
-        finally:
-            work.destroy()
+        work, values = self._step_work, []
+        for vec, sign in ((x, 1.0), (y, -1.0)):
+            vec.copy(work)
+            work.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+            with work.localForm() as local:
+                values.append(sign * local.array[self.contact.dofs].reshape(-1, 6))
         scale = self.contact.step_scale(values[0], values[1], self.comm)
         if scale < 1.0:
             y.scale(scale)
@@ -656,7 +654,7 @@ class StepProblem:
 
     def destroy(self):
         self.newton.destroy()
-        for obj in (self.A, self._A_transpose, self.b):
+        for obj in (self.A, self._A_transpose, self.b, self._step_work):
             if obj is None:
                 continue
             obj.destroy()
