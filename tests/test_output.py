@@ -172,6 +172,20 @@ def assert_once_increasing(frames):
     assert len(set(names)) == len(names) and np.all(np.diff(times) > 0), frames
 
 
+def series_with_checkpoint(folder, shared_tmp, checkpoint_step):
+    """A run to step 6 writing every 2nd step (and t = 0) to `folder`, checkpointed
+    after `checkpoint_step`: (the simulation, the checkpoint, the positions there)."""
+    sim = simulation()
+    out = pfem.Output(folder, every=2)
+    out.write(sim)
+    sim.run(checkpoint_step * DT, callback=out)
+    checkpoint = sim.checkpoint(shared_tmp / "checkpoint")
+    checkpoint_x = sim.particles.x.copy()
+    sim.run(6 * DT, callback=out)
+    MPI.COMM_WORLD.Barrier()
+    return sim, checkpoint, checkpoint_x
+
+
 def test_a_restarted_run_appends_to_the_series(shared_tmp):
     """Frames every 2nd step, a checkpoint after step 3, the run on to step 6. A new
     Simulation restarted from the checkpoint with Output(append=True): the collection
@@ -179,14 +193,7 @@ def test_a_restarted_run_appends_to_the_series(shared_tmp):
     at t <= 3 dt and itself; the first run's frames 4 and 6 are dropped and written anew.
     Each frame once, in increasing time, read back by read_series and by meshio."""
     folder = shared_tmp / "appended"
-    first = simulation()
-    out = pfem.Output(folder, every=2)
-    out.write(first)
-    first.run(3 * DT, callback=out)
-    checkpoint = first.checkpoint(shared_tmp / "checkpoint")
-    checkpoint_x = first.particles.x.copy()
-    first.run(6 * DT, callback=out)
-    MPI.COMM_WORLD.Barrier()
+    first, checkpoint, checkpoint_x = series_with_checkpoint(folder, shared_tmp, 3)
     before = (folder / "pfem.pvd").read_bytes()
     assert [t for t, _ in listing(folder)[0]] == pytest.approx([0.0, 2 * DT, 4 * DT, 6 * DT])
     MPI.COMM_WORLD.Barrier()
@@ -226,13 +233,7 @@ def test_an_appended_series_keeps_a_listed_frame_of_the_current_step(shared_tmp)
     of a run at t = 0): that frame's file is not rewritten (same inode and mtime), the
     later frames leave the collection at that first write."""
     folder = shared_tmp / "kept"
-    sim = simulation()
-    out = pfem.Output(folder, every=2)
-    out.write(sim)
-    sim.run(4 * DT, callback=out)
-    checkpoint = sim.checkpoint(shared_tmp / "checkpoint")
-    sim.run(6 * DT, callback=out)
-    MPI.COMM_WORLD.Barrier()
+    _, checkpoint, _ = series_with_checkpoint(folder, shared_tmp, 4)
 
     def stamps():
         return {name: ((folder / name).stat().st_ino, (folder / name).stat().st_mtime_ns)
