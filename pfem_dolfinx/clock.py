@@ -45,10 +45,9 @@ class Clock:
         return retries <= self.max_retries and (retries == 0 or dt >= self.min_dt * (1 - 1e-12))
 
     def advance(self, dt_taken: float, cut: bool = False):
-        """Commit a step of dt_taken (s); cut: its dt was halved after a failed attempt
-        (then the next step keeps dt_taken: trying the failed dt again at once failed
-        again in most steps of the cutting and die-filling demos,
-        benchmarks/results/dt_after_a_cut.md)."""
+        """Commit a step of dt_taken (s); cut: its dt was halved after a failed attempt.
+        After a cut the next step keeps dt_taken: a hard stretch of a run would otherwise
+        fail at the larger dt every other step (benchmarks/results/dt_after_a_cut.md)."""
         self.t += dt_taken
         self.step += 1
         self.dt_next = min(self.dt, dt_taken if cut else 2.0 * dt_taken)

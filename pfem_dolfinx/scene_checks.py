@@ -204,14 +204,16 @@ def check_boundary_conditions(scene):
                 "the masks disjoint")
 
 
-def _spacing_numbers(body, alpha) -> str:
-    """The declared spacing, the cloud's median nearest-neighbour distance and the
-    alpha test's radius, for a message."""
+def _spacing_numbers(body, alpha=None) -> str:
+    """The declared spacing, the cloud's median nearest-neighbour distance and (alpha
+    given) the alpha test's radius, for a message."""
     h = float(np.median(body.spacing))
     declared = "spacing" if np.ndim(body.spacing) == 0 else "median spacing"
-    return (f"its declared {declared} h = {h:.4g} m, the particles' typical "
-            f"(median) nearest-neighbour distance {nominal_spacing(body.points):.4g} m; a "
-            f"cell needs a circumradius below alpha h = {alpha:.4g} x {h:.4g} m")
+    text = (f"its declared {declared} h = {h:.4g} m, the particles' typical "
+            f"(median) nearest-neighbour distance {nominal_spacing(body.points):.4g} m")
+    if alpha is None:
+        return text
+    return f"{text}; a cell needs a circumradius below alpha h = {alpha:.4g} x {h:.4g} m"
 
 
 def check_alpha_shapes(scene, triangulations, alpha):
@@ -263,6 +265,6 @@ def check_refinement_keeps_the_cloud(scene, refined, min_distance, coincident_di
                 f"closer to a neighbour than the particle removal allows ({min_distance:g} x "
                 f"the declared spacing; the closest pair at {ratio.min():.3g} x), so the "
                 f"first step would remove particles of the initial cloud "
-                f"({_spacing_numbers(body, 1.0).split('; a cell')[0]}): declare the spacing "
+                f"({_spacing_numbers(body)}): declare the spacing "
                 "the cloud has, per particle for a graded cloud (Body.from_points(..., "
                 "spacing=array)), or switch the removal off (Simulation(refine=None))")
