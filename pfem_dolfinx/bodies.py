@@ -12,7 +12,7 @@ from mpi4py import MPI
 
 from . import clouds
 from .parallel import on_rank0  # gmsh is not MPI-aware: clouds are made on rank 0
-from .validation import finite_points, finite_vector, positive_number
+from .validation import finite_number, finite_points, finite_vector, positive_number
 
 MaskFn = Callable[[np.ndarray], np.ndarray]
 
@@ -160,13 +160,13 @@ class Body:
     def traction(self, mask_fn: MaskFn, value):
         """Traction value(t) = (tx, ty) (N/m^2 per current length) on selected segments."""
         self.loads.append(BoundaryLoad("traction", self._segments(mask_fn, "traction"),
-                                       _as_callable(value)))
+                                       _load_value(self.name, "traction", value)))
         return self
 
     def pressure(self, mask_fn: MaskFn, value):
         """Follower pressure value(t) = p (Pa, positive pushes inward) on selected segments."""
         self.loads.append(BoundaryLoad("pressure", self._segments(mask_fn, "pressure"),
-                                       _as_callable(value)))
+                                       _load_value(self.name, "pressure", value)))
         return self
 
     def _segments(self, mask_fn: MaskFn, what: str) -> np.ndarray:
@@ -203,8 +203,16 @@ def _components(name, components) -> tuple[int, ...]:
     return kept
 
 
-def _as_callable(value):
-    return value if callable(value) else (lambda t, v=value: v)
+def _load_value(name, kind, value):
+    """value(t) of a load given as a function of t, or as a constant checked here (a
+    NaN or a string would otherwise reach the solve, or be refused only at a step)."""
+    if callable(value):
+        return value
+    if kind == "traction":
+        constant = finite_vector(f"body {name!r}: traction value", value)
+        return lambda t: constant.copy()
+    constant = finite_number(f"body {name!r}: pressure value", value)
+    return lambda t: constant
 
 
 def _spacing(name, spacing, n_points):

@@ -228,6 +228,9 @@ class Simulation:
                  min_dt=None, checkpoint_every=0, checkpoint_dir=None, progress=True,
                  refine="auto", coincident_distance=0.05, reproducible=True, conserve_mass=True,
                  shortcuts=RemeshShortcuts(), comm=MPI.COMM_WORLD):
+        if not isinstance(scene, Scene):
+            raise ValueError(f"scene must be a pfem.Scene([bodies], gravity=...), got a "
+                             f"{type(scene).__name__}")
         self.scene, self.comm = scene, comm
         check_identical_on_ranks(comm, scene)   # before any other collective
         dt = positive_number("dt", dt, "s")
@@ -263,6 +266,12 @@ class Simulation:
             raise ValueError("checkpoint_every > 0 needs a checkpoint_dir")
         self.checkpoint_dir = checkpoint_dir
         self._restart_gauss = None
+        # 0 or less would remesh at every step, a fraction would be cut to a whole number
+        remesh_interval = non_negative_integer("remesh_interval", remesh_interval,
+                                               " (steps between forced remeshes)")
+        if remesh_interval < 1:
+            raise ValueError("remesh_interval must be a whole number >= 1 (steps between "
+                             "forced remeshes; remesh=\"always\" remeshes at every step), got 0")
         max_retries = non_negative_integer("max_retries", max_retries,
                                            " (dt halvings after a failed step; 0: none)")
         self.clock = Clock(dt, dt * 0.5**max_retries if min_dt is None
@@ -282,6 +291,7 @@ class Simulation:
         self._start_prescribed_motion()
         self._particle_density_constants = self._density_constants()
         self._loads = [(i, load) for i, b in enumerate(scene.bodies) for load in b.loads]
+        load_values(self._loads, 0.0)      # a load function that gives no number: refused now
         # quasi-static: loads ramped over each step from what the last step applied
         self.load_ramp = (LoadRamp.unloaded(self._loads, self.scene.gravity)
                           if self.integrator.quasi_static else None)
