@@ -8,6 +8,8 @@ import faulthandler
 import os
 import pickle
 import re
+import shutil
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -105,15 +107,44 @@ def test_checkpoint_below_a_regular_file(previous, shared_tmp):
     assert "Not a directory" in message or "File exists" in message
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into a read-only folder")
-def test_checkpoint_into_a_read_only_folder(previous):
-    sim, good = previous
-    on_rank0(lambda: good.chmod(0o555))
+def writable(folder) -> bool:
     try:
+        (folder / "probe").write_text("")
+    except PermissionError:
+        return False
+    (folder / "probe").unlink()
+    return True
+
+
+def test_checkpoint_into_a_read_only_folder(previous):
+    """chmod 555; where that does not stop the writes (root), the immutable attribute
+    (chattr +i), which stops root too. The previous checkpoint stays (the fixture
+    restarts from it)."""
+    sim, good = previous
+
+    def lock():
+        good.chmod(0o555)
+        if not writable(good):
+            return "chmod"
+        if shutil.which("chattr") and subprocess.run(["chattr", "+i", str(good)],
+                                                     capture_output=True).returncode == 0:
+            return "chattr" if not writable(good) else "neither"
+        return "neither"
+
+    def unlock():
+        if how == "chattr":
+            subprocess.run(["chattr", "-i", str(good)], check=True)
+        good.chmod(0o755)
+
+    how = COMM.bcast(lock() if COMM.rank == 0 else None, root=0)
+    try:
+        if how == "neither":
+            pytest.skip("neither chmod 555 nor chattr +i stops this user's writes")
         message = raised_everywhere(lambda: sim.checkpoint(good))
     finally:
-        on_rank0(lambda: good.chmod(0o755))
-    assert "Permission denied" in message
+        on_rank0(unlock)
+    assert "Permission denied" in message or "Operation not permitted" in message
+    assert sorted(p.name for p in good.iterdir()) == [checkpoint.NAME]
 
 
 class FullDisk:
@@ -315,3 +346,29 @@ def test_an_unseeded_jitter_is_refused_on_every_rank():
     scene = pfem.Scene([body])
     message = raised_everywhere(lambda: scene_checks.check_identical_on_ranks(COMM, scene))
     assert "differ from rank 0 in body 'beam': particles" in message
+
+
+@pytest.mark.mpi(min_size=2)
+@pytest.mark.parametrize("differs, part", [
+    ("jitter", "body 'beam': particles"),       # an unseeded random jitter of the cloud
+    ("mask", "body 'beam': supports"),          # a mask that reads rank-local data
+    ("material", "body 'beam': material"),
+    ("gravity", "gravity"),
+])
+def test_a_simulation_whose_scene_differs_between_ranks_is_refused(differs, part):
+    """Simulation() compares every rank's scene with rank 0's before anything else, and
+    refuses on every rank, naming the part that differs."""
+    rank = COMM.rank
+    material = pfem.LinearElastic(E=2.1e7 * (1 + (differs == "material") * rank), nu=0.3,
+                                  rho=800.0)
+    body = pfem.Body.rectangle("beam", (0.0, 0.0), (2.0, 0.5), 0.25, material)
+    if differs == "jitter":
+        jitter = 0.01 * np.random.default_rng(rank).random(body.points.shape)
+        body = pfem.Body.from_points("beam", body.points + jitter, material, spacing=0.25)
+    reach = 0.02 + (0.25 * rank if differs == "mask" else 0.0)      # beyond the jitter
+    body.fix(lambda x: x[:, 0] < reach)
+    gravity = (0.0, -9.81 * (1 + (differs == "gravity") * rank))
+    message = raised_everywhere(lambda: pfem.Simulation(
+        pfem.Scene([body], gravity=gravity), dt=0.01, progress=False))
+    assert message.startswith("ValueError: the scene differs between MPI ranks: rank(s) [1] "
+                              f"differ from rank 0 in {part}")

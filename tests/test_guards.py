@@ -5,7 +5,6 @@ segment or on a rigid body, non-integer counts, particles both fixed and prescri
 component names, a t_end in the past, boundary particles before the first step, a
 spacing too small for the cloud, a scene of rigid bodies only. Small scenes: seconds in
 all, on 1 and 2 ranks."""
-import re
 import time
 
 import numpy as np
@@ -159,12 +158,15 @@ def test_boundary_particles_before_the_first_step(shared_tmp):
 
 
 # 7. spacing too small for the cloud
-def test_a_spacing_too_small_for_the_cloud_is_refused():
+@pytest.mark.parametrize("remesh", ["always", "auto"])
+def test_a_spacing_too_small_for_the_cloud_is_refused(remesh):
+    """With "always" the body fell freely, its clamp included; with "auto" it failed only
+    at step 2: both are refused at Simulation()."""
     points = clouds.rectangle_cloud((0.0, 0.0), (1.0, 0.5), 0.1)
     body = pfem.Body.from_points("block", points, ELASTIC, spacing=0.02)
     body.fix(lambda x: x[:, 1] < 1e-9)
     message = raised_everywhere(lambda: pfem.Simulation(pfem.Scene([body]), dt=0.01,
-                                                        progress=False, remesh="always"))
+                                                        progress=False, remesh=remesh))
     assert message.startswith("body 'block': its first alpha shape has no cell")
     assert ("the spacing is too small for its particles (its declared spacing h = 0.02 m, "
             "the particles' typical (median) nearest-neighbour distance 0.1 m") in message
