@@ -1,8 +1,10 @@
-"""Hypoelastic isotropic linear elasticity, plane strain, in Mandel 4-vector notation.
+"""Hypoelastic isotropic linear elasticity, plane strain or axisymmetric, in Mandel
+4-vector notation.
 
 Stress and strain are stored at quadrature points as [xx, yy, zz, sqrt(2) xy] so that the
 double contraction a:b is a plain dot product of the 4-vectors. Plane strain: the strain
-increment from the displacement has zz = 0; the mixed (u-theta) formulation adds a
+increment from the displacement has zz = 0. Axisymmetric: x is the radius r, y the axis,
+and zz the hoop component (strain increment du_r / r). The mixed (u-theta) formulation adds a
 volumetric correction that gives it a zz part (see `modified_strain_increment`).
 
 Trial (objective, Hughes-Winget, see kinematics.py), Lame constants lmbda, mu (Pa):
@@ -32,18 +34,25 @@ def mandel_from_tensor(t, zz):
     return ufl.as_vector([t[0, 0], t[1, 1], zz, SQRT2 * t[0, 1]])
 
 
-def strain_increment(du):
-    """deps (Mandel, zz = 0) and its trace from the midpoint increment gradient."""
+def strain_increment(du, radius=None):
+    """deps (Mandel) and its trace from the midpoint increment gradient. Plane strain:
+    zz = 0. Axisymmetric (radius: r = x[0] on Omega_n, m): zz is the hoop increment
+    du_r / r_{n+1/2}, r_{n+1/2} = r + du_r / 2 (the midpoint rule of the in-plane part;
+    evaluated at interior quadrature points only, where r > 0)."""
     deps, _ = kinematics.strain_and_spin_increments(du)
-    return mandel_from_tensor(deps, 0.0), ufl.tr(deps)
+    if radius is None:
+        return mandel_from_tensor(deps, 0.0), ufl.tr(deps)
+    hoop = du[0] / (radius + 0.5 * du[0])
+    return mandel_from_tensor(deps, hoop), ufl.tr(deps) + hoop
 
 
-def modified_strain_increment(du, theta, mixed):
+def modified_strain_increment(du, theta, mixed, radius=None):
     """deps_bar = deps + mixed (theta - tr deps)/3 1: the volumetric part of the strain
     increment replaced by the independent field theta, the elastic volumetric strain
     increment, where `mixed` = 1 (u-theta formulation, free of volumetric locking; the
-    trial pressure is p_n + K theta); deps itself where `mixed` = 0."""
-    deps, trace = strain_increment(du)
+    trial pressure is p_n + K theta); deps itself where `mixed` = 0. radius: as in
+    `strain_increment` (axisymmetric scenes)."""
+    deps, trace = strain_increment(du, radius)
     if theta is None:
         return deps
     return deps + mixed * (theta - trace) / 3.0 * ONE

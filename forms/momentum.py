@@ -49,6 +49,7 @@ enters R_theta; its linearisation is d(eta_bar dgamma) = g_q . d sigma_tr with
 g_q = eta_bar d dgamma / d sigma_tr (`volume_tangent_q`, 1/Pa). Without such cells the
 forms have no volume_q term at all.
 """
+import math
 from dataclasses import dataclass
 
 import ufl
@@ -81,6 +82,7 @@ class NewmarkCoefficients:
     tangent_q: object = None      # P_q = d sigma / d sigma_tr (4 x 4 quadrature)
     volume_q: object = None       # plastic volume change eta_bar dgamma (scalar quadrature)
     volume_tangent_q: object = None   # d(eta_bar dgamma) / d sigma_tr (1/Pa, 4-vector quadrature)
+    radius: object = None         # axisymmetric: r = x[0] on Omega_n (m); None: plane strain
 
 
 def newmark_rates(du, v_n, a_n, dt, beta, gamma):
@@ -103,7 +105,7 @@ def newmark_velocity(c: NewmarkCoefficients):
 
 def trial_stress(c: NewmarkCoefficients):
     """sigma_tr(du[, theta]), Mandel 4-vector (Pa)."""
-    deps = elastic.modified_strain_increment(c.du, c.theta, c.mixed)
+    deps = elastic.modified_strain_increment(c.du, c.theta, c.mixed, c.radius)
     return elastic.trial_stress(c.du, c.sigma_n, c.lmbda, c.mu, deps)
 
 
@@ -114,11 +116,24 @@ def end_of_step_stress(c: NewmarkCoefficients):
     return c.elastic * trial_stress(c) + (1.0 - c.elastic) * c.sigma_q
 
 
-def internal_virtual_work(stress_mandel, du, w, dx):
-    """int_{Omega_{n+1}} sigma : grad_{n+1} w, pulled back to Omega_n."""
+def volume_weight(radius):
+    """dV / dA on Omega_n: 1 (plane strain, per unit thickness) or 2 pi r (axisymmetric,
+    the whole body of revolution)."""
+    return 1.0 if radius is None else 2.0 * math.pi * radius
+
+
+def internal_virtual_work(stress_mandel, du, w, dx, radius=None):
+    """int_{Omega_{n+1}} sigma : grad_{n+1} w dV, pulled back to Omega_n. Axisymmetric
+    (radius given): dV_{n+1} = 2 pi r_{n+1} det(f) dA_n and the hoop term
+    sigma_zz w_r / r_{n+1}, so that the integrand
+    2 pi det(f) ((r + du_r) sigma : (grad_n(w) f^{-1}) + sigma_zz w_r) has no 1/r."""
     f = kinematics.incremental_deformation_gradient(du)
     sigma = elastic.tensor_from_mandel(stress_mandel)
-    return ufl.inner(sigma, ufl.grad(w) * ufl.inv(f)) * ufl.det(f) * dx
+    in_plane = ufl.inner(sigma, ufl.grad(w) * ufl.inv(f))
+    if radius is None:
+        return in_plane * ufl.det(f) * dx
+    return 2.0 * math.pi * ((radius + du[0]) * in_plane + stress_mandel[2] * w[0]) * \
+        ufl.det(f) * dx
 
 
 def residual(c: NewmarkCoefficients, w, dx_stress, dx_mass, loads=(), q=None, dynamic=True,
@@ -136,14 +151,16 @@ def residual(c: NewmarkCoefficients, w, dx_stress, dx_mass, loads=(), q=None, dy
     """
     if loads_n is None:
         return _end_of_step_residual(c, w, dx_stress, dx_mass, loads, q, dynamic)
-    R = (1.0 - c.alpha_f) * (internal_virtual_work(end_of_step_stress(c), c.du, w, dx_stress)
-                             - load_virtual_work(c.du, w, dx_mass, loads))
-    R += c.alpha_f * (step_start_internal_virtual_work(c.sigma_n, w, dx_stress)
-                      - load_virtual_work(None, w, dx_mass, loads_n))
+    weight = volume_weight(c.radius)
+    R = (1.0 - c.alpha_f) * (
+        internal_virtual_work(end_of_step_stress(c), c.du, w, dx_stress, c.radius)
+        - load_virtual_work(c.du, w, dx_mass, loads, c.radius))
+    R += c.alpha_f * (step_start_internal_virtual_work(c.sigma_n, w, dx_stress, c.radius)
+                      - load_virtual_work(None, w, dx_mass, loads_n, c.radius))
     if dynamic:
         R += c.inertia * c.rho * ufl.dot((1.0 - c.alpha_m) * newmark_acceleration(c)
-                                         + c.alpha_m * c.a_n, w) * dx_mass
-    R -= c.rho * ufl.dot(c.gravity, w) * dx_mass
+                                         + c.alpha_m * c.a_n, w) * weight * dx_mass
+    R -= c.rho * ufl.dot(c.gravity, w) * weight * dx_mass
     if c.theta is not None:
         R += volumetric_constraint(c, q, dx_stress, dx_mass)
     return R
@@ -151,56 +168,58 @@ def residual(c: NewmarkCoefficients, w, dx_stress, dx_mass, loads=(), q=None, dy
 
 def volumetric_constraint(c: NewmarkCoefficients, q, dx_stress, dx_mass):
     """R_theta(theta; q) = int (theta - tr deps) q (+ int eta_bar dgamma q where the
-    forms carry the plastic volume change), per unit thickness (m^2/m)."""
-    _, trace = elastic.strain_increment(c.du)
-    R = c.theta * q * dx_mass - trace * q * dx_stress
+    forms carry the plastic volume change), per unit thickness (m^2/m), or over the
+    body of revolution (m^3) in axisymmetric forms."""
+    _, trace = elastic.strain_increment(c.du, c.radius)
+    weight = volume_weight(c.radius)
+    R = c.theta * q * weight * dx_mass - trace * q * weight * dx_stress
     if c.volume_q is not None:
-        R += c.volume_q * q * dx_stress
+        R += c.volume_q * q * weight * dx_stress
     return R
 
 
 def _end_of_step_residual(c: NewmarkCoefficients, w, dx_stress, dx_mass, loads, q, dynamic):
     """R_{n+1}(du; w) (+ R_theta(theta; q) if mixed) (N/m)."""
-    R = internal_virtual_work(end_of_step_stress(c), c.du, w, dx_stress)
+    weight = volume_weight(c.radius)
+    R = internal_virtual_work(end_of_step_stress(c), c.du, w, dx_stress, c.radius)
     if dynamic:     # a quasi-static run compiles no inertia term at all
-        R += c.inertia * c.rho * ufl.dot(newmark_acceleration(c), w) * dx_mass
-    R -= c.rho * ufl.dot(c.gravity, w) * dx_mass
-    f = kinematics.incremental_deformation_gradient(c.du)
-    cofactor = ufl.det(f) * ufl.inv(f).T
-    N = ufl.FacetNormal(dx_mass.ufl_domain())
-    for kind, value, ds in loads:
-        if kind == "traction":
-            R -= ufl.dot(value, w) * ufl.sqrt(ufl.dot(cofactor * N, cofactor * N)) * ds
-        elif kind == "pressure":
-            R += value * ufl.dot(cofactor * N, w) * ds
-        else:
-            raise ValueError(f"unknown load kind {kind!r}: use 'traction' or 'pressure'")
+        R += c.inertia * c.rho * ufl.dot(newmark_acceleration(c), w) * weight * dx_mass
+    R -= c.rho * ufl.dot(c.gravity, w) * weight * dx_mass
+    R -= load_virtual_work(c.du, w, dx_mass, loads, c.radius)
     if c.theta is not None:
         R += volumetric_constraint(c, q, dx_stress, dx_mass)
     return R
 
 
-def step_start_internal_virtual_work(sigma_n, w, dx):
-    """F_int,n: int_{Omega_n} sigma_n : grad_n w (N/m), sigma_n a Mandel 4-vector (Pa)."""
-    return ufl.inner(elastic.tensor_from_mandel(sigma_n), ufl.grad(w)) * dx
+def step_start_internal_virtual_work(sigma_n, w, dx, radius=None):
+    """F_int,n: int_{Omega_n} sigma_n : grad_n w dV (N/m; axisymmetric: N, with the hoop
+    term sigma_zz w_r / r), sigma_n a Mandel 4-vector (Pa)."""
+    in_plane = ufl.inner(elastic.tensor_from_mandel(sigma_n), ufl.grad(w))
+    if radius is None:
+        return in_plane * dx
+    return 2.0 * math.pi * (radius * in_plane + sigma_n[2] * w[0]) * dx
 
 
-def load_virtual_work(du, w, dx_mass, loads):
-    """Virtual work of the surface loads (N/m) on Omega_{n+1} (du given, pulled back to
-    Omega_n) or on Omega_n (du None): sum_k int t_k . w |cof(f) N| ds_n
-    - sum_k int p_k cof(f) N . w ds_n, cof(f) = I when du is None."""
+def load_virtual_work(du, w, dx_mass, loads, radius=None):
+    """Virtual work of the surface loads (N/m; axisymmetric: N) on Omega_{n+1} (du
+    given, pulled back to Omega_n) or on Omega_n (du None): sum_k int t_k . w |cof(f) N| ds_n
+    - sum_k int p_k cof(f) N . w ds_n, cof(f) = I when du is None; axisymmetric, each
+    segment's area element is 2 pi r_{n+1} ds (Nanson's formula of the 3D gradient)."""
     N = ufl.FacetNormal(dx_mass.ufl_domain())
     if du is None:
         cofactor = ufl.Identity(2)
+        weight = volume_weight(radius)
     else:
         f = kinematics.incremental_deformation_gradient(du)
         cofactor = ufl.det(f) * ufl.inv(f).T
+        weight = volume_weight(None if radius is None else radius + du[0])
     W = 0
     for kind, value, ds in loads:
         if kind == "traction":
-            W += ufl.dot(value, w) * ufl.sqrt(ufl.dot(cofactor * N, cofactor * N)) * ds
+            W += ufl.dot(value, w) * ufl.sqrt(ufl.dot(cofactor * N, cofactor * N)) * \
+                weight * ds
         elif kind == "pressure":
-            W -= value * ufl.dot(cofactor * N, w) * ds
+            W -= value * ufl.dot(cofactor * N, w) * weight * ds
         else:
             raise ValueError(f"unknown load kind {kind!r}: use 'traction' or 'pressure'")
     return W
@@ -219,17 +238,19 @@ def jacobian(R, c: NewmarkCoefficients, unknown, w, dx_stress, averaged=False, q
         dsigma = ufl.dot(c.tangent_q, dsigma_tr)
         if averaged:
             dsigma = (1.0 - c.alpha_f) * dsigma
-        J += internal_virtual_work((1.0 - c.elastic) * dsigma, c.du, w, dx_stress)
+        J += internal_virtual_work((1.0 - c.elastic) * dsigma, c.du, w, dx_stress, c.radius)
         if c.volume_tangent_q is not None:
-            J += ufl.dot(c.volume_tangent_q, dsigma_tr) * q * dx_stress
+            J += ufl.dot(c.volume_tangent_q, dsigma_tr) * q * volume_weight(c.radius) * \
+                dx_stress
     return J
 
 
-def kinetic_energy(rho, v, dx_mass):
-    """T = int rho v.v / 2 (J/m)."""
-    return 0.5 * rho * ufl.dot(v, v) * dx_mass
+def kinetic_energy(rho, v, dx_mass, radius=None):
+    """T = int rho v.v / 2 dV (J/m; axisymmetric: J)."""
+    return 0.5 * rho * ufl.dot(v, v) * volume_weight(radius) * dx_mass
 
 
-def gravity_work_increment(rho, gravity, du, dx_mass):
-    """Work of the (constant) body force over the increment, int rho g.du (J/m)."""
-    return rho * ufl.dot(gravity, du) * dx_mass
+def gravity_work_increment(rho, gravity, du, dx_mass, radius=None):
+    """Work of the (constant) body force over the increment, int rho g.du dV (J/m;
+    axisymmetric: J)."""
+    return rho * ufl.dot(gravity, du) * volume_weight(radius) * dx_mass

@@ -50,11 +50,13 @@ def compile_forms(comm, ufl_forms: dict, jit_options, form_set: tuple) -> dict:
     return compiled
 
 
-def quadrature_measures(msh, subdomain=None):
-    """(dx_stress, dx_mass); restricted to a cell subdomain id if given."""
+def quadrature_measures(msh, subdomain=None, axisymmetric=False):
+    """(dx_stress, dx_mass); restricted to a cell subdomain id if given. Axisymmetric
+    mass integrands carry the radius: one degree more keeps them exact."""
     dx_stress = ufl.Measure("dx", domain=msh, metadata={
         "quadrature_degree": STRESS_QUADRATURE_DEGREE, "quadrature_scheme": "default"})
-    dx_mass = ufl.Measure("dx", domain=msh, metadata={"quadrature_degree": MASS_QUADRATURE_DEGREE})
+    dx_mass = ufl.Measure("dx", domain=msh, metadata={
+        "quadrature_degree": MASS_QUADRATURE_DEGREE + int(bool(axisymmetric))})
     if subdomain is None:
         return dx_stress, dx_mass
     return dx_stress(subdomain), dx_mass(subdomain)
@@ -123,9 +125,10 @@ class Fields:
 
 
 def coefficients(fields: Fields, constants: dict, mixed: bool, plastic: bool,
-                 dilatant: bool = False):
+                 dilatant: bool = False, axisymmetric: bool = False):
     """NewmarkCoefficients of a field set (du, theta split from the mixed unknown);
-    dilatant: with the plastic volume change in the theta rows (mixed and plastic)."""
+    dilatant: with the plastic volume change in the theta rows (mixed and plastic);
+    axisymmetric: x[0] of the fields' mesh is the radius."""
     if mixed:
         du, theta = ufl.split(fields.unknown)
     else:
@@ -136,7 +139,9 @@ def coefficients(fields: Fields, constants: dict, mixed: bool, plastic: bool,
         sigma_q=fields.sigma_q if plastic else None,
         tangent_q=fields.tangent_q if plastic else None,
         volume_q=fields.volume_q if dilatant else None,
-        volume_tangent_q=fields.volume_tangent_q if dilatant else None, **constants)
+        volume_tangent_q=fields.volume_tangent_q if dilatant else None,
+        radius=ufl.SpatialCoordinate(fields.unknown.function_space.mesh)[0]
+        if axisymmetric else None, **constants)
 
 
 @dataclass
@@ -156,9 +161,9 @@ class CompiledForms:
     """Compile the run's forms once; `bind` them to the Fields of a new mesh."""
 
     def __init__(self, comm, load_kinds: list[str], mixed=False, plastic=False, dynamic=True,
-                 averaged=False, jit_options=None):
+                 averaged=False, jit_options=None, axisymmetric=False):
         self.mixed, self.plastic, self.dynamic = bool(mixed), bool(plastic), bool(dynamic)
-        self.averaged = bool(averaged)
+        self.averaged, self.axisymmetric = bool(averaged), bool(axisymmetric)
         template = pmesh.create_particle_mesh(
             comm, pmesh.ufl_domain(), np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]),
             np.array([[0, 1, 2]])).mesh
@@ -175,10 +180,12 @@ class CompiledForms:
         self.load_values = [zero_load(kind) for kind in self.load_kinds]     # at t_{n+1}
         self.load_values_n = [zero_load(kind) for kind in self.load_kinds]   # at t_n
         f = self.fields
-        c = coefficients(f, self.constants, self.mixed, self.plastic)
+        c = coefficients(f, self.constants, self.mixed, self.plastic,
+                         axisymmetric=self.axisymmetric)
         # Bulk integrals run over the bodies' cells only: interface elements are cells of
         # the mesh too (for partitioning and sparsity) but may be flat (touching bodies).
-        dx_stress, dx_mass = quadrature_measures(template, BODY_CELLS)
+        dx_stress, dx_mass = quadrature_measures(template, BODY_CELLS, self.axisymmetric)
+        weight = momentum.volume_weight(c.radius)
         self.zero = fem.Constant(template, 0.0)
         self._comm, self._jit_options, self._template = comm, jit_options, template
         q4, q0 = ufl.TestFunction(self.spaces.DG0_4), ufl.TestFunction(self.spaces.DG0)
@@ -186,9 +193,11 @@ class CompiledForms:
             **self._momentum_forms(dilatant=False),
             trial_stress_times_area=ufl.dot(momentum.trial_stress(c), q4) * dx_stress,
             cell_area=q0 * dx_stress,
-            kinetic_energy=momentum.kinetic_energy(f.rho, f.v_n, dx_mass),
-            gravity_work=momentum.gravity_work_increment(f.rho, c.gravity, c.du, dx_mass),
-            momentum_x=f.rho * f.v_n[0] * dx_mass, momentum_y=f.rho * f.v_n[1] * dx_mass)
+            kinetic_energy=momentum.kinetic_energy(f.rho, f.v_n, dx_mass, c.radius),
+            gravity_work=momentum.gravity_work_increment(f.rho, c.gravity, c.du, dx_mass,
+                                                         c.radius),
+            momentum_x=f.rho * f.v_n[0] * weight * dx_mass,
+            momentum_y=f.rho * f.v_n[1] * weight * dx_mass)
         self.compiled = compile_forms(comm, ufl_forms, jit_options, self._form_set())
         self._compiled_dilatant = None
         self.arguments = dict(residual=["U"], jacobian=["U", "U"],
@@ -198,15 +207,16 @@ class CompiledForms:
 
     def _form_set(self) -> tuple:
         """The switches and load kinds that fix the compiled forms."""
-        switches = ("mixed", "plastic", "dynamic", "averaged")
+        switches = ("mixed", "plastic", "dynamic", "averaged", "axisymmetric")
         return (*(name for name in switches if getattr(self, name)), *self.load_kinds)
 
     def _momentum_forms(self, dilatant: bool) -> dict:
         """The UFL residual, Jacobian (and, averaged, the end-of-step residual) on the
         template; dilatant: with the plastic volume change in the theta rows."""
         template = self._template
-        c = coefficients(self.fields, self.constants, self.mixed, self.plastic, dilatant)
-        dx_stress, dx_mass = quadrature_measures(template, BODY_CELLS)
+        c = coefficients(self.fields, self.constants, self.mixed, self.plastic, dilatant,
+                         self.axisymmetric)
+        dx_stress, dx_mass = quadrature_measures(template, BODY_CELLS, self.axisymmetric)
         ds = ufl.Measure("ds", domain=template)
         loads, loads_n = ([(kind, value, ds(k + 1))
                            for k, (kind, value) in enumerate(zip(self.load_kinds, values))]

@@ -13,6 +13,7 @@ import numpy as np
 from mpi4py import MPI
 
 from . import mesh as pmesh
+from .axisymmetric import check_axisymmetric_bodies, hold_the_axis
 from .bodies import Body, Support, particle_mask
 from .contact.assembly import InterfaceData
 from .contact.config import Contact
@@ -38,7 +39,7 @@ from .solver import (DEFAULT_PETSC_OPTIONS, SMALL_PROBLEM_LU, SMALL_PROBLEM_UNKN
 from .keys import cell_keys, key_digits
 from .mass import (densities_from_masses, initial_masses, lumped_masses, particle_densities,
                    tributary_areas)
-from .remesh.alpha_shape import triangle_areas
+from .remesh.alpha_shape import cell_measures
 from .transfer import (carried_over_values, gauss_values_from_particles,
                        patch_recovered_increments, smoothed_increments)
 from .validation import finite_number, finite_vector, non_negative_integer, positive_number
@@ -64,11 +65,15 @@ SMOOTHINGS = ("patch", "lumped")
 
 @dataclass
 class Scene:
-    """The bodies of a simulation and the gravity acceleration (m/s^2)."""
+    """The bodies of a simulation and the gravity acceleration (m/s^2). axisymmetric:
+    x is the radius r >= 0 and y the axis; the bodies are the (r, z) sections of bodies
+    of revolution, and forces (N), energies (J) and masses (kg) are of the whole body
+    (dV = 2 pi r dA)."""
 
     bodies: list[Body]
     gravity: tuple = (0.0, 0.0)
     contact: Contact = field(default_factory=Contact)
+    axisymmetric: bool = False
     pair_contacts: dict = field(default_factory=dict)
 
     def __post_init__(self):
@@ -82,6 +87,10 @@ class Scene:
         if duplicates:
             raise ValueError(f"body names must be unique; repeated: {duplicates}")
         self.gravity = tuple(finite_vector("gravity", self.gravity))
+        if not isinstance(self.axisymmetric, bool):
+            raise ValueError(f"axisymmetric must be True or False, got {self.axisymmetric!r}")
+        if self.axisymmetric:
+            check_axisymmetric_bodies(self.bodies)
 
     def contact_between(self, a: str, b: str, **law):
         """Override the contact law of one pair of bodies (friction=, penalty=, ...)."""
@@ -282,6 +291,8 @@ class Simulation:
                                  "(LinearElastic, J2Plastic, DruckerPrager, Rigid), got "
                                  f"{body.material!r}")
         self._hold_rigid_bodies()      # adds the rigid bodies' supports: before the tags
+        if scene.axisymmetric:
+            hold_the_axis(scene.bodies)
         check_boundary_conditions(scene)
         self.particles = ParticleState.from_bodies(scene.bodies)
         self._materials = [b.material for b in scene.bodies]
@@ -300,7 +311,8 @@ class Simulation:
                                    mixed=self._mixed_bodies.any(),
                                    plastic=any(map(_is_plastic, self._materials)),
                                    dynamic=not self.integrator.quasi_static,
-                                   averaged=self.integrator.averages)
+                                   averaged=self.integrator.averages,
+                                   axisymmetric=scene.axisymmetric)
         self.integrator.set_constants(self.forms.constants)
         if self.integrator.averages:     # the first step's loads at t_n = 0
             self._set_loads(0.0)
@@ -517,7 +529,9 @@ class Simulation:
         own = cells[prob.owned_body_cells]
         tributary = None
         if p.mass is None or self.conserve_mass:
-            tributary = tributary_areas(self.comm, own, triangle_areas(p.x, own), len(p.x))
+            tributary = tributary_areas(self.comm, own,
+                                        cell_measures(p.x, own, self.scene.axisymmetric),
+                                        len(p.x))
         if p.mass is None:
             p.mass = initial_masses(p.rho, tributary, p.body, p.h)
         if not self.conserve_mass:
@@ -631,9 +645,13 @@ class Simulation:
         self._attempt_loads = values
 
     def absolute_tolerance(self):
-        """SNES atol (N/m): 1e-12 of the force E*h of a unit strain over one spacing."""
+        """SNES atol (N/m): 1e-12 of the force E*h of a unit strain over one spacing;
+        axisymmetric (N), over the ring 2 pi r_max of the outermost particle."""
         E = max(b.material.E for b in self.scene.bodies)
-        return 1e-12 * E * float(self.particles.h.min())
+        h = float(self.particles.h.min())
+        ring = 2.0 * np.pi * max(float(np.abs(self.particles.x[:, 0]).max()), h) \
+            if self.scene.axisymmetric else 1.0
+        return 1e-12 * E * h * ring
 
     def step(self, t_max=None) -> StepRecord:
         """One PFEM step (docs/method.md, section 1), never past t_max (s; the step is
@@ -866,7 +884,7 @@ class Simulation:
         prob, p = self._problem, self.particles
         own = prob.owned_body_cells
         cells = prob.pmesh.cell_particles[own]
-        areas = triangle_areas(p.x, cells)
+        areas = cell_measures(p.x, cells, self.scene.axisymmetric)
         rho = prob.fields.rho.x.array[prob.dg0_dofs][own]
         sums = lumped_masses(self.comm, cells, np.column_stack([rho * areas, areas]), len(p.x))
         p.mass = np.where(sums[:, 1] > 0.0, sums[:, 0], p.mass)
@@ -1182,6 +1200,18 @@ class Simulation:
             return 0.0
         areas = self._problem.body_areas(len(self.scene.bodies))
         return float(areas.sum() if name is None else areas[self.scene.body_index(name)])
+
+    def mesh_volume(self, name=None) -> float:
+        """Axisymmetric scenes: the volume (m^3) the current mesh's cells of body `name`
+        (None: all bodies) sweep about the axis, sum of 2 pi r_c A; 0.0 before the first
+        step. Collective."""
+        if not self.scene.axisymmetric:
+            raise ValueError("mesh_volume is for axisymmetric scenes; a plane-strain "
+                             "scene has mesh_area (m^2 per m of thickness)")
+        if self._problem is None:
+            return 0.0
+        volumes = self._problem.body_areas(len(self.scene.bodies), volumes=True)
+        return float(volumes.sum() if name is None else volumes[self.scene.body_index(name)])
 
     def current_cells(self) -> np.ndarray:
         """(M, 3) triangles of the last alpha shape over global particle ids (rank 0;

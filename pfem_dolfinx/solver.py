@@ -28,7 +28,7 @@ from .newton import Newton
 from .packing import PackedCoefficients
 from .keys import cell_keys, lookup
 from .transfer import gauss_values_from_particles
-from .remesh.alpha_shape import triangle_areas
+from .remesh.alpha_shape import cell_measures, triangle_areas
 
 # Newton with a secant line search and MUMPS LU. QAMD ordering: every new mesh needs a
 # new MUMPS analysis, and QAMD's is several times faster than the automatic choice's for
@@ -99,7 +99,8 @@ class EndOfStep:
     sigma: np.ndarray         # (cells, 4) sigma_{n+1} per local cell, Mandel (Pa)
     dsigma: np.ndarray        # (cells, 4) its increment over the step (Pa)
     deps_p: np.ndarray        # (cells,) increment of the equivalent plastic strain
-    areas: np.ndarray         # (cells,) end-of-step areas (m^2; 1 on interface cells)
+    areas: np.ndarray         # (cells,) end-of-step areas (m^2/m; axisymmetric: volumes,
+    #                           m^3; 1 on interface cells)
     density: np.ndarray       # (cells,) rho_{n+1} (kg/m^3; 0 on interface cells)
     # end-of-step support forces (StepProblem.support_forces): (bodies, 2) on each body's
     # supports, all ranks; (n_owned, 2) per owned block, 0 where free (N/m)
@@ -123,7 +124,7 @@ class StepProblem:
                  interface: InterfaceData | None = None, x_start: np.ndarray | None = None,
                  cell_density: np.ndarray | None = None, factor_on_rank0: bool = False):
         self.pmesh, self.comm = pmesh, pmesh.mesh.comm
-        self.mixed = forms.mixed
+        self.mixed, self.axisymmetric = forms.mixed, forms.axisymmetric
         self._dt_constant = forms.constants["dt"]
         self._keep_step_start_loads = forms.keep_step_start_loads
         self.spaces = Spaces.on(pmesh.mesh, forms.mixed)
@@ -584,15 +585,22 @@ class StepProblem:
             self.update_plastic_stress(sigma_new.copy())
             plastic = self.fields.elastic.x.array[self.dg0_dofs] < 0.5
             sigma_new[plastic] = self.fields.sigma_q.x.array.reshape(-1, 4)[plastic]
-        areas_new = np.ones(len(sigma_new))
-        areas_new[self.body_cell] = np.abs(self.end_of_step_cell_areas(du))
-        # Lagrangian density: rho_{n+1} A_{n+1} = rho_n A_n on every (affine) cell
+        measures_new = np.ones(len(sigma_new))
+        measures_new[self.body_cell] = np.abs(self.end_of_step_cell_areas(du))
+        measures_n = self._area_n.copy()
+        if self.axisymmetric:     # volumes 2 pi r_c A: rings about the axis
+            x = self.pmesh.mesh.geometry.x[:, :2]
+            cells = self.pmesh.mesh.geometry.dofmaps[0]
+            ring = lambda y: 2.0 * np.pi * y[cells, 0].mean(axis=1)
+            measures_n *= ring(x)
+            measures_new *= ring(x + self._node_values(du))
+        # Lagrangian density: rho_{n+1} V_{n+1} = rho_n V_n on every (affine) cell
         rho = self.fields.rho.x.array[self.dg0_dofs]
         return EndOfStep(
             du=du, v=v_new, a=a_new, particles=self.block_particle, n_owned=n,
             sigma=sigma_new, dsigma=sigma_new - self.fields.sigma_n.x.array.reshape(-1, 4),
-            deps_p=self.eps_p_new - self.eps_p_n, areas=areas_new,
-            density=np.where(self.body_cell, rho * self._area_n / areas_new, 0.0),
+            deps_p=self.eps_p_new - self.eps_p_n, areas=measures_new,
+            density=np.where(self.body_cell, rho * measures_n / measures_new, 0.0),
             support_force=support_force, particle_support_force=particle_force, work=work)
 
     def _support_forces(self, n_bodies, du):
@@ -634,12 +642,13 @@ class StepProblem:
         """int rho v.v / 2 on the current mesh (J/m)."""
         return self.comm.allreduce(fem.assemble_scalar(self.forms.kinetic_energy))
 
-    def body_areas(self, n_bodies: int) -> np.ndarray:
+    def body_areas(self, n_bodies: int, volumes: bool = False) -> np.ndarray:
         """(bodies,) area of each body's cells on the current mesh, over all ranks (m^2
-        per m; interface cells excluded)."""
+        per m; interface cells excluded); volumes: axisymmetric, the volumes of the
+        bodies of revolution (m^3)."""
         own = self.owned_body_cells
         cells = self.pmesh.mesh.geometry.dofmaps[0][own]
-        areas = triangle_areas(self.pmesh.mesh.geometry.x[:, :2], cells)
+        areas = cell_measures(self.pmesh.mesh.geometry.x[:, :2], cells, volumes)
         return self.comm.allreduce(np.bincount(self.cell_body[own], weights=areas,
                                                minlength=n_bodies))
 

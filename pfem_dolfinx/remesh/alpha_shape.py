@@ -80,6 +80,18 @@ def triangle_areas(
     return area if signed else np.abs(area)
 
 
+
+def cell_measures(points: npt.ArrayLike, cells: npt.ArrayLike,
+                  axisymmetric: bool = False) -> npt.NDArray[np.float64]:
+    """(M,) measure of each triangle: its area (m^2 per m of thickness), or, axisymmetric
+    (x the radius), the volume of the ring it sweeps about the axis, 2 pi r_c A (m^3),
+    r_c the centroid's radius (exact for a triangle, Pappus)."""
+    areas = triangle_areas(points, cells)
+    if not axisymmetric:
+        return areas
+    points, cells = np.asarray(points), np.asarray(cells)
+    return 2.0 * np.pi * points[cells, 0].mean(axis=1) * areas
+
 def edge_lengths_squared(points: npt.ArrayLike, cells: npt.ArrayLike) -> npt.NDArray[np.float64]:
     """Squared lengths of the edges opposite vertices 0, 1, 2 of each triangle [length^2].
 

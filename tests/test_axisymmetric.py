@@ -1,0 +1,109 @@
+"""Axisymmetric scenes (x the radius, y the axis, dV = 2 pi r dA): closed-form checks of
+the r-weighted balance, the hoop strain and the support on the axis."""
+import numpy as np
+import pytest
+
+import pfem_dolfinx as pfem
+
+
+def tube(n, material, inner_motion=None):
+    """The (r, z) section of a tube a = 1 m, b = 2 m, four spacings high, its ends held
+    in z (the plane-strain condition of a long tube): the corner particles of the inner
+    face take that face's support when it moves."""
+    a, b = 1.0, 2.0
+    h = (b - a) / n
+    body = pfem.Body.rectangle("tube", (a, 0.0), (b - a, 4 * h), h, material)
+    inner = lambda x: x[:, 0] < a + 1e-9
+    ends = lambda x: (x[:, 1] < 1e-9) | (x[:, 1] > 4 * h - 1e-9)
+    if inner_motion is None:
+        body.fix(ends, components="y")
+    else:
+        body.fix(lambda x: ends(x) & ~inner(x), components="y")
+        body.prescribe(inner, velocity=inner_motion)
+    return body, inner, 4 * h
+
+
+def test_thick_tube_under_internal_pressure_is_lame():
+    """Elastic tube, internal pressure p = 1 Pa (strains ~1e-5: geometrically linear),
+    against Lame's plane-strain radial displacement
+    u(r) = (1 + nu) p a^2 / (E (b^2 - a^2)) ((1 - 2 nu) r + b^2 / r). P1 triangles at
+    h = (b - a)/8 give 0.18 % (0.05 % at h/16: second order); the bound is 0.5 %."""
+    E, nu, p = 200e3, 0.3, 1.0
+    body, inner, _ = tube(8, pfem.LinearElastic(E=E, nu=nu, rho=1.0))
+    body.pressure(inner, lambda t: p * t)
+    sim = pfem.Simulation(pfem.Scene([body], axisymmetric=True), dt=1.0, quasi_static=True,
+                          progress=False)
+    sim.run(1.0)
+    r = body.points[:, 0]
+    lame = (1 + nu) * p / (E * 3.0) * ((1 - 2 * nu) * r + 4.0 / r)
+    u = sim.displacements("tube")
+    assert np.abs(u[:, 0] - lame).max() < 5e-3 * lame.max()
+    assert np.abs(u[:, 1]).max() < 1e-6 * lame.max()     # no axial motion: ends held
+
+
+def test_thick_tube_limit_pressure():
+    """J2 tube (sigma_y = 200 Pa, perfectly plastic) expanded from inside by 2 % of a in
+    20 steps (library defaults, u-theta): the inner face's pressure, its radial reaction
+    over 2 pi a H, reaches the plane-strain limit (2/sqrt3) sigma_y ln(b/a) at the
+    current radii; measured 1.0013 of it at h/8 (the bound is 2 %)."""
+    material = pfem.J2Plastic(E=200e3, nu=0.3, rho=1.0, yield_stress=200.0)
+    body, inner, H = tube(8, material, inner_motion=lambda t: (0.02, 0.0))
+    sim = pfem.Simulation(pfem.Scene([body], axisymmetric=True), dt=0.05, quasi_static=True,
+                          progress=False, remesh="never")
+    sim.run(1.0)
+    x = sim.positions("tube")
+    a, b = x[:, 0].min(), x[:, 0].max()
+    pressure = sim.reaction("tube", inner)[0] / (2 * np.pi * a * H)
+    limit = 2 / np.sqrt(3) * 200.0 * np.log(b / a)
+    assert abs(pressure / limit - 1.0) < 0.02
+
+
+def test_solid_cylinder_in_compression():
+    """An elastic cylinder R = 0.5 m, H = 1 m on a frictionless base (held in z) under an
+    axial traction sigma = -100 Pa on its top face is in uniaxial stress: u_r = -nu eps r
+    (eps = sigma / E = -1e-4) with its axis held by the library (u_r = 0 at r = 0, no
+    support given), the base carries sigma pi R^2 (N, the whole cylinder), and the
+    volume is pi R^2 H (1 + eps)(1 - nu eps)^2. P1 represents these linear fields
+    exactly; the bounds 1e-3 are the geometric nonlinearity of a 1e-4 strain."""
+    E, nu, R, H, sigma = 1e6, 0.3, 0.5, 1.0, -100.0
+    eps = sigma / E
+    body = pfem.Body.rectangle("cylinder", (0.0, 0.0), (R, H), 0.1,
+                               pfem.LinearElastic(E=E, nu=nu, rho=1.0))
+    body.fix(lambda x: x[:, 1] < 1e-9, components="y")
+    body.traction(lambda x: x[:, 1] > H - 1e-9, lambda t: (0.0, sigma * t))
+    sim = pfem.Simulation(pfem.Scene([body], axisymmetric=True), dt=1.0, quasi_static=True,
+                          progress=False)
+    assert sim.mesh_volume() == 0.0
+    sim.run(1.0)
+    u, r = sim.displacements("cylinder"), body.points[:, 0]
+    on_axis = r < 1e-9
+    assert on_axis.sum() == 11 and np.all(u[on_axis, 0] == 0.0)
+    np.testing.assert_allclose(u[:, 0], -nu * eps * r, atol=1e-3 * nu * abs(eps) * R)
+    np.testing.assert_allclose(u[:, 1], eps * body.points[:, 1], atol=1e-3 * abs(eps) * H)
+    np.testing.assert_allclose(sim.reaction("cylinder")[1], -sigma * np.pi * R**2, rtol=1e-3)
+    np.testing.assert_allclose(sim.mesh_volume("cylinder"),
+                               np.pi * R**2 * H * (1 + eps) * (1 - nu * eps) ** 2, rtol=1e-6)
+
+
+@pytest.mark.parametrize("case, match", [
+    ("negative radius", "needs x \\(the radius\\) >= 0"),
+    ("two bodies", "takes one deformable body"),
+])
+def test_axisymmetric_input_refused(case, match):
+    material = pfem.LinearElastic(E=1e6, nu=0.3, rho=1.0)
+    if case == "negative radius":
+        bodies = [pfem.Body.rectangle("b", (-0.5, 0.0), (1.0, 1.0), 0.25, material)]
+    else:
+        bodies = [pfem.Body.rectangle("b", (0.0, 0.0), (1.0, 1.0), 0.25, material),
+                  pfem.Body.rectangle("c", (0.0, 1.5), (1.0, 1.0), 0.25, material)]
+    with pytest.raises(ValueError, match=match):
+        pfem.Scene(bodies, axisymmetric=True)
+
+
+def test_mesh_volume_is_for_axisymmetric_scenes():
+    material = pfem.LinearElastic(E=1e6, nu=0.3, rho=1.0)
+    body = pfem.Body.rectangle("b", (0.0, 0.0), (1.0, 1.0), 0.25, material)
+    body.fix(lambda x: x[:, 1] < 1e-9)
+    sim = pfem.Simulation(pfem.Scene([body]), dt=1.0, quasi_static=True, progress=False)
+    with pytest.raises(ValueError, match="mesh_volume is for axisymmetric scenes"):
+        sim.mesh_volume()
