@@ -13,6 +13,7 @@ from .remesh.insertion import Refinement  # noqa: E402
 from .parallel import on_rank0  # noqa: E402
 from . import postprocess  # noqa: E402  (pfem.postprocess: measures and pictures of a run)
 from .simulation import RemeshShortcuts, Scene, Simulation, StepFailed, StepRecord  # noqa: E402
+from . import identify  # noqa: E402  (pfem.identify.fit: material parameters from measured curves)
 
 __all__ = ["Body", "Contact", "DruckerPrager", "J2Plastic", "LinearElastic", "Output", "Refinement", "RemeshShortcuts", "Rigid", "Scene", "Simulation", "StepFailed", "StepRecord", "on_rank0", "plot_von_mises", "read_series", "write_history_csv"]
 __version__ = "0.1.0"
