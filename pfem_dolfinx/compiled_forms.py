@@ -30,6 +30,11 @@ from .forms import momentum
 STRESS_QUADRATURE_DEGREE = 1   # one point per P1 triangle: grad(du) is cell-wise constant
 MASS_QUADRATURE_DEGREE = 2     # exact consistent mass for P1
 BODY_CELLS, CONTACT_CELLS = 1, 2   # cell subdomain ids: bodies' triangles, interface elements
+# Axisymmetric forms integrate their mass-rule terms over the bodies' cells under an id of
+# their own: in one kernel with the one-point stress rule, FFCx 0.11 reuses values it
+# hoisted at that point (2 pi x[0], theta) inside the mass rule's loop, which made the
+# residual's theta rows a one-point mass against the Jacobian's exact one (linear Newton).
+BODY_MASS_CELLS = 3
 _COMPILED_FORM_SETS = set()        # the form sets this process has compiled
 
 
@@ -59,7 +64,8 @@ def quadrature_measures(msh, subdomain=None, axisymmetric=False):
         "quadrature_degree": MASS_QUADRATURE_DEGREE + int(bool(axisymmetric))})
     if subdomain is None:
         return dx_stress, dx_mass
-    return dx_stress(subdomain), dx_mass(subdomain)
+    mass_subdomain = BODY_MASS_CELLS if axisymmetric and subdomain == BODY_CELLS else subdomain
+    return dx_stress(subdomain), dx_mass(mass_subdomain)
 
 
 @dataclass
@@ -270,7 +276,8 @@ class CompiledForms:
         constant_map = {c: c for c in list(self.constants.values()) + self.load_values
                         + self.load_values_n + [self.zero]}
         subdomains = {fem.IntegralType.cell: [(BODY_CELLS, body_cells.astype(np.int32)),
-                                              (CONTACT_CELLS, contact_cells.astype(np.int32))]}
+                                              (CONTACT_CELLS, contact_cells.astype(np.int32)),
+                                              (BODY_MASS_CELLS, body_cells.astype(np.int32))]}
         if load_facets:
             subdomains[fem.IntegralType.exterior_facet] = [
                 (k + 1, entities.astype(np.int32)) for k, entities in enumerate(load_facets)]

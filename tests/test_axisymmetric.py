@@ -45,7 +45,9 @@ def test_thick_tube_limit_pressure():
     """J2 tube (sigma_y = 200 Pa, perfectly plastic) expanded from inside by 2 % of a in
     20 steps (library defaults, u-theta): the inner face's pressure, its radial reaction
     over 2 pi a H, reaches the plane-strain limit (2/sqrt3) sigma_y ln(b/a) at the
-    current radii; measured 1.0013 of it at h/8 (the bound is 2 %)."""
+    current radii; measured 1.0012 of it at h/8 (the bound is 2 %). The tangent is the
+    residual's exact derivative, so Newton is quadratic: 2 iterations a step (median),
+    8 when the compiled residual's theta rows used a one-point mass (the bound is 3)."""
     material = pfem.J2Plastic(E=200e3, nu=0.3, rho=1.0, yield_stress=200.0)
     body, inner, H = tube(8, material, inner_motion=lambda t: (0.02, 0.0))
     sim = pfem.Simulation(pfem.Scene([body], axisymmetric=True), dt=0.05, quasi_static=True,
@@ -56,6 +58,7 @@ def test_thick_tube_limit_pressure():
     pressure = sim.reaction("tube", inner)[0] / (2 * np.pi * a * H)
     limit = 2 / np.sqrt(3) * 200.0 * np.log(b / a)
     assert abs(pressure / limit - 1.0) < 0.02
+    assert np.median([r.newton_iterations for r in sim.history]) <= 3
 
 
 def test_solid_cylinder_in_compression():
