@@ -1,7 +1,8 @@
 """Axisymmetric scenes: the (r, z) half-plane, x the radius r >= 0, y the axis.
 
 The forms (forms/momentum.py, forms/elastic.py) weight every volume integral by 2 pi r and
-carry the hoop strain du_r / r; here are the checks of the bodies' section and the
+carry the hoop strain du_r / r, and the contact elements act on the areas their
+tributaries sweep (contact/setup.py); here are the check of the bodies' sections and the
 symmetry condition on the axis, u_r = 0, which a user would otherwise have to add by hand
 to every particle at r = 0.
 """
@@ -20,10 +21,8 @@ def _axis_tolerance(body) -> float:
 
 
 def check_axisymmetric_bodies(bodies):
-    """Raise a ValueError if a body has particles at r < 0, or if the scene has more
-    than one body: contact and rigid tools are not yet axisymmetric (their interface
-    elements are not weighted by the radius), and a wrong contact force is worse than
-    none. A pure check of replicated data."""
+    """Raise a ValueError if a body (a rigid tool too) has particles at r < 0: the
+    section of a body of revolution lies in r >= 0. A pure check of replicated data."""
     for body in bodies:
         r_min = float(np.min(body.points[:, 0]))
         if r_min < -_axis_tolerance(body):
@@ -31,13 +30,6 @@ def check_axisymmetric_bodies(bodies):
                 f"body {body.name!r}: an axisymmetric scene needs x (the radius) >= 0, but "
                 f"the body reaches x = {r_min!r} m; give the (r, z) section of the body of "
                 "revolution, its axis on x = 0")
-    if len(bodies) > 1:
-        raise ValueError(
-            f"an axisymmetric scene takes one deformable body (got {len(bodies)}: "
-            f"{[b.name for b in bodies]}): contact between bodies and rigid tools are plane "
-            "strain only; hold the body with fix/prescribe instead of a tool")
-    if any(is_rigid(b.material) for b in bodies):
-        raise ValueError("an axisymmetric scene's body must be deformable, not pfem.Rigid()")
 
 
 def hold_the_axis(bodies):

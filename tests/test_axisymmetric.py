@@ -88,18 +88,40 @@ def test_solid_cylinder_in_compression():
                                np.pi * R**2 * H * (1 + eps) * (1 - nu * eps) ** 2, rtol=1e-6)
 
 
-@pytest.mark.parametrize("case, match", [
-    ("negative radius", "needs x \\(the radius\\) >= 0"),
-    ("two bodies", "takes one deformable body"),
-])
-def test_axisymmetric_input_refused(case, match):
-    material = pfem.LinearElastic(E=1e6, nu=0.3, rho=1.0)
-    if case == "negative radius":
-        bodies = [pfem.Body.rectangle("b", (-0.5, 0.0), (1.0, 1.0), 0.25, material)]
-    else:
-        bodies = [pfem.Body.rectangle("b", (0.0, 0.0), (1.0, 1.0), 0.25, material),
-                  pfem.Body.rectangle("c", (0.0, 1.5), (1.0, 1.0), 0.25, material)]
-    with pytest.raises(ValueError, match=match):
+def test_frictionless_cylinder_upsetting_is_uniform():
+    """J2 cylinder R = 1 mm, H = 3 mm (H/D = 1.5, sigma_y = 200 MPa) upset to 50 %
+    between two pfem.Rigid() platens with frictionless contact (library defaults,
+    h = R/8): the flow stays uniform, so the platen force is sigma_y times the current
+    cross-section V / H(t) (measured within 1e-4; the bound is 2 %), the radius is the
+    same in every row (measured spread 0; bound 1 %) and the volume stays (bound 1e-3:
+    the contact penetration and the elastic volume change)."""
+    R, H, h, sy = 1.0, 3.0, 1.0 / 8, 200.0
+    billet = pfem.Body.rectangle("billet", (0.0, 0.0), (R, H), h,
+                                 pfem.J2Plastic(E=200e3, nu=0.3, rho=7.85e-9, yield_stress=sy))
+    width = np.ceil(2.5 * R / h) * h
+    bottom = pfem.Body.rectangle("bottom", (0.0, -h), (width, h), h, pfem.Rigid())
+    top = pfem.Body.rectangle("top", (0.0, H), (width, h), h, pfem.Rigid())
+    top.prescribe(velocity=lambda t: (0.0, -H))
+    scene = pfem.Scene([billet, bottom, top], axisymmetric=True)
+    sim = pfem.Simulation(scene, dt=0.01, quasi_static=True, progress=False)
+    forces = []
+    def record(sim, r):
+        if sim.time >= 0.05:
+            section = sim.mesh_volume("billet") / (H * (1.0 - sim.time))
+            forces.append(-sim.contact_force("billet", "top")[1] / (sy * section))
+    sim.run(0.5, callback=record)
+    assert np.abs(np.array(forces) - 1.0).max() < 0.02
+    x, x0 = sim.positions("billet"), sim.initial_positions("billet")
+    rows = np.round(x0[:, 1] / h).astype(int)
+    radii = np.array([x[rows == i, 0].max() for i in np.unique(rows)])
+    assert np.ptp(radii) < 0.01 * radii.mean()
+    np.testing.assert_allclose(sim.mesh_volume("billet"), np.pi * R**2 * H, rtol=1e-3)
+
+
+@pytest.mark.parametrize("material", [pfem.LinearElastic(E=1e6, nu=0.3, rho=1.0), pfem.Rigid()])
+def test_a_section_across_the_axis_is_refused(material):
+    bodies = [pfem.Body.rectangle("b", (-0.5, 0.0), (1.0, 1.0), 0.25, material)]
+    with pytest.raises(ValueError, match="needs x \\(the radius\\) >= 0"):
         pfem.Scene(bodies, axisymmetric=True)
 
 

@@ -50,7 +50,9 @@ class InterfaceData:
     # (E,) tangential multiplier lambda_T the step starts from: last step's t_T (Pa)
     traction_start: np.ndarray
     characteristic_length: np.ndarray  # (E,) h_c of the interface strain g / h_c (m)
-    tributary_length: np.ndarray  # (E,) length of boundary the element's force acts on (m)
+    # (E,) length of boundary the element's force acts on (m; axisymmetric: the area it
+    # sweeps about the axis, m^2, so that forces are in N)
+    tributary_length: np.ndarray
     # (E,) normal multiplier lambda_N the step starts from (Pa): last step's t_N
     multiplier_start: np.ndarray = None
     # (E,) Uzawa tolerance on the deepest penetration <-g_N> / h_c

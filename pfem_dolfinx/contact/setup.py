@@ -1,6 +1,7 @@
 """The step's interface elements with their law, built on rank 0 from the alpha shapes."""
 import numpy as np
 
+from ..axisymmetric import AXIS_TOLERANCE
 from ..keys import cell_keys, key_digits, lookup
 from .assembly import InterfaceData
 from .interface import interface_elements
@@ -13,6 +14,8 @@ def interface_data(x, body, h, triangulations, pairs, scene, materials, friction
     and the tangential traction and normal multiplier carried over from the last step.
 
     x, body, h: particle positions (m), body index, nominal spacing (m) per particle;
+    an axisymmetric scene's elements act on the areas their tributaries sweep
+    (tributary_ring_areas) instead of lengths: forces in N, energies in J;
     triangulations: per body (Triangulation, offset of its particles);
     friction_history: (sorted face keys, values) of the last step, or None; values (K, 2)
         are the tangential traction t_T and the normal traction t_N (Pa) of each element
@@ -24,6 +27,11 @@ def interface_data(x, body, h, triangulations, pairs, scene, materials, friction
         return InterfaceData.empty()
     edges = np.concatenate([t.boundary_edges + off for t, off in triangulations])
     normals = np.concatenate([t.edge_normals for t, _ in triangulations])
+    if getattr(scene, "axisymmetric", False):
+        # the axis is a symmetry line, not a surface: no contact faces on it
+        spacing = np.broadcast_to(np.asarray(h, dtype=np.float64), (len(x),))
+        on_axis = (np.abs(x[edges, 0]) <= AXIS_TOLERANCE * spacing[edges]).all(axis=1)
+        edges, normals = edges[~on_axis], normals[~on_axis]
     mesh = interface_elements(x, body, edges, normals, h, scene.contact.alpha, pairs)
     _, first = np.unique(cell_keys(mesh.nodes, len(x)), return_index=True)  # one per triangle
     first = np.sort(first)
@@ -31,6 +39,8 @@ def interface_data(x, body, h, triangulations, pairs, scene, materials, friction
     # a slave on a segment it only touches at an end carries nothing there: no element
     first, tributary = first[tributary > 0.0], tributary[tributary > 0.0]
     nodes, pair = mesh.nodes[first], mesh.pair[first]
+    if getattr(scene, "axisymmetric", False):
+        tributary = tributary_ring_areas(tributary, x[nodes[:, 0], 0])
     penalty, friction, tangential, tolerance = (np.empty(len(nodes)) for _ in range(4))
     max_augmentations, multiplier_tolerance = 0, np.inf
     low, high = np.minimum(pair[:, 0], pair[:, 1]), np.maximum(pair[:, 0], pair[:, 1])
@@ -64,6 +74,14 @@ def interface_data(x, body, h, triangulations, pairs, scene, materials, friction
             pos, on = lookup(by_slave[0], nodes[rest, 0])
             data.multiplier_start[rest[on]] = by_slave[1][pos[on]]
     return data
+
+
+def tributary_ring_areas(lengths, radii):
+    """(E,) axisymmetric scenes: the area (m^2) the slave's tributary length L (m) sweeps
+    about the axis, 2 pi r_eff L, at the slave's radius r (m) at step start, frozen over
+    the step like h_c. r_eff = max(r, L / 2): a slave on the axis owns the segment
+    [0, L] of radii, whose centroid is at L / 2 (so that its area pi L^2 is not 0)."""
+    return 2.0 * np.pi * np.maximum(radii, 0.5 * lengths) * lengths
 
 
 def _slave_pressures(keys, normal_tractions, n_particles):
