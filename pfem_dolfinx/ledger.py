@@ -17,7 +17,8 @@ __all__ = ["Ledger"]
 class Ledger:
     """history: the StepRecords of the committed steps; external_work: the work of
     gravity and supports since t = 0 (J/m; the supports' work sum F . du with their
-    end-of-step forces); reactions (bodies, 2): the last step's total support force on
+    end-of-step forces); plastic_work: the plastic work of all bodies since t = 0, sum of
+    sigma_{n+1} : deps_p over cells and steps (J/m; axisymmetric scenes: J); reactions (bodies, 2): the last step's total support force on
     each body at its end, t_{n+1} (N/m; the end-of-step balance, also under
     generalized-alpha, StepProblem.support_forces); particle_reactions (N, 2): per
     particle (N/m, 0 where free); contact_forces: per body pair (i, j) the last step's contact force on i
@@ -26,6 +27,7 @@ class Ledger:
 
     history: list = field(default_factory=list)
     external_work: float = 0.0
+    plastic_work: float = 0.0
     reactions: np.ndarray = None
     particle_reactions: np.ndarray = None
     contact_forces: dict = field(default_factory=dict)

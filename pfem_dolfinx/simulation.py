@@ -141,6 +141,8 @@ class StepRecord:
     contact_augmentations: int = 0
     contact_penetration: float = 0.0
     contact_converged: bool = True
+    # plastic work of all bodies since t = 0, sum of sigma_{n+1} : deps_p (J/m; axisymmetric: J)
+    plastic_work: float = 0.0
 
     @property
     def total_energy(self) -> float:
@@ -853,6 +855,8 @@ class Simulation:
         prob.advance(end)
         self._keep_reactions(end)
         self.ledger.external_work += end.work
+        self.ledger.plastic_work += self.comm.allreduce(
+            float(end.plastic_work[prob.owned_body_cells].sum()))
         if self.load_ramp is not None:
             self.load_ramp.applied = [*self._attempt_loads,
                                       self.forms.constants["gravity"].value.copy()]
@@ -952,7 +956,8 @@ class Simulation:
                           self.ledger.external_work, int(iterations), remeshed, retries, times,
                           prob.residual_norms.copy(), contact_energy, momentum,
                           body_area, body_mass, particle_mass, density_range,
-                          self.remesher.sources, **augmentation)
+                          self.remesher.sources, plastic_work=self.ledger.plastic_work,
+                          **augmentation)
 
     def mixed_formulation(self, name) -> bool:
         """Whether the body is solved in the u-theta (mixed) formulation."""

@@ -107,6 +107,9 @@ class EndOfStep:
     support_force: np.ndarray | None
     particle_support_force: np.ndarray
     work: float               # work of gravity and supports over the step, all ranks (J/m)
+    # (cells,) plastic work sigma_{n+1} : deps_p of the step per cell, deps_p =
+    # C^-1 (sigma_tr - sigma_{n+1}) (J/m; axisymmetric: J; 0 on elastic and interface cells)
+    plastic_work: np.ndarray = None
 
     def owned(self):
         """(particle ids, du, v_{n+1}, a_{n+1}) of the owned blocks (copies)."""
@@ -581,6 +584,7 @@ class StepProblem:
         work = (self.comm.allreduce(fem.assemble_scalar(self.forms.gravity_work))
                 + self.comm.allreduce(supported_work))
         sigma_new = self.trial_stress()
+        sigma_trial = sigma_new.copy()
         if self.any_plastic:
             self.update_plastic_stress(sigma_new.copy())
             plastic = self.fields.elastic.x.array[self.dg0_dofs] < 0.5
@@ -596,12 +600,18 @@ class StepProblem:
             measures_new *= ring(x + self._node_values(du))
         # Lagrangian density: rho_{n+1} V_{n+1} = rho_n V_n on every (affine) cell
         rho = self.fields.rho.x.array[self.dg0_dofs]
+        plastic_work = np.zeros(len(sigma_new))
+        for group in self.plastic_groups:
+            c = group.cells
+            deps_p = (sigma_trial[c] - sigma_new[c]) @ group.elastic_compliance
+            plastic_work[c] = np.einsum("ij,ij->i", sigma_new[c], deps_p) * measures_new[c]
         return EndOfStep(
             du=du, v=v_new, a=a_new, particles=self.block_particle, n_owned=n,
             sigma=sigma_new, dsigma=sigma_new - self.fields.sigma_n.x.array.reshape(-1, 4),
             deps_p=self.eps_p_new - self.eps_p_n, areas=measures_new,
             density=np.where(self.body_cell, rho * measures_n / measures_new, 0.0),
-            support_force=support_force, particle_support_force=particle_force, work=work)
+            support_force=support_force, particle_support_force=particle_force, work=work,
+            plastic_work=plastic_work)
 
     def _support_forces(self, n_bodies, du):
         """((n_bodies, 2) total support force on each body's supported particles, all

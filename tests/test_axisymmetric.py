@@ -94,7 +94,9 @@ def test_frictionless_cylinder_upsetting_is_uniform():
     h = R/8): the flow stays uniform, so the platen force is sigma_y times the current
     cross-section V / H(t) (measured within 1e-4; the bound is 2 %), the radius is the
     same in every row (measured spread 0; bound 1 %) and the volume stays (bound 1e-3:
-    the contact penetration and the elastic volume change)."""
+    the contact penetration and the elastic volume change). The plastic work is the
+    platen's, int F dH = sigma_y V ln(H0 / H), less the stored elastic energy
+    (sigma_y^2 / 2E V, 7e-4 of it here): within 1 %."""
     R, H, h, sy = 1.0, 3.0, 1.0 / 8, 200.0
     billet = pfem.Body.rectangle("billet", (0.0, 0.0), (R, H), h,
                                  pfem.J2Plastic(E=200e3, nu=0.3, rho=7.85e-9, yield_stress=sy))
@@ -116,6 +118,8 @@ def test_frictionless_cylinder_upsetting_is_uniform():
     radii = np.array([x[rows == i, 0].max() for i in np.unique(rows)])
     assert np.ptp(radii) < 0.01 * radii.mean()
     np.testing.assert_allclose(sim.mesh_volume("billet"), np.pi * R**2 * H, rtol=1e-3)
+    np.testing.assert_allclose(sim.history[-1].plastic_work,
+                               sy * np.pi * R**2 * H * np.log(2.0), rtol=0.01)
 
 
 @pytest.mark.parametrize("material", [pfem.LinearElastic(E=1e6, nu=0.3, rho=1.0), pfem.Rigid()])
