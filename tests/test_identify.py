@@ -111,6 +111,35 @@ def test_the_same_result_on_1_and_2_ranks():
     np.testing.assert_allclose(parallel.covariance, serial.covariance, rtol=1e-9)
 
 
+@pytest.mark.mpi(min_size=2)
+def test_a_forward_run_over_both_ranks():
+    """ranks_per_run=2: one group, each run a 2-rank simulation; the local stage from a
+    start 20 % off still lands on the known point (noise-free data; the 2-rank runs
+    differ from the 1-rank data at round-off only, far below the tolerance 1e-4)."""
+    result = fit(measured(), start=dict(E=2.4e6, nu=0.25), ranks_per_run=2)
+    assert result.runs["global"] == 0 and {h["group"] for h in result.history} == {0}
+    assert result.parameters["E"] == pytest.approx(KNOWN["E"], rel=1e-4)
+    assert result.parameters["nu"] == pytest.approx(KNOWN["nu"], rel=1e-4)
+
+
+def test_the_statistics_do_not_depend_on_the_scaling():
+    """Noisy data (1 %, seeded) fitted in ln E and in E: the same optimum and the same
+    standard errors in physical units, i.e. the Jacobian is mapped back with the right
+    d p / d z (a missing or inverted factor is off by E ln(high / low) / (high - low), 5x)."""
+    data = measured() * (1.0 + 0.01 * np.random.default_rng(7).standard_normal(4))
+    start = dict(E=2.2e6, nu=0.28)
+    in_log, linear = fit(data, start=start), fit(data, start=start, log_scale=[])
+    for name in BOUNDS:
+        # the optima agree to least_squares' tolerance (xtol 1e-6 of the range: 5e-6 of
+        # E; measured 2e-9) and the standard errors to the finite differences' truncation
+        # error (the linear step, 1e-3 of the range, is 0.5 % of E; measured 3e-3)
+        assert in_log.parameters[name] == pytest.approx(linear.parameters[name], rel=1e-4)
+        assert in_log.standard_errors[name] == pytest.approx(linear.standard_errors[name],
+                                                             rel=2e-2)
+        low, high = in_log.confidence_intervals[name]
+        assert low < in_log.parameters[name] < high
+
+
 def test_an_error_in_observe_is_raised_on_every_rank():
     """An exception that is not a failed simulation (a bug in observe), met by one
     candidate only, is raised as RuntimeError on every rank: the other rank group does
