@@ -122,6 +122,41 @@ def test_frictionless_cylinder_upsetting_is_uniform():
                                sy * np.pi * R**2 * H * np.log(2.0), rtol=0.01)
 
 
+def test_hertz_sphere_on_a_rigid_flat():
+    """An elastic sphere R = 1 m (E = 1 MPa, nu = 0.3; its lower half, held by the
+    contact alone) pressed by a uniform pressure on its equator plane onto a pfem.Rigid()
+    flat, 4 quasi-static load steps, library defaults, h = 0.02 R. Hertz:
+    a = (3 P R / (4 E*))^(1/3) = 0.120 R and p0 = 3 P / (2 pi a^2) for the measured load
+    P. Measured: a (from the second moment of the nodal forces, 2/5 a^2 for Hertz) -0.6 %,
+    the largest pressure (nodal force over its shape function's ring area) +2.1 %; the
+    bounds are 5 % and 10 %."""
+    R, E, nu, h = 1.0, 1e6, 0.3, 0.02
+    e_star = E / (1 - nu**2)
+    q = 4 * e_star * (0.12 * R) ** 3 / (3 * R) / (np.pi * R**2)
+    arc = np.linspace(-0.5 * np.pi, 0.0, 160)
+    section = np.vstack([[0.0, R], np.column_stack([R * np.cos(arc), R + R * np.sin(arc)])])
+    sphere = pfem.Body.polygon("sphere", section, h, pfem.LinearElastic(E=E, nu=nu, rho=1.0))
+    sphere.pressure(lambda x: x[:, 1] > R - 1e-9, lambda t: q * min(t, 1.0))
+    floor = pfem.Body.rectangle("floor", (0.0, -0.05), (0.4, 0.05), h, pfem.Rigid())
+    sim = pfem.Simulation(pfem.Scene([floor, sphere], axisymmetric=True), dt=0.25,
+                          quasi_static=True, progress=False)
+    sim.run(1.0)
+    P = abs(sim.contact_force("floor", "sphere")[1])
+    a, p0 = (3 * P * R / (4 * e_star)) ** (1 / 3), 3 * P / (2 * np.pi * (3 * P * R / (4 * e_star)) ** (2 / 3))
+    x, force = sim.positions("sphere"), sim.contact_state()["particle_forces"]
+    force = force[sim.particles.body_slice(sim.scene.body_index("sphere")), 1]
+    bottom = sim.boundary_particles("sphere")
+    bottom = bottom[(x[bottom, 1] < 0.3 * R) & ((x[bottom, 0] > 1e-9) | (x[bottom, 1] < 0.5 * h))]
+    bottom = bottom[np.argsort(x[bottom, 0])]
+    r, f = x[bottom, 0], force[bottom]
+    left, right = np.r_[0.0, np.diff(r)], np.r_[np.diff(r), 0.0]
+    ring = np.pi * (left * (r - left / 3) + right * (r + right / 3))
+    on = f > 1e-9 * f.max()
+    a_moment = np.sqrt(2.5 * (f[on] * r[on] ** 2).sum() / f[on].sum())
+    assert abs(a_moment / a - 1.0) < 0.05, a_moment / a
+    assert abs((f / ring).max() / p0 - 1.0) < 0.10, (f / ring).max() / p0
+
+
 @pytest.mark.parametrize("material", [pfem.LinearElastic(E=1e6, nu=0.3, rho=1.0), pfem.Rigid()])
 def test_a_section_across_the_axis_is_refused(material):
     bodies = [pfem.Body.rectangle("b", (-0.5, 0.0), (1.0, 1.0), 0.25, material)]

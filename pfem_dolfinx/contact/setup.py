@@ -79,9 +79,13 @@ def interface_data(x, body, h, triangulations, pairs, scene, materials, friction
 def tributary_ring_areas(lengths, radii):
     """(E,) axisymmetric scenes: the area (m^2) the slave's tributary length L (m) sweeps
     about the axis, 2 pi r_eff L, at the slave's radius r (m) at step start, frozen over
-    the step like h_c. r_eff = max(r, L / 2): a slave on the axis owns the segment
-    [0, L] of radii, whose centroid is at L / 2 (so that its area pi L^2 is not 0)."""
-    return 2.0 * np.pi * np.maximum(radii, 0.5 * lengths) * lengths
+    the step like h_c. The area is that of the slave's linear shape function,
+    int phi 2 pi r ds, as the bodies' nodal forces weigh a pressure: 2 pi r L away from
+    the axis (equal segments on both sides), and on the axis (one segment l = 2 L)
+    pi l^2 / 3, i.e. r_eff = 2 L / 3. Hence r_eff = max(r, 2 L / 3); the centroid of the
+    tributary, L / 2, gave the axis slave 3/4 of its share and a contact pressure there
+    4/3 too high (the Hertz sphere's centre, measured +26 %)."""
+    return 2.0 * np.pi * np.maximum(radii, 2.0 * lengths / 3.0) * lengths
 
 
 def _slave_pressures(keys, normal_tractions, n_particles):
