@@ -49,18 +49,20 @@ def fit(data, observe=corner_displacement, **kwargs):
                              **{**SEARCH, **kwargs})
 
 
-def test_demo_quick_recovers_the_voce_parameters(shared_tmp):
-    out = shared_tmp / "identify"
+@pytest.mark.parametrize("case, parameters", [("voce", 3), ("drucker-prager", 2)])
+def test_demo_quick_recovers_the_parameters(case, parameters, shared_tmp):
+    out = shared_tmp / f"identify_{case}"
     run = load_demo("identify_hardening").main(["--quick", "--quiet", "--noise", "0",
-                                                "--out", str(out)])
+                                                "--case", case, "--out", str(out)])
     # noise-free data from the same model: the misfit is the model's round-off (Newton's
     # tolerance), so the 0.5 % is met with orders of magnitude to spare; a wrong
     # Jacobian, scaling or a stage that stops early shows as a percent-level error
     for name, error in run["errors"].items():
         assert abs(error) < 0.5, (name, error)
-    assert run["result"].runs["global"] == 3 * 3 * (1 + 1)    # popsize x n x (maxiter + 1)
+    # popsize 3 x n parameters x (maxiter 1 + the initial population)
+    assert run["result"].runs["global"] == 3 * parameters * (1 + 1)
     MPI.COMM_WORLD.Barrier()
-    for name in ("identify_voce.png", "identify_voce.csv", "identify_voce_runs.csv"):
+    for name in (f"identify_{case}.png", f"identify_{case}.csv", f"identify_{case}_runs.csv"):
         assert (out / name).stat().st_size > 0
 
 
