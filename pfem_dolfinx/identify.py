@@ -42,8 +42,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.optimize
-import scipy.stats
 from mpi4py import MPI
 from petsc4py import PETSc
 
@@ -296,6 +294,10 @@ def fit(make_scene, observe, data, bounds, *, weights=None, log_scale=(), seed=0
 
 def _identify(runner, make_scene, global_scene, parameters, z_start, seed, popsize,
               maxiter, tol, fd_step, local_tol, max_local_runs, m):
+    # imported here: scipy.stats alone would add 0.8 s to every `import pfem_dolfinx`
+    import scipy.optimize
+    import scipy.stats
+
     n = len(parameters.names)
     global_best = None
     candidates = []
