@@ -19,6 +19,14 @@ it a tongue of single grains, no continuum at spacing h, runs on to the farthest
 
     mpirun -n 2 python demos/granular_collapse.py --aspect 1     # h = L0 / 10, dt 1 ms
     python demos/granular_collapse.py --quick    # a = 1, h = L0 / 6, dt 2 ms (the test suite)
+    python demos/granular_collapse.py --axisymmetric --aspect 1   # a cylinder, R0 = L0
+
+--axisymmetric collapses a cylindrical column of radius R0 = L0 (x the radius, the wall
+becomes the axis) against the axisymmetric runout of Lube, Huppert, Sparks and Hallworth
+(2004, J. Fluid Mech. 508, 175), (R_inf - R0) / R0 = 1.24 a below a = 1.7 and 1.6 a^(1/2)
+above; the area figures are then those of the (r, z) section. Measured with the defaults
+(benchmarks/results/granular_axisymmetric.md): a = 0.5 runs out 0.40 against 0.62 and is
+not yet at rest at 4 tau; a = 1 and 3 stop with StepFailed half-way.
 
 Printed: the runout beside the law, the farthest meshed grain, the final height, the
 kinetic energy at the end against its peak (rest), the floor force over the weight of the
@@ -42,12 +50,13 @@ WIDTH = 0.1              # L0 (m)
 GRANULAR = dict(E=1e6, nu=0.3, rho=1500.0, cohesion=0.0, friction_angle=30.0)
 
 
-def make_scene(aspect, spacing, floor, floor_friction, E):
-    """The column against the wall x = 0 on a floor reaching 2.5 times the law's runout
-    beyond the face (the tongue of single grains runs to about twice it); returns the
-    scene and its column."""
+def make_scene(aspect, spacing, floor, floor_friction, E, axisymmetric=False):
+    """The column against the wall x = 0 (axisymmetric: around the axis x = 0) on a floor
+    reaching 2.5 times the law's runout beyond the face (the tongue of single grains runs
+    to about twice it); returns the scene and its column."""
     material = pfem.DruckerPrager(**{**GRANULAR, "E": E})
-    reach = spacing * np.ceil(WIDTH * (1.0 + 2.5 * float(lube_runout(aspect))) / spacing)
+    law = float(lube_runout(aspect, axisymmetric))
+    reach = spacing * np.ceil(WIDTH * (1.0 + 2.5 * law) / spacing)
     grid = pfem.Body.rectangle("g", (0.0, 0.0), (WIDTH, aspect * WIDTH), spacing, material).points
     if floor == "particles":
         rows = pfem.Body.rectangle("f", (0.0, -2.0 * spacing), (reach, spacing), spacing,
@@ -56,13 +65,14 @@ def make_scene(aspect, spacing, floor, floor_friction, E):
                                        spacing=spacing)
         column.fix(lambda x: x[:, 1] < -0.5 * spacing)
         column.fix(lambda x: (x[:, 0] < 1e-9) & (x[:, 1] > -0.5 * spacing), components="x")
-        return pfem.Scene([column], gravity=(0.0, -G)), column
+        return pfem.Scene([column], gravity=(0.0, -G), axisymmetric=axisymmetric), column
     column = pfem.Body.from_points("column", grid, material, spacing=spacing)
     column.fix(lambda x: x[:, 0] < 1e-9, components="x")
     # half a spacing off the column's grid: no floor particle right under a grain
-    rigid = pfem.Body.rectangle("floor", (-2.5 * spacing, -2.0 * spacing),
-                                (reach + 2.5 * spacing, 2.0 * spacing), spacing, pfem.Rigid())
-    return pfem.Scene([rigid, column], gravity=(0.0, -G),
+    start = 0.0 if axisymmetric else -2.5 * spacing     # an axisymmetric floor ends at r = 0
+    rigid = pfem.Body.rectangle("floor", (start, -2.0 * spacing),
+                                (reach - start, 2.0 * spacing), spacing, pfem.Rigid())
+    return pfem.Scene([rigid, column], gravity=(0.0, -G), axisymmetric=axisymmetric,
                       contact=pfem.Contact(friction=floor_friction)), column
 
 
@@ -83,6 +93,9 @@ def main(argv=None):
     parser.add_argument("--floor-friction", type=float, default=0.5,
                         help="Coulomb friction coefficient of the contact floor")
     parser.add_argument("--E", type=float, default=GRANULAR["E"], help="Young's modulus (Pa)")
+    parser.add_argument("--axisymmetric", action="store_true",
+                        help="a cylindrical column of radius L0 (x the radius), against "
+                             "Lube et al. 2004")
     args = parse(parser, argv, quick=dict(aspect=1.0, resolution=6, dt=2e-3), checks=[
         (lambda a: 0.25 <= a.aspect <= 8.0, "--aspect must be in [0.25, 8]"),
         (lambda a: 3 <= a.resolution <= 60, "--resolution must be in [3, 60]"),
@@ -97,7 +110,8 @@ def main(argv=None):
     comm = MPI.COMM_WORLD
     out = Path(args.out)
 
-    scene, column = make_scene(args.aspect, spacing, args.floor, args.floor_friction, args.E)
+    scene, column = make_scene(args.aspect, spacing, args.floor, args.floor_friction, args.E,
+                               args.axisymmetric)
     on_floor = args.floor == "particles"
     floor_rows = (lambda x: x[:, 1] < -0.5 * spacing) if on_floor else None
     floor_top = -spacing if on_floor else 0.0
@@ -136,7 +150,10 @@ def main(argv=None):
     frames.append(snapshot(sim))
 
     h = columns(rows)
-    law = float(lube_runout(args.aspect))
+    law = float(lube_runout(args.aspect, args.axisymmetric))
+    reference = "Lube et al. 2004" if args.axisymmetric else "Lube et al. 2005"
+    # the column's mass (kg/m; axisymmetric: kg) and its section's area (m^2)
+    mass0 = GRANULAR["rho"] * WIDTH * height * (np.pi * WIDTH if args.axisymmetric else 1.0)
     runout = (h["front"][-1] - WIDTH) / WIDTH
     area0 = h["area"][0] + h["base_layer"][0]
     free_mass = sim.on_rank0(lambda: float(
@@ -150,7 +167,7 @@ def main(argv=None):
         # the most the particle floor can add under the grains that cover new floor
         area_gain=float(h["area"][-1] + h["base_layer"][-1] - area0) / (WIDTH * height),
         base_bound=float(on_floor * spacing * (h["tip"][-1] - WIDTH)) / (WIDTH * height),
-        mass_gain=float(h["mass"][-1] - h["mass"][0]) / (GRANULAR["rho"] * WIDTH * height),
+        mass_gain=float(h["mass"][-1] - h["mass"][0]) / mass0,
         mass_balance=sim.mass_balance("column"), free_mass_fraction=free_mass,
         meshed_mass_fraction=sim.meshed_mass_fraction("column"),
         kinetic_peak=float(h["kinetic"].max()), kinetic_final=float(h["kinetic"][-1]),
@@ -171,7 +188,7 @@ def main(argv=None):
         floor_band = [(left, bottom), (right, bottom), (right, floor_top), (left, floor_top)]
         for f in frames:
             f.update(xlim=(left, right), ylim=(bottom, 1.04 * height), polygons=[floor_band])
-        frames[-1]["vlines"] = [(WIDTH * (1 + law), "Lube et al. 2005", "tab:cyan"),
+        frames[-1]["vlines"] = [(WIDTH * (1 + law), reference, "tab:cyan"),
                                 (r["front"], "computed front", "tab:green")]
         plot_frames(out / "collapse.png", frames, "equivalent plastic strain",
                     vmax=max(1e-3, float(np.percentile(frames[-1]["values"], 98))),
@@ -180,7 +197,7 @@ def main(argv=None):
                     f"runout {runout:.2f} (law {law:.2f})")
         print(f"granular collapse a = {args.aspect:g} (L0 = {WIDTH} m, H0 = {height:.3g} m, "
               f"h = {spacing:.3g} m, floor: {args.floor}):\n"
-              f"  runout (L_inf - L0)/L0 = {runout:.3f}, Lube et al. 2005: {law:.3f} "
+              f"  runout (L_inf - L0)/L0 = {runout:.3f}, {reference}: {law:.3f} "
               f"({100 * r['runout_error']:+.1f} %); farthest meshed grain "
               f"{r['tip_runout']:.3f}; final height {r['final_height']:.4f} m\n"
               f"  kinetic energy at t = {t_end:.3f} s {r['kinetic_final']:.3e} J/m (peak "

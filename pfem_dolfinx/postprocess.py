@@ -215,11 +215,15 @@ def contact_face_width(x: np.ndarray, face: float, spacing: float) -> float:
 
 
 # -- granular collapse ---------------------------------------------------------------------
-def lube_runout(a):
+def lube_runout(a, axisymmetric=False):
     """(L_inf - L0) / L0 of the quasi-2D column collapses of Lube, Huppert, Sparks and
     Freundt (2005, Phys. Rev. E 72, 041301) at aspect ratio a = H0 / L0: 1.2 a below
-    a = 2.3, 1.9 a^(2/3) above (-)."""
+    a = 2.3, 1.9 a^(2/3) above (-); axisymmetric, (R_inf - R0) / R0 of the cylindrical
+    columns of Lube, Huppert, Sparks and Hallworth (2004, J. Fluid Mech. 508, 175),
+    a = H0 / R0: 1.24 a below a = 1.7, 1.6 a^(1/2) above."""
     a = np.asarray(a, dtype=float)
+    if axisymmetric:
+        return np.where(a < 1.7, 1.24 * a, 1.6 * np.sqrt(a))
     return np.where(a < 2.3, 1.2 * a, 1.9 * a ** (2.0 / 3.0))
 
 
