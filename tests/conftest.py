@@ -44,3 +44,37 @@ def close_simulations(monkeypatch):
     yield
     for sim in made:
         sim.close()
+
+
+def writable(folder) -> bool:
+    """Whether this process can create a file in `folder` (a probe, removed again)."""
+    try:
+        (folder / "probe").write_text("")
+    except PermissionError:
+        return False
+    (folder / "probe").unlink()
+    return True
+
+
+def lock_folder(folder) -> str:
+    """Make `folder` read-only for this process: chmod 555, or where that does not stop
+    the writes (root) the immutable attribute chattr +i, which stops root too. Returns
+    how ("chmod", "chattr") or "neither" if nothing stopped them (one process: rank 0)."""
+    import shutil
+    import subprocess
+    folder.chmod(0o555)
+    if not writable(folder):
+        return "chmod"
+    if shutil.which("chattr") and subprocess.run(["chattr", "+i", str(folder)],
+                                                 capture_output=True).returncode == 0:
+        return "chattr" if not writable(folder) else "neither"
+    return "neither"
+
+
+def unlock_folder(folder, how: str):
+    """Undo lock_folder(folder), which returned `how`."""
+    import subprocess
+    if how == "chattr":
+        subprocess.run(["chattr", "-i", str(folder)], check=True)
+    folder.chmod(0o755)
+

@@ -8,8 +8,6 @@ import faulthandler
 import os
 import pickle
 import re
-import shutil
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -20,6 +18,7 @@ import pytest
 from mpi4py import MPI
 
 import pfem_dolfinx as pfem
+from conftest import lock_folder, unlock_folder
 from pfem_dolfinx import checkpoint, scene_checks
 
 COMM = MPI.COMM_WORLD
@@ -107,42 +106,18 @@ def test_checkpoint_below_a_regular_file(previous, shared_tmp):
     assert "Not a directory" in message or "File exists" in message
 
 
-def writable(folder) -> bool:
-    try:
-        (folder / "probe").write_text("")
-    except PermissionError:
-        return False
-    (folder / "probe").unlink()
-    return True
-
-
 def test_checkpoint_into_a_read_only_folder(previous):
     """chmod 555; where that does not stop the writes (root), the immutable attribute
     (chattr +i), which stops root too. The previous checkpoint stays (the fixture
     restarts from it)."""
     sim, good = previous
-
-    def lock():
-        good.chmod(0o555)
-        if not writable(good):
-            return "chmod"
-        if shutil.which("chattr") and subprocess.run(["chattr", "+i", str(good)],
-                                                     capture_output=True).returncode == 0:
-            return "chattr" if not writable(good) else "neither"
-        return "neither"
-
-    def unlock():
-        if how == "chattr":
-            subprocess.run(["chattr", "-i", str(good)], check=True)
-        good.chmod(0o755)
-
-    how = COMM.bcast(lock() if COMM.rank == 0 else None, root=0)
+    how = COMM.bcast(lock_folder(good) if COMM.rank == 0 else None, root=0)
     try:
         if how == "neither":
             pytest.skip("neither chmod 555 nor chattr +i stops this user's writes")
         message = raised_everywhere(lambda: sim.checkpoint(good))
     finally:
-        on_rank0(unlock)
+        on_rank0(lambda: unlock_folder(good, how))
     assert "Permission denied" in message or "Operation not permitted" in message
     assert sorted(p.name for p in good.iterdir()) == [checkpoint.NAME]
 

@@ -49,7 +49,12 @@ def fit(data, observe=corner_displacement, **kwargs):
                              **{**SEARCH, **kwargs})
 
 
-@pytest.mark.parametrize("case, parameters", [("voce", 3), ("drucker-prager", 2)])
+@pytest.mark.parametrize("case, parameters", [
+    ("voce", 3),
+    # the Drucker-Prager case on 2 ranks only: on 1 rank it would add 18 s to the serial
+    # half, the longer of the two (make test stays within 20 min on two loaded cores)
+    pytest.param("drucker-prager", 2, marks=pytest.mark.skipif(
+        MPI.COMM_WORLD.size == 1, reason="the Drucker-Prager case runs on 2 ranks"))])
 def test_demo_quick_recovers_the_parameters(case, parameters, shared_tmp):
     out = shared_tmp / f"identify_{case}"
     run = load_demo("identify_hardening").main(["--quick", "--quiet", "--noise", "0",

@@ -6,8 +6,6 @@ the earlier frames readable. On 1 rank, and on 2 with --with-mpi."""
 import errno
 import faulthandler
 import os
-import shutil
-import subprocess
 import time
 import xml.etree.ElementTree as ET
 from types import SimpleNamespace
@@ -20,7 +18,7 @@ from mpi4py import MPI
 import pfem_dolfinx as pfem
 from pfem_dolfinx import cli, output
 
-from conftest import cantilever_body
+from conftest import cantilever_body, lock_folder, unlock_folder
 
 DT = 0.01
 FIELDS = {"displacement", "velocity", "stress", "von_mises", "pressure", "eps_p", "body"}
@@ -338,33 +336,13 @@ def test_folder_below_a_regular_file_raises_on_every_rank(shared_tmp):
     assert leftovers(shared_tmp) == []
 
 
-def writable(folder):
-    try:
-        (folder / "probe").write_text("")
-    except PermissionError:
-        return False
-    (folder / "probe").unlink()
-    return True
-
-
 def test_read_only_folder_raises_on_every_rank(shared_tmp):
     """chmod 555; where that does not stop the writes (root), the immutable attribute."""
     folder = shared_tmp / "read_only"
 
     def lock():
         folder.mkdir()
-        folder.chmod(0o555)
-        if not writable(folder):
-            return "chmod"
-        if shutil.which("chattr") and subprocess.run(["chattr", "+i", str(folder)],
-                                                     capture_output=True).returncode == 0:
-            return "chattr" if not writable(folder) else "neither"
-        return "neither"
-
-    def unlock():
-        if how == "chattr":
-            subprocess.run(["chattr", "-i", str(folder)], check=True)
-        folder.chmod(0o755)
+        return lock_folder(folder)
     how = pfem.on_rank0(MPI.COMM_WORLD, lock)
     try:
         if how == "neither":
@@ -372,7 +350,7 @@ def test_read_only_folder_raises_on_every_rank(shared_tmp):
         raised_everywhere(PermissionError, lambda: pfem.Output(folder))
         assert list(folder.iterdir()) == []
     finally:
-        pfem.on_rank0(MPI.COMM_WORLD, unlock)
+        pfem.on_rank0(MPI.COMM_WORLD, lambda: unlock_folder(folder, how))
 
 
 def disk_full(path, written=b"<?xml version"):

@@ -20,7 +20,9 @@ RUNNER = Path(__file__).with_name("reproducibility_runner.py")
 MPIEXEC = Path(sys.executable).with_name("mpiexec")
 
 
-@pytest.mark.parametrize("scene", ["granular", "granular_unrefined", "sliding_block"])
+# ("granular_unrefined", the column without particle insertion, is in the runner for
+# studies: the demo's quick mode inserts, and the suite runs what the demo runs)
+@pytest.mark.parametrize("scene", ["granular", "sliding_block"])
 def test_twice_in_one_process(scene):
     first, second = final_positions(scene), final_positions(scene)
     assert first.shape == second.shape
