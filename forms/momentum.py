@@ -16,7 +16,12 @@ functions w:
                    + sum_k int_{Gamma_k} p_k(t_{n+1}) cof(f) N . w ds_n          (follower pressure)
     R_theta(theta; q) = int (theta + eta_bar dgamma - tr deps) q                 (mixed only)
 
-with cof(f) = det(f) f^{-T} (Nanson), N the outward normal of Omega_n. Newmark's method
+with cof(f) = det(f) f^{-T} (Nanson), N the outward normal of Omega_n. Axisymmetric forms
+(NewmarkCoefficients.radius = x[0], the radius r of Omega_n) integrate over the whole body
+of revolution, dV = 2 pi r dA: the internal work becomes
+2 pi det(f) ((r + du_r) sigma : (grad_n(w) f^{-1}) + sigma_zz w_r) (the hoop term
+sigma_zz w_r / r_{n+1} times 2 pi r_{n+1}, so no 1/r), every mass-rule term (inertia,
+gravity, theta) carries 2 pi r and every load 2 pi r_{n+1}; the units become N, J, m^3. Newmark's method
 (alpha_m = alpha_f = 0) solves R_{n+1} = 0. Generalized-alpha (clock.GeneralizedAlpha;
 Chung and Hulbert 1993) solves the balance at the intermediate times, with the forces
 averaged rather than evaluated at an intermediate configuration (a path-dependent

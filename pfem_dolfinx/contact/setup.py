@@ -27,7 +27,7 @@ def interface_data(x, body, h, triangulations, pairs, scene, materials, friction
         return InterfaceData.empty()
     edges = np.concatenate([t.boundary_edges + off for t, off in triangulations])
     normals = np.concatenate([t.edge_normals for t, _ in triangulations])
-    if getattr(scene, "axisymmetric", False):
+    if scene.axisymmetric:
         # the axis is a symmetry line, not a surface: no contact faces on it
         spacing = np.broadcast_to(np.asarray(h, dtype=np.float64), (len(x),))
         on_axis = (np.abs(x[edges, 0]) <= AXIS_TOLERANCE * spacing[edges]).all(axis=1)
@@ -39,7 +39,7 @@ def interface_data(x, body, h, triangulations, pairs, scene, materials, friction
     # a slave on a segment it only touches at an end carries nothing there: no element
     first, tributary = first[tributary > 0.0], tributary[tributary > 0.0]
     nodes, pair = mesh.nodes[first], mesh.pair[first]
-    if getattr(scene, "axisymmetric", False):
+    if scene.axisymmetric:
         tributary = tributary_ring_areas(tributary, x[nodes[:, 0], 0])
     penalty, friction, tangential, tolerance = (np.empty(len(nodes)) for _ in range(4))
     max_augmentations, multiplier_tolerance = 0, np.inf
