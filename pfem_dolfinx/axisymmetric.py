@@ -35,18 +35,13 @@ def check_axisymmetric_bodies(bodies):
 def hold_the_axis(bodies):
     """Add a support u_r = 0 to the particles of each deformable body on the axis
     (r = 0 within AXIS_TOLERANCE of its spacing), except those whose radial motion is
-    already prescribed or fixed. Returns the number of particles held, per body."""
-    held = []
+    already prescribed or fixed."""
     for body in bodies:
         if is_rigid(body.material):
-            held.append(0)
             continue
         on_axis = np.abs(body.points[:, 0]) <= _axis_tolerance(body)
         for support in body.supports:
             if 0 in support.components:
                 on_axis[support.particles] = False
-        particles = np.flatnonzero(on_axis)
-        if len(particles):
-            body.supports.append(Support(particles, (0,)))
-        held.append(len(particles))
-    return held
+        if on_axis.any():
+            body.supports.append(Support(np.flatnonzero(on_axis), (0,)))

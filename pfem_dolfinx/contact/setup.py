@@ -82,9 +82,8 @@ def tributary_ring_areas(lengths, radii):
     the step like h_c. The area is that of the slave's linear shape function,
     int phi 2 pi r ds, as the bodies' nodal forces weigh a pressure: 2 pi r L away from
     the axis (equal segments on both sides), and on the axis (one segment l = 2 L)
-    pi l^2 / 3, i.e. r_eff = 2 L / 3. Hence r_eff = max(r, 2 L / 3); the centroid of the
-    tributary, L / 2, gave the axis slave 3/4 of its share and a contact pressure there
-    4/3 too high (the Hertz sphere's centre, measured +26 %)."""
+    pi l^2 / 3, i.e. r_eff = 2 L / 3. Hence r_eff = max(r, 2 L / 3): a uniform contact
+    pressure then gives every slave the share of force the bodies' nodal forces carry."""
     return 2.0 * np.pi * np.maximum(radii, 2.0 * lengths / 3.0) * lengths
 
 
