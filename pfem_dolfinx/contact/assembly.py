@@ -13,7 +13,7 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from ..keys import ordered_triple_keys
-from .law import contact_response, normal_gap_derivatives, total_contact_force
+from .law import contact_response, normal_gap_gradient, total_contact_force
 
 # A Newton iterate may press a slave at most this far behind a face (times h_c): an
 # element open at the iterate adds no stiffness to its linearisation, so the full step
@@ -29,7 +29,7 @@ def penetration_step_scale(x: np.ndarray, step: np.ndarray, h_c: np.ndarray) -> 
     and their change, (E, 6), m) carries no slave, by its linearised gap
     g + s dg/dx . step, deeper than STEP_PENETRATION h_c (m) behind a face it is in
     front of, or shallower behind, at x; 1 when no element is so limited."""
-    gap, gradient, _ = normal_gap_derivatives(x)
+    gap, gradient = normal_gap_gradient(x)
     change = np.einsum("ei,ei->e", gradient, step)
     limit = -STEP_PENETRATION * np.asarray(h_c, dtype=np.float64)
     limited = (gap > limit) & (gap + change < limit)

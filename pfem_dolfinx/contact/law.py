@@ -104,6 +104,7 @@ __all__ = [
     "contact_response",
     "normal_gap",
     "normal_gap_derivatives",
+    "normal_gap_gradient",
     "tangential_slip_derivatives",
     "total_contact_force",
 ]
@@ -168,16 +169,26 @@ def normal_gap(x: npt.ArrayLike):
     return np.einsum("ed,ed->e", n, relative), np.einsum("ed,ed->e", t, relative) / length
 
 
-def normal_gap_derivatives(x: npt.ArrayLike):
-    """(g_N (E,), dg_N/dx (E, 6), d2g_N/dx2 (E, 6, 6)) at positions x (E, 6); see the
-    module docstring for the formulas."""
-    x = np.asarray(x, dtype=np.float64)
+def _gap_and_gradient(x):
     nodes, length, t, n = _segment_frame(x)
     relative = nodes[:, 0] - nodes[:, 1]
     gap = np.einsum("ed,ed->e", n, relative)
     xi = np.einsum("ed,ed->e", t, relative) / length
     c = np.column_stack([np.ones_like(xi), xi - 1.0, -xi])
     gradient = np.einsum("ei,ea->eia", c, n).reshape(-1, 6)
+    return gap, gradient, (length, t, n, c)
+
+
+def normal_gap_gradient(x: npt.ArrayLike):
+    """(g_N (E,) in m, dg_N/dx (E, 6)) at positions x (E, 6), without the Hessian."""
+    gap, gradient, _ = _gap_and_gradient(np.asarray(x, dtype=np.float64))
+    return gap, gradient
+
+
+def normal_gap_derivatives(x: npt.ArrayLike):
+    """(g_N (E,), dg_N/dx (E, 6), d2g_N/dx2 (E, 6, 6)) at positions x (E, 6); see the
+    module docstring for the formulas."""
+    gap, gradient, (length, t, n, c) = _gap_and_gradient(np.asarray(x, dtype=np.float64))
     ce = np.einsum("ei,j->eij", c, SEGMENT)  # c_i e_j
     tn = np.einsum("ea,eb->eab", t, n)  # t (x) n
     nn = np.einsum("ea,eb->eab", n, n)
