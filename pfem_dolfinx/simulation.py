@@ -194,7 +194,7 @@ class Simulation:
     quasi_static: drop inertia; petsc_options: SNES/KSP options (override the defaults:
     newtonls, MUMPS LU, "l2" line search; "bt" and the tangent of every eighth iterate
     without contact and plasticity, then also PETSc's LU on one rank up to 8000
-    unknowns, else single-precision MUMPS factors of every 16th, LDL^T of the tangent's
+    unknowns, else MUMPS factors of every 16th, LDL^T of the tangent's
     symmetric part where no surface load is applied); max_retries, min_dt:
     a step that does not converge is retried with dt/2 up to max_retries times, never
     below min_dt (default dt / 2**max_retries);
@@ -357,7 +357,7 @@ class Simulation:
         contact); a scene with no contact pair and no plastic body has a smooth residual
         and takes the cheaper backtracking line search and a tangent refreshed every eighth
         iterate; in the displacement formulation, on one rank with few unknowns PETSc's
-        own LU instead of MUMPS, else MUMPS factors in single precision, without scaling,
+        own LU instead of MUMPS, else MUMPS factors without scaling,
         refreshed every 16th iterate, of the tangent's symmetric part (LDL^T) where no
         surface load makes it unsymmetric (solver.py); quasi-static and smooth: full Newton
         steps on the tangent of every iterate (QUASI_STATIC_SMOOTH_OPTIONS)."""

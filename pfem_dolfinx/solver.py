@@ -50,10 +50,13 @@ DEFAULT_PETSC_OPTIONS = {
 SMOOTH_PROBLEM_OPTIONS = {"snes_linesearch_type": "bt", "snes_lag_jacobian": 8,
                           "snes_lag_jacobian_persists": "true"}
 # The smooth displacement tangent, K + M / (beta dt^2), is diagonally dominant and nearly
-# symmetric: unscaled single-precision LDL^T factors of its symmetric part suffice, the
-# residual staying exact (benchmarks/results/solver_options.md; not for u-theta).
-SMOOTH_DISPLACEMENT_MUMPS = {"mat_mumps_icntl_8": 0, "pc_precision": "single",
-                             "snes_lag_jacobian": 16, "pc_type": "cholesky"}
+# symmetric: unscaled LDL^T factors of its symmetric part suffice, the residual staying
+# exact (benchmarks/results/solver_options.md; not for u-theta). Double-precision factors:
+# with MUMPS's single-precision ones (pc_precision "single", 7-13 % faster steps at
+# 1e4-1e5 particles) the resident memory grows by 140 bytes per solve, without end
+# (PETSc 3.25's mixed-precision MUMPS; benchmarks/results/faults_audit.md, "Memory").
+SMOOTH_DISPLACEMENT_MUMPS = {"mat_mumps_icntl_8": 0, "snes_lag_jacobian": 16,
+                             "pc_type": "cholesky"}
 # On one rank and up to this many unknowns PETSc's own LU (quotient minimum degree, no
 # pivoting: the smooth tangent is dominated by stiffness and mass) factorises faster
 # than MUMPS (benchmarks/results/solver_options.md).

@@ -1,6 +1,7 @@
-"""MUMPS factors in single precision for smooth displacement problems (solver.py,
-SMOOTH_DISPLACEMENT_MUMPS): the factor is float32, the step converges to the same
-tolerances as with a double factor, and no option is left in PETSc's table."""
+"""MUMPS factors of smooth displacement problems (solver.py, SMOOTH_DISPLACEMENT_MUMPS):
+double precision by default; single precision on request (pc_precision "single"), whose
+factor is float32 and whose steps converge to the same tolerances, leaving no option in
+PETSc's table; LDL^T of the tangent's symmetric part where no surface load is applied."""
 import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
@@ -41,12 +42,13 @@ def relative_residual_of_one_factor_solve(sim):
 
 
 def test_single_precision_factor_same_steps_as_double():
-    single = run()
-    assert single.petsc_options["pc_precision"] == "single"
-    assert single.petsc_options["mat_mumps_icntl_8"] == 0
-    single_res = relative_residual_of_one_factor_solve(single)
-    double = run({"pc_precision": "double"})
+    double = run()
+    # double factors by default: MUMPS's single-precision solves keep memory alive
+    assert "pc_precision" not in double.petsc_options
+    assert double.petsc_options["mat_mumps_icntl_8"] == 0
     double_res = relative_residual_of_one_factor_solve(double)
+    single = run({"pc_precision": "single"})
+    single_res = relative_residual_of_one_factor_solve(single)
     # float32 round-off is 6e-8, float64 1.1e-16; the effective stiffness is well
     # conditioned (mass term), so each solve is accurate to a few hundred round-offs
     print(f"relative residual of a solve: single {single_res:.1e}, double {double_res:.1e}")

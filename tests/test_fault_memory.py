@@ -16,15 +16,14 @@ def rss_mib() -> float:
     pytest.skip("no VmRSS in /proc/self/status")
 
 
-@pytest.mark.skipif(MPI.COMM_WORLD.size > 1,
-                    reason="on several ranks MUMPS factors, and its RSS grows by about 0.7 kB "
-                           "per step with or without remeshing (benchmarks/results/faults_audit.md)")
 def test_memory_is_flat_over_800_remeshes():
     """A cantilever of 156 particles remeshed at every step (new mesh, spaces, forms and
     PETSc objects each time), its StepRecords dropped (they are kept by design, about
     3.4 kB per step): after 200 warm-up steps, 800 more grow the RSS by less than 1 MiB.
     Anything a remesh left behind would be at least its mesh and matrix, over 10 kB per
-    step here, 8 MiB in all; the measured growth is 0.1 MiB over 1800 steps."""
+    step here, 8 MiB in all; the measured growth is 0.1 MiB over 1800 steps. On every rank
+    (on 2 ranks rank 0 factorises with MUMPS, in double precision: single-precision
+    factors would add 140 bytes per solve, benchmarks/results/faults_audit.md)."""
     beam = pfem.Body.rectangle("beam", (0.0, 0.0), (5.0, 1.0), 0.2,
                                pfem.LinearElastic(E=2.1e7, nu=0.3, rho=800.0))
     beam.fix(lambda x: x[:, 0] < 1e-9)
@@ -39,5 +38,5 @@ def test_memory_is_flat_over_800_remeshes():
     run(200)
     before = rss_mib()
     run(800)
-    growth = rss_mib() - before
+    growth = MPI.COMM_WORLD.allreduce(rss_mib() - before, op=MPI.MAX)    # the same on every rank
     assert growth < 1.0, f"RSS grew by {growth:.2f} MiB over 800 remeshed steps"
