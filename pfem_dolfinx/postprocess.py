@@ -195,13 +195,20 @@ def chip_measures(x_work, meshed, surface, edge, rake_dir, contact_nodes, spacin
 
 
 # -- upsetting -----------------------------------------------------------------------------
-def slab_force(reduction, face_width, friction, height, yield_stress, hardening):
-    """Slab-method platen force (force per thickness) of plane-strain upsetting with
-    sliding Coulomb friction: F = 2 k w (1 + mu w / (2 h)), k = sigma_y(eps) / sqrt(3)
-    of linear hardening sigma_y(eps) = yield_stress + hardening eps at the homogeneous
-    plane-strain strain eps = (2 / sqrt 3) ln(h0 / h); h = h0 (1 - reduction) the current
-    height of the initial one `height`, w the full contact width."""
+def slab_force(reduction, face_width, friction, height, yield_stress, hardening,
+               axisymmetric=False):
+    """Slab-method platen force of upsetting with sliding Coulomb friction and linear
+    hardening sigma_y(eps) = yield_stress + hardening eps at the homogeneous strain; h =
+    h0 (1 - reduction) the current height of the initial one `height`.
+    Plane strain (force per thickness): F = 2 k w (1 + mu w / (2 h)), k = sigma_y / sqrt 3,
+    eps = (2 / sqrt 3) ln(h0 / h), w the full contact width `face_width`.
+    Axisymmetric (force): F = sigma_y pi R^2 (1 + 2 mu R / (3 h)), eps = ln(h0 / h), R the
+    contact radius `face_width`."""
     current = height * (1.0 - reduction)
+    if axisymmetric:
+        flow = yield_stress + hardening * np.log(height / current)
+        hill = 1.0 + 2.0 * friction * face_width / (3.0 * current)
+        return flow * np.pi * face_width ** 2 * hill
     strain = 2.0 / np.sqrt(3.0) * np.log(height / current)
     k = (yield_stress + hardening * strain) / np.sqrt(3.0)
     return 2.0 * k * face_width * (1.0 + friction * face_width / (2.0 * current))

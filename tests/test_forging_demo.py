@@ -71,3 +71,26 @@ def test_forging_demo_frictionless(shared_tmp):
     assert abs(summary["middle_width"] - summary["top_row_width"]) < 1e-3
     assert abs(summary["face_width"] / summary["middle_width"] - 1.0) < 1e-3
     assert abs(summary["area_change_percent"]) < 0.5
+
+
+def test_forging_demo_axisymmetric(shared_tmp):
+    """--axisymmetric: a cylinder of radius 0.5 mm and height 1.5 mm, mu = 0.2, to 10 %.
+    The platen force (N) against the axisymmetric slab estimate sigma_y pi R^2
+    (1 + 2 mu R / (3 h)): an estimate that assumes uniform flow, while the faces stick
+    and the billet barrels, so the band is wide; measured 0.97 at 0.5 % (still elastic
+    in part), 1.00-1.04 from 2.5 % on (h = 0.1 mm). The volume is kept, the billet
+    barrels, the bottom platen carries the top one's load."""
+    out = shared_tmp / "forging_axisymmetric"
+    summary = load_demo("forging").main(["--quick", "--quiet", "--out", str(out),
+                                         "--output-every", "0", "--axisymmetric"])
+    h = summary["history"]
+    assert summary["axisymmetric"] and summary["friction"] > 0
+    assert np.allclose(h["bottom_force"], h["force"], rtol=1e-6)
+    ratio = h["force"] / summary["slab"]
+    assert np.all((ratio[h["reduction"] > 0.02] > 0.97) & (ratio[h["reduction"] > 0.02] < 1.1))
+    # the volume changes by the elastic compression alone (-0.069 %), as in plane strain
+    assert abs(summary["area_change_percent"]) < 0.5
+    # friction holds the faces back: the mid-height radius exceeds the face's by 0.026
+    # mm (a quarter spacing; without friction the radii agree to 1e-3 mm)
+    assert summary["middle_width"] - summary["top_row_width"] > 0.01
+    assert summary["eps_p_max"] > 0.1 and summary["penetration_percent"] < 1.0
