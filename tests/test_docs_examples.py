@@ -5,8 +5,9 @@ shared by the ranks (each rank runs the whole script, as under mpirun), and what
 prints or computes is checked against what the text beside it states. Each block has
 its own check below: a block added without one fails `test_every_block_is_checked`.
 The ```bash blocks' demo commands are run as they stand (1 rank: they are processes of
-their own); the others (make, mpirun of a script) are compared with the Makefile and the
-python blocks they run. The README's option tables and the signatures its API table
+their own), `make demo`'s recipe on the 2 ranks of the 2-rank half; the others (`make
+test`, which is this suite, and mpirun of a script) are compared with the Makefile and
+the python blocks they run. The README's option tables and the signatures its API table
 writes out are compared with the code's (inspect.signature), defaults included, and the
 guide's table of the demos' options with the demos' parser; the README stays short.
 """
@@ -276,10 +277,7 @@ def makefile_recipe(target):
 
 # The commands that are not run here, with how what the text says of them is checked.
 NOT_RUN = {
-    # README: the forging demo on 2 ranks into results/forging/
-    "make demo": lambda: all(part in makefile_recipe("demo") for part in
-                             ("-n 2", "demos/forging.py", "--out results/forging")),
-    # README: the suite on 1 rank and on 2 ranks (mpiexec -n 2)
+    # README: the suite on 1 rank and on 2 ranks (mpiexec -n 2); .ci/run runs it
     "make test": lambda: (makefile_recipe("test").split() == ["test-serial", "test-mpi"]
                           and "-n 2" in makefile_recipe("test-mpi")
                           and "pytest" in makefile_recipe("test-serial")),
@@ -287,6 +285,7 @@ NOT_RUN = {
     "mpirun -n 2 python script.py": lambda: len(python_blocks("docs/guide.md")) > 0,
 }
 DEMO_COMMAND = re.compile(r"python demos/\w+\.py( .*)?")
+RUN_BY_TEST = {"make demo": "test_make_demo_upsets_the_billet_to_half_its_height"}
 
 
 def test_every_shell_command_is_run_or_checked():
@@ -294,8 +293,52 @@ def test_every_shell_command_is_run_or_checked():
         for command in bash_commands(document):
             if DEMO_COMMAND.fullmatch(command):
                 continue                  # run by test_demo_commands_do_what_the_guide_says
+            if command in RUN_BY_TEST:
+                assert RUN_BY_TEST[command] in globals()
+                continue
             assert command in NOT_RUN, f"{document}: {command!r} is neither run nor checked"
             assert NOT_RUN[command](), f"{document}: {command!r} does not do what it says"
+
+
+def make_demo_command():
+    """The `make demo` recipe as (ranks, argv of the python script)."""
+    recipe = makefile_recipe("demo")
+    match = re.fullmatch(r"venv \$\(MPIEXEC\) -n (\d+) \$\(PY\) (.*)", recipe)
+    assert match, recipe
+    return int(match[1]), shlex.split(match[2])
+
+
+@pytest.mark.skipif(MPI.COMM_WORLD.size != make_demo_command()[0],
+                    reason="make demo runs on the ranks its recipe names (the 2-rank half)")
+def test_make_demo_upsets_the_billet_to_half_its_height(shared_tmp, monkeypatch):
+    """`make demo` after its set-up: the recipe's script and arguments, run as they
+    stand on this session's ranks (as mpiexec -n 2 would), in a scratch folder. The
+    README says: the forging demo on 2 ranks, results in results/forging/."""
+    from test_demos import load_demo
+
+    ranks, argv = make_demo_command()
+    assert argv[0] == "demos/forging.py" and MPI.COMM_WORLD.size == ranks
+    monkeypatch.chdir(shared_tmp)
+    summary = load_demo("forging").main(argv[1:] + ["--quiet"])
+    h = summary["history"]
+    assert summary["ranks"] == 2 and abs(summary["reduction"] - 0.5) < 1e-9
+    # quasi-static: the bottom platen carries what the top one pushes (Newton's residual
+    # ~1e-8 of the force); plastic flow keeps the area, which changes only by the
+    # elastic compression (-0.27 %)
+    assert summary["force_balance"] < 1e-6
+    assert abs(summary["area_change_percent"]) < 0.5
+    assert summary["penetration_percent"] < 1.0
+    # friction and hardening: the force grows with the reduction and stays above the
+    # slab method's (which assumes uniform strain and no barrelling), by 4-15 % measured
+    # at 10-50 %; 25 % bounds it well above that spread
+    ratios = [f / slab for f, slab in summary["force_at"].values()]
+    assert len(ratios) == 5 and all(1.0 < r < 1.25 for r in ratios), ratios
+    assert (np.diff(h["force"]) > -0.01 * h["force"][:-1]).all()
+    MPI.COMM_WORLD.Barrier()
+    out = shared_tmp / "results" / "forging"
+    for name in ("pfem.pvd", "eps_p.png", "force.png", "forging.gif", "history.csv",
+                 "forging.csv"):
+        assert (out / name).stat().st_size > 0, name
 
 
 def run_command(command, folder):
