@@ -1,12 +1,12 @@
 """The coincidence rule (remesh/insertion.py coincident_particles, Simulation(
 coincident_distance=0.05), on by default): of two particles of one deformable body closer
 than coincident_distance h, the younger goes, boundary particles included, unless it is
-supported or loaded.
+supported or loaded and its partner is not in the same supports and loads.
 
 The facts checked: a boundary pair 1e-3 h apart loses its younger particle (which the
 min_distance rule of pfem.Refinement, sparing the boundary, keeps), and the area changes
 by at most d l / 2; ordinary clouds (jittered grids, the bodies' own clouds) lose
-nothing; supported and loaded particles stay; the choice is the greedy one in index
+nothing; supported and loaded particles stay unless both of the pair are held alike; the choice is the greedy one in index
 order; bad values raise on every rank; a Simulation drops the pair's younger particle at
 its first remesh and then runs exactly as the cloud without it (1 and 2 ranks).
 """
@@ -90,6 +90,23 @@ def test_supported_or_loaded_particles_stay():
     assert np.array_equal(coincident_particles(x, h, DISTANCE, protected), [i])
     protected[i] = True                       # both protected: both stay
     assert len(coincident_particles(x, h, DISTANCE, protected)) == 0
+
+
+def test_of_two_in_the_same_supports_and_loads_the_younger_goes():
+    # two particles on a symmetry line or the axis, held alike: the older carries the same
+    # boundary condition where the younger was (within 1e-3 h), so the younger goes;
+    # held differently (or one loaded), both stay
+    x, i = with_boundary_twin(grid())
+    h, twin = np.full(len(x), H), len(x) - 1
+    protected = np.zeros(len(x), bool)
+    protected[[i, twin]] = True
+    tags = np.zeros((len(x), 3), bool)        # columns: two supports and a load
+    tags[[i, twin], 0] = True
+    assert np.array_equal(coincident_particles(x, h, DISTANCE, protected, tags=tags), [twin])
+    for column in (1, 2):
+        other = tags.copy()
+        other[twin, column] = True
+        assert len(coincident_particles(x, h, DISTANCE, protected, tags=other)) == 0
 
 
 def test_a_chain_of_close_particles_is_thinned_greedily_in_index_order():

@@ -18,7 +18,8 @@ involved, in m like the coordinates; the thresholds are dimensionless):
 * coincidence (``coincident_particles``; on by default for every deformable body, also
   without a Refinement: ``Simulation(coincident_distance=0.05)``): of two particles of
   the same body closer than ``coincident_distance * h_ij``, one goes, boundary particles
-  included; only supported and loaded ones are protected.
+  included; only supported and loaded ones are protected, and of two in the same supports
+  and loads the older one is enough.
 
 Both choose greedily (a maximal independent set of the "too close" graph, taken in a
 fixed priority order: the older particle, the longer edge), so that no two particles of
@@ -213,16 +214,21 @@ def crowded_particles(points, h, min_distance, removable, pairs=None):
     return np.flatnonzero(~kept & removable)
 
 
-def coincident_particles(points, h, coincident_distance, protected, pairs=None):
+def coincident_particles(points, h, coincident_distance, protected, pairs=None, tags=None):
     """Indices (sorted) of the particles to drop so that no two particles of one body are
     closer than coincident_distance * (h_i + h_j) / 2, boundary particles included.
 
     points (N, 2) m, h (N,) m (nominal spacings), coincident_distance dimensionless (in
     spacings), protected (N,) bool: supported or loaded particles, which carry boundary
-    conditions; they always stay (two protected ones both stay); pairs:
-    close_pairs(points, h, coincident_distance), if already known (found over the ranks). Of two unprotected ones
-    the lower index (the older particle) stays: crowded_particles' greedy order, so that
-    the result is deterministic and no two survivors are that close unless protected.
+    conditions; they stay, unless `tags` (N, k) bool (their support and load membership)
+    are the same for both of a pair: then the older one carries the same conditions at
+    the same place (to within the pair's distance) and the younger goes (two particles on
+    the axis of an axisymmetric section, which the flow towards it squeezes together).
+    Two protected ones with different tags both stay. pairs: close_pairs(points, h,
+    coincident_distance), if already known (found over the ranks). Of two unprotected
+    ones the lower index (the older particle) stays: crowded_particles' greedy order, so
+    that the result is deterministic and no two survivors are that close unless
+    protected.
 
     Why (docs/method.md, section 2.6): the alpha shape bounds a cell's circumradius
     (R < alpha h), not its shape. Two particles a distance d << h apart on a body's
@@ -246,8 +252,14 @@ def coincident_particles(points, h, coincident_distance, protected, pairs=None):
     |x_k - x_j| the next boundary edge (about h; < 2 alpha h): at d < 0.05 h, at most
     0.025 h l, a few percent of one cell, and the mass by rho times that.
     """
-    return crowded_particles(points, h, coincident_distance, ~np.asarray(protected, bool),
-                             pairs)
+    protected = np.array(protected, bool)
+    pairs = close_pairs(points, h, coincident_distance) if pairs is None else pairs
+    if tags is not None and len(pairs):
+        older, younger = np.sort(np.asarray(pairs, np.int64), axis=1).T
+        tags = np.asarray(tags, bool).reshape(len(points), -1)
+        twins = protected[older] & protected[younger] & (tags[older] == tags[younger]).all(1)
+        protected[younger[twins]] = False
+    return crowded_particles(points, h, coincident_distance, ~protected, pairs)
 
 
 def insertion_edges(points, cells, h, max_edge, min_distance, removed=()):
@@ -419,16 +431,17 @@ def remap_keys(keys, old_to_new, per_key, n_old, n_new):
 def coincident_removals(p, deformable, distance, pairs=None):
     """(R,) sorted global ids of the particles of ParticleState p that the coincidence
     rule drops: of two of one deformable body (deformable: (bodies,) bool) closer than
-    `distance` h, the younger unless it is supported or loaded (boundary ones included;
-    coincident_particles). pairs: per body, its close pairs already found (close_pairs
+    `distance` h, the younger unless it is supported or loaded and its partner is not in
+    the same supports and loads (boundary ones included; coincident_particles). pairs: per body, its close pairs already found (close_pairs
     on all ranks), else searched here. Needs no triangulation."""
     protected = p.protected()
     removed = [np.zeros(0, np.int64)]
     if distance > 0.0:
         for i in np.flatnonzero(deformable):
             sl = p.body_slice(i)
+            tags = np.column_stack([p.support_mask[sl], p.load_mask[sl]])
             removed.append(coincident_particles(p.x[sl], p.h[sl], distance, protected[sl],
-                                                (pairs or {}).get(i)) + sl.start)
+                                                (pairs or {}).get(i), tags) + sl.start)
     return np.concatenate(removed)
 
 
