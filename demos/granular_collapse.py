@@ -24,9 +24,10 @@ it a tongue of single grains, no continuum at spacing h, runs on to the farthest
 --axisymmetric collapses a cylindrical column of radius R0 = L0 (x the radius, the wall
 becomes the axis) against the axisymmetric runout of Lube, Huppert, Sparks and Hallworth
 (2004, J. Fluid Mech. 508, 175), (R_inf - R0) / R0 = 1.24 a below a = 1.7 and 1.6 a^(1/2)
-above; the area figures are then those of the (r, z) section. Measured with the defaults
-(benchmarks/results/granular_axisymmetric.md): a = 0.5 runs out 0.40 against 0.62 and is
-not yet at rest at 4 tau; a = 1 and 3 stop with StepFailed half-way.
+above; the area figures are then those of the (r, z) section. Its spacing is R0 / 20: the
+deposit thins as 1 / r, and at R0 / 10 its front is under one spacing thick short of the
+law (-35 % at a = 1). Measured (benchmarks/results/granular_axisymmetric.md): a = 0.5,
+1, 3 run out -19 %, +1 %, -6 % from the law.
 
 Printed: the runout beside the law, the farthest meshed grain, the final height, the
 kinetic energy at the end against its peak (rest), the floor force over the weight of the
@@ -81,8 +82,9 @@ def main(argv=None):
                          output_every=10)
     parser.add_argument("--aspect", type=float, default=1.0,
                         help="aspect ratio a = H0 / L0; --quick: 1")
-    parser.add_argument("--resolution", type=int, default=10,
-                        help="particles across the column: spacing h = L0 / N; --quick: 6")
+    parser.add_argument("--resolution", type=int, default=None,
+                        help="particles across the column: spacing h = L0 / N; default 10, "
+                             "20 with --axisymmetric; --quick: 6")
     parser.add_argument("--dt", type=float, default=None,
                         help="time step (s); default 1 ms x 10 / resolution, --quick: 2e-3")
     parser.add_argument("--duration", type=float, default=4.0,
@@ -98,11 +100,14 @@ def main(argv=None):
                              "Lube et al. 2004")
     args = parse(parser, argv, quick=dict(aspect=1.0, resolution=6, dt=2e-3), checks=[
         (lambda a: 0.25 <= a.aspect <= 8.0, "--aspect must be in [0.25, 8]"),
-        (lambda a: 3 <= a.resolution <= 60, "--resolution must be in [3, 60]"),
+        (lambda a: a.resolution is None or 3 <= a.resolution <= 60,
+         "--resolution must be in [3, 60]"),
         (lambda a: a.dt is None or a.dt > 0, "--dt must be > 0"),
         (lambda a: a.duration > 0, "--duration must be > 0"),
         (lambda a: a.floor_friction >= 0, "--floor-friction must be >= 0"),
         (lambda a: a.E > 0, "--E must be > 0")])
+    if args.resolution is None:
+        args.resolution = 20 if args.axisymmetric else 10
     spacing = WIDTH / args.resolution
     dt = args.dt or 1e-3 * 10 / args.resolution       # in proportion to h
     height = args.aspect * WIDTH
