@@ -60,7 +60,7 @@ QUASI_STATIC_SMOOTH_OPTIONS = {"snes_linesearch_type": "basic", "snes_lag_jacobi
 
 def _is_plastic(material) -> bool:
     return hasattr(material, "return_mapping")
-SMOOTHINGS = ("patch", "lumped")
+SMOOTHINGS = ("auto", "patch", "lumped")
 
 
 @dataclass
@@ -176,7 +176,9 @@ class StepFailed(RuntimeError):
 class Simulation:
     """The PFEM time loop for a Scene.
 
-    dt (s): time step; rho_inf: generalized-alpha time integration (Chung-Hulbert,
+    dt (s): time step, or a function dt(t) of the time t (s) at the start of each step
+    (small steps through an impact, larger after; a larger dt is reached by doubling from
+    the last one, as after a cut); rho_inf: generalized-alpha time integration (Chung-Hulbert,
     clock.GeneralizedAlpha), rho_inf in [0, 1] the spectral radius at omega dt ->
     infinity (1: none of the numerical dissipation; second order for every value),
     default None: 1 (the trapezoidal rule, Newmark beta = 1/4, gamma = 1/2) for elastic
@@ -201,8 +203,11 @@ class Simulation:
     transfer: "particles" re-initialises every Gauss point from the
     particles at each remesh (the method's Step II alone), "persist" (default) keeps the
     Gauss history of triangles that survive the remesh unchanged; smoothing: how Step II
-    maps Gauss increments to particles, "lumped" (the paper's lumped L2 projection) or
-    "patch" (default: linearly exact least-squares patch recovery);
+    maps Gauss increments to particles, "lumped" (the paper's lumped L2 projection),
+    "patch" (linearly exact least-squares patch recovery) or "auto" (default: patch on
+    elastic bodies, lumped on plastic ones, whose increments jump at yield fronts, where
+    the patch's planes overshoot and feed energy into the flow: the Taylor bar's balance
+    with its impact resolved rose 1.4 % above K0 with the patch, docs/method.md 5);
     refine: "auto" (default: pfem.Refinement(max_edge=2.2, min_distance=0.35) on the
     plastic bodies, J2Plastic and DruckerPrager, whose flow stretches the cloud, none on
     elastic ones; remesh/insertion.py, AUTO_REFINEMENT), None (the
@@ -232,10 +237,10 @@ class Simulation:
     (`mass_balance` reports it; docs/method.md, section 5.1).
     """
 
-    def __init__(self, scene: Scene, dt: float, *, beta=None, gamma=None, rho_inf=None,
+    def __init__(self, scene: Scene, dt, *, beta=None, gamma=None, rho_inf=None,
                  alpha=1.3,
                  remesh="auto", remesh_interval=10, quasi_static=False, petsc_options=None,
-                 transfer="persist", smoothing="patch", formulation="auto", max_retries=4,
+                 transfer="persist", smoothing="auto", formulation="auto", max_retries=4,
                  min_dt=None, checkpoint_every=0, checkpoint_dir=None, progress=True,
                  refine="auto", coincident_distance=0.05, reproducible=True, conserve_mass=True,
                  shortcuts=RemeshShortcuts(), comm=MPI.COMM_WORLD):
@@ -244,7 +249,8 @@ class Simulation:
                              f"{type(scene).__name__}")
         self.scene, self.comm = scene, comm
         check_identical_on_ranks(comm, scene)   # before any other collective
-        dt = positive_number("dt", dt, "s")
+        self._dt_of_t = dt if callable(dt) else None
+        dt = positive_number("dt", dt(0.0) if callable(dt) else dt, "s")
         contact = len(scene.bodies) > 1 and not all(is_rigid(b.material) for b in scene.bodies)
         self.integrator = time_integrator(
             beta, gamma, rho_inf, quasi_static,
@@ -285,6 +291,7 @@ class Simulation:
                              "forced remeshes; remesh=\"always\" remeshes at every step), got 0")
         max_retries = non_negative_integer("max_retries", max_retries,
                                            " (dt halvings after a failed step; 0: none)")
+        self._min_dt_follows_dt = min_dt is None
         self.clock = Clock(dt, dt * 0.5**max_retries if min_dt is None
                            else positive_number("min_dt", min_dt, "s"), max_retries)
         for body in scene.bodies:
@@ -661,6 +668,8 @@ class Simulation:
         policy says so); the Newmark step solved on it, dt halved on failure; Steps II
         and III at its end. The state is never half-updated: a step that fails raises
         StepFailed with everything as before it."""
+        if self._dt_of_t is not None:
+            self._follow_dt_of_t()
         if t_max is not None:
             self.clock.land_on(finite_number("t_max", t_max))
         times = {}
@@ -765,6 +774,10 @@ class Simulation:
         saved = state.pop("clock")
         self.clock = dataclasses.replace(self.clock, t=saved.t, step=saved.step,
                                          dt_next=saved.dt_next)
+        if self._dt_of_t is not None:     # a dt(t) schedule's state: its last nominal dt
+            self.clock = dataclasses.replace(
+                self.clock, dt=saved.dt,
+                min_dt=saved.min_dt if self._min_dt_follows_dt else self.clock.min_dt)
         if self.integrator.averages:     # the next step's loads at t_n: those at t
             self._set_loads(0.0)
             self.forms.keep_step_start_loads()
@@ -829,8 +842,23 @@ class Simulation:
 
     @property
     def dt(self) -> float:
-        """The nominal time step (s)."""
+        """The nominal time step (s): the constructor's dt, or dt(t) at the last step."""
         return self.clock.dt
+
+    def _follow_dt_of_t(self):
+        """A dt(t) schedule: the nominal dt (and a default min_dt, dt / 2**max_retries)
+        of the step starting at t. A smaller dt holds from this step on; a larger one is
+        grown to from the last dt taken, doubling per step, as after a cut. A function
+        of t alone, so a restarted run steps as the uninterrupted one."""
+        c = self.clock
+        dt = positive_number("dt", self._dt_of_t(c.t), f"s (dt(t) at t = {c.t:.6g} s)")
+        if dt != c.dt:
+            min_dt = dt * 0.5**c.max_retries if self._min_dt_follows_dt else c.min_dt
+            # from the old nominal dt the larger one doubles at once; after a cut, or to a
+            # smaller dt, the step takes the smaller of the two
+            grow = dt > c.dt and c.dt_next >= c.dt
+            self.clock = dataclasses.replace(
+                c, dt=dt, min_dt=min_dt, dt_next=min(dt, 2.0 * c.dt) if grow else min(c.dt_next, dt))
 
     @property
     def problem(self) -> StepProblem:
@@ -987,18 +1015,28 @@ class Simulation:
 
     def _smooth(self, cell_particles, increments, areas, gathered):
         """Gauss-point increments -> particles (Step II): (smoothed, lumped), where
-        smoothed is the lumped projection or the patch recovery."""
+        smoothed is the lumped projection or the patch recovery (smoothing="auto": the
+        lumped projection on the particles of plastic bodies)."""
         n = len(self.particles.x)
-        if self.smoothing == "lumped":
+        lumped_rows = np.zeros(n, bool)
+        if self.smoothing == "auto":
+            plastic = np.array([_is_plastic(m) for m in self._materials])
+            deformable = np.array([not is_rigid(m) for m in self._materials])
+            lumped_rows = plastic[self.particles.body]
+            if not (deformable & ~plastic).any():
+                lumped_rows[:] = True        # no elastic body: no patch fit at all
+        if self.smoothing == "lumped" or lumped_rows.all():
             lumped = smoothed_increments(self.comm, cell_particles, increments, areas, n)[0]
             return lumped, lumped
         pid, du = gathered[:2]
         x_end = self.particles.x.copy()
         x_end[pid] += du
         # the stress components are fitted; eps_p takes the lumped projection
-        return patch_recovered_increments(self.comm, cell_particles, increments, areas,
-                                          x_end, self.particles.h, n,
-                                          cache=self._problem.transfer_cache, fitted=4)
+        smoothed, lumped = patch_recovered_increments(
+            self.comm, cell_particles, increments, areas, x_end, self.particles.h, n,
+            cache=self._problem.transfer_cache, fitted=4)
+        smoothed[lumped_rows] = lumped[lumped_rows]
+        return smoothed, lumped
 
     def _update_particles(self, gathered, dt):
         """The gathered (particle, du, v, a) of all ranks into the replicated state.

@@ -114,3 +114,55 @@ def test_dt_is_kept_after_a_cut_and_grows_after_a_step_without_one():
     clock.advance(0.5)
     clock.advance(1.0)
     assert clock.dt_next == 1.0 and clock.step == 4 and clock.t == 2.0
+
+
+def test_a_dt_schedule_sets_each_step_s_dt():
+    """Simulation(dt=lambda t: ...): smaller steps from t = 0.02 s on hold at once, the
+    return to the larger dt doubles from the smaller one; the default min_dt follows. A free fall under gravity: the first step starts from a_0 = 0 and ends with
+    a_1 = g, u_1 = -g dt_1^2 / 4, v_1 = -g dt_1 / 2; from there the trapezoidal rule
+    integrates the constant acceleration exactly, whatever the later dt: u(t) = u_1 + v_1
+    (t - dt_1) - g (t - dt_1)^2 / 2, to round-off."""
+    block = pfem.Body.rectangle("block", (0.0, 0.0), (0.4, 0.2), 0.1,
+                                pfem.LinearElastic(E=1e6, nu=0.3, rho=1000.0))
+    schedule = lambda t: 0.0025 if 0.02 - 1e-12 <= t < 0.03 - 1e-12 else 0.01   # noqa: E731
+    sim = pfem.Simulation(pfem.Scene([block], gravity=(0.0, -9.81)), dt=schedule,
+                          progress=False)
+    sim.run(0.065)
+    assert [round(r.dt, 12) for r in sim.history] == \
+        [0.01] * 2 + [0.0025] * 4 + [0.005] + [0.01] * 3
+    assert sim.dt == 0.01 and sim.clock.min_dt == 0.01 / 2**4
+    drop = sim.displacements("block")[:, 1]
+    g, dt1, t = 9.81, 0.01, 0.065
+    exact = -g * dt1**2 / 4 - g * dt1 / 2 * (t - dt1) - g * (t - dt1)**2 / 2
+    assert np.allclose(drop, exact, rtol=1e-9, atol=0.0)
+    # a schedule that gives a bad dt raises at that step, the state as before it
+    bad = pfem.Simulation(pfem.Scene([block], gravity=(0.0, -9.81)), progress=False,
+                          dt=lambda t: 0.01 if t < 0.015 else -1.0)
+    with pytest.raises(ValueError, match="dt must be > 0"):
+        bad.run(0.05)
+    assert bad.step_index == 2 and abs(bad.time - 0.02) < 1e-12
+
+
+def test_a_run_with_a_dt_schedule_restarts_exactly(shared_tmp):
+    """Restarted at the step where the schedule returns to the larger dt, the run takes
+    the uninterrupted run's steps and ends at its particles to 1e-10 of the displacement,
+    Newton's relative tolerance (snes_rtol): this smooth scene lags its tangent over steps,
+    and a restarted run starts from a fresh one, so the iterates differ at that level
+    (measured 1.5e-12)."""
+    def simulation():
+        block = pfem.Body.rectangle("block", (0.0, 0.0), (0.4, 0.2), 0.1,
+                                    pfem.LinearElastic(E=1e6, nu=0.3, rho=1000.0))
+        block.fix(lambda x: x[:, 0] < 1e-9)
+        return pfem.Simulation(pfem.Scene([block], gravity=(0.0, -9.81)), progress=False,
+                               dt=lambda t: 0.0025 if 0.02 - 1e-12 <= t < 0.03 - 1e-12 else 0.01)
+    whole = simulation()
+    whole.run(0.06)
+    first = simulation()
+    first.run(0.03)
+    first.checkpoint(shared_tmp / "schedule")
+    resumed = simulation().restart(shared_tmp / "schedule")
+    resumed.run(0.06)
+    assert [r.dt for r in resumed.history] == [r.dt for r in whole.history]
+    scale = np.abs(whole.displacements("block")).max()
+    assert scale > 1e-3
+    assert np.abs(resumed.positions("block") - whole.positions("block")).max() <= 1e-10 * scale
