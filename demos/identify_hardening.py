@@ -17,9 +17,14 @@ one of them alone could not separate.
 
 The "measured" curves are the library's own at known parameters, with relative Gaussian
 noise (--noise, 2 %: a seeded generator, --seed); each point weighted by 1 / (noise x
-its value), 1 % taken for noise-free data. The global stage (differential evolution)
-runs a coarser model (twice the spacing, a quarter of the particles), the local one
-(least squares) the measured model.
+its value, smoothed), 1 % taken for noise-free data. A curve has --points points at
+uniform reduction or strain, as a testing machine logs it; the model's run (--steps) is
+interpolated there. The default 600 (every 0.05 % of reduction) is the design's: by the
+linearised covariance at the known parameters (benchmarks/identify_noise.py), the 95 %
+half-width of the saturation rate b, the weakest parameter, is 4.6 % at 600 points and
+28 % at 15 (one per step): it scales as 1 / sqrt(points). The global stage (differential
+evolution) runs a coarser model (twice the spacing, a quarter of the particles), the
+local one (least squares) the measured model.
 Outputs in --out: identify_<case>.png (measured, fitted and the global stage's best
 curves), identify_<case>.csv (the curves), identify_<case>_runs.csv (a row per forward
 run: stage, batch, rank group, parameters, misfit, wall time). The identification runs a
@@ -107,6 +112,20 @@ def observer(case, axis):
     return observe
 
 
+def weights_of(data, noise, curves):
+    """1 / (noise x the measured value), the value smoothed per curve (Savitzky-Golay,
+    quadratic, over ~5 % of the curve's points; none for fewer than 120): weights from the
+    raw points correlate with their noise and bias the fit by -2 noise^2 (-0.08 % at 2 %),
+    half a standard error of the Drucker-Prager parameters at 600 points."""
+    import scipy.signal
+    smooth = []
+    for part in np.split(np.asarray(data, dtype=float), curves):
+        window = 2 * (len(part) // 40) + 1
+        value = scipy.signal.savgol_filter(part, window, 2) if window >= 7 else part
+        smooth.append(np.where(value * part > 0.0, value, part))    # keep the sign
+    return 1.0 / (max(noise, 0.01) * np.abs(np.concatenate(smooth)))
+
+
 def main(argv=None):
     parser = demo_parser(__doc__.splitlines()[0], out="results/identify")
     parser.add_argument("--case", choices=list(CASES), default="voce",
@@ -118,15 +137,20 @@ def main(argv=None):
     parser.add_argument("--spacing", type=float, default=0.1,
                         help="particle spacing of the measured model (mm or m); --quick: 0.125")
     parser.add_argument("--steps", type=int, default=15,
-                        help="steps of the measured model (one data point each); --quick: 6")
+                        help="steps of the model, interpolated at the points; --quick: 6")
+    parser.add_argument("--points", type=int, default=600,
+                        help="points of the measured curve (each curve), at uniform "
+                             "reduction or strain; --quick: 6")
     parser.add_argument("--popsize", type=int, default=5,
                         help="differential evolution's population per parameter; --quick: 3")
     parser.add_argument("--maxiter", type=int, default=8,
                         help="differential evolution's generations; --quick: 1")
-    args = parse(parser, argv, quick=dict(spacing=0.125, steps=6, popsize=3, maxiter=1),
+    args = parse(parser, argv, quick=dict(spacing=0.125, steps=6, points=6, popsize=3,
+                                            maxiter=1),
                  checks=[(lambda a: 0.0 <= a.noise < 0.5, "--noise must be in [0, 0.5)"),
                          (lambda a: 0.0 < a.spacing <= 0.25, "--spacing must be in (0, 0.25]"),
                          (lambda a: a.steps >= 4, "--steps must be >= 4"),
+                         (lambda a: a.points >= 4, "--points must be >= 4"),
                          (lambda a: a.popsize >= 3, "--popsize must be >= 3"),
                          (lambda a: a.maxiter >= 1, "--maxiter must be >= 1"),
                          (lambda a: a.checkpoint_every == 0 and a.restart is None,
@@ -136,8 +160,8 @@ def main(argv=None):
     out = Path(args.out)
     known, bounds, log_scale = CASES[args.case]
     build = upsetting if args.case == "voce" else compression
-    axis = np.linspace(1.0, args.steps, args.steps) / args.steps * (0.3 if args.case == "voce"
-                                                                      else 0.03)
+    axis = np.linspace(1.0, args.points, args.points) / args.points * (
+        0.3 if args.case == "voce" else 0.03)
     observe = observer(args.case, axis)
 
     def make_scene(params):
@@ -151,7 +175,7 @@ def main(argv=None):
     clean = observe(pfem.Simulation(scene, comm=MPI.COMM_SELF, progress=False, **options))
     noise = np.random.default_rng(args.seed).standard_normal(len(clean))
     data = clean * (1.0 + args.noise * noise)
-    weights = 1.0 / (max(args.noise, 0.01) * np.abs(data))
+    weights = weights_of(data, args.noise, len(data) // len(axis))
     result = pfem.identify.fit(make_scene, observe, data, bounds, weights=weights,
                                log_scale=log_scale, seed=args.seed, coarse_scene=coarse_scene,
                                popsize=args.popsize, maxiter=args.maxiter)
@@ -181,7 +205,9 @@ def main(argv=None):
             label = "" if k == 0 else " (confined)"
             for values, style, name in ((data, "o", "measured"), (result.response, "-", "fitted"),
                                         (coarse_best, ":", "global stage, coarse")):
-                ax.plot(100.0 * axis, values[part] * scale, style, ms=4, color=f"C{k}",
+                dense = style == "o" and len(axis) > 50        # hundreds of points
+                ax.plot(100.0 * axis, values[part] * scale, style, color=f"C{k}",
+                        ms=1.5 if dense else 4, alpha=0.4 if dense else 1.0,
                         label=name + label)
         ax.set(xlabel="height reduction (%)" if args.case == "voce" else "axial strain (%)",
                ylabel="platen force (N/mm)" if args.case == "voce"

@@ -57,10 +57,14 @@ def fit(data, observe=corner_displacement, **kwargs):
         MPI.COMM_WORLD.size == 1, reason="the Drucker-Prager case runs on 2 ranks"))])
 def test_demo_quick_recovers_the_parameters(case, parameters, shared_tmp):
     out = shared_tmp / f"identify_{case}"
+    # 9 measured points on the 6 model steps: the abscissae fall between the steps (the
+    # run interpolated there, as for the default 600 points)
     run = load_demo("identify_hardening").main(["--quick", "--quiet", "--noise", "0",
-                                                "--case", case, "--out", str(out)])
+                                                "--points", "9", "--case", case,
+                                                "--out", str(out)])
+    assert len(run["data"]) == 9 * (1 if case == "voce" else 2)     # DP: two curves
     # noise-free data from the same model: the misfit is the model's round-off (Newton's
-    # tolerance), so the 0.5 % is met with orders of magnitude to spare; a wrong
+    # tolerance), so the check of 0.5 % is met with orders of magnitude to spare; a wrong
     # Jacobian, scaling or a stage that stops early shows as a percent-level error
     for name, error in run["errors"].items():
         assert abs(error) < 0.5, (name, error)
