@@ -7,6 +7,12 @@ onto a pfem.Rigid() wall with the default frictionless pfem.Contact(), to t = 80
 The library holds the particles on the axis (u_r = 0) by itself; every option not named
 here is the library's default.
 
+Time step: dt = h / (4 v0) (the bar moves a quarter spacing a step), but through the impact,
+while the elastic front crosses the bar once (t < L0 / c, c the dilatational wave speed,
+7.1 us), dt = 0.3 h / c: the wall sends a shock into the bar, and at h / (4 v0), 5 h / c,
+the time integrator's damping takes 3 % of K0 out of it in the first steps
+(benchmarks/results/taylor_bar.md).
+
 Reference (Wilkins and Guinan 1973; Simo 1992; Zienkiewicz et al. 1998; converged
 hexahedra of Foulk et al. 2021): at 80 us the impact face has a radius of 7.11-7.22 mm
 and the bar a length of 21.42-21.48 mm, and nearly all of the kinetic energy
@@ -16,7 +22,7 @@ largest radius of the bar, its length, the plastic work and the energy balance
 (K + U + W_p) / K0 (what is missing is the numerical dissipation of the time
 integrator and of the remeshing).
 
-    mpirun -n 2 python demos/taylor_bar.py             # h = R0/4, dt = h / (4 v0), to 80 us
+    mpirun -n 2 python demos/taylor_bar.py             # h = R0/4, to 80 us
     python demos/taylor_bar.py --quick                 # the same to 20 us (the test suite)
 
 Outputs in --out: pfem.pvd, history.csv (per step: energies, Newton iterations) and
@@ -45,6 +51,15 @@ def make_scene(spacing):
     return pfem.Scene([bar, wall], axisymmetric=True)
 
 
+def time_step(spacing, dt=None):
+    """dt(t) (s): 0.3 h / c through the impact (t < L0 / c), h / (4 v0) after it; a given
+    dt throughout."""
+    if dt is not None:
+        return dt
+    c = COPPER.dilatational_wave_speed
+    return lambda t: 0.3 * spacing / c if t < LENGTH / c else spacing / (4.0 * SPEED)
+
+
 def measures(sim, spacing):
     """(face radius, largest radius, length) of the bar (m)."""
     x = sim.positions("bar")
@@ -58,7 +73,8 @@ def main(argv=None):
     parser.add_argument("--spacing", type=float, default=RADIUS / 4,
                         help="particle spacing (m)")
     parser.add_argument("--dt", type=float, default=None,
-                        help="time step (s); default: spacing / (4 v0)")
+                        help="time step throughout (s); default: 0.3 spacing / c through "
+                             "the impact, spacing / (4 v0) after it")
     parser.add_argument("--t-end", type=float, default=80e-6,
                         help="end time (s); --quick: 2e-5")
     args = parse(parser, argv, quick=dict(t_end=20e-6), checks=[
@@ -67,7 +83,7 @@ def main(argv=None):
         (lambda a: a.t_end > 0, "--t-end must be > 0")])
     comm = MPI.COMM_WORLD
     out = Path(args.out)
-    dt = args.dt or args.spacing / (4.0 * SPEED)     # the bar moves a quarter spacing a step
+    dt = time_step(args.spacing, args.dt)
 
     sim = pfem.Simulation(make_scene(args.spacing), dt=dt, progress=not args.quiet,
                           checkpoint_every=args.checkpoint_every, checkpoint_dir=out)
@@ -95,7 +111,9 @@ def main(argv=None):
     if comm.rank == 0:
         plot_frames(out / "taylor_bar.png", [frame], "equivalent plastic strain",
                     panel_size=(3.2, 6.0), xlabel="r (m)", ylabel="z (m)")
-        print(f"Taylor bar: h = {1e3 * args.spacing:.3g} mm, dt = {dt:.3g} s, t = "
+        taken = [s.dt for s in sim.history]
+        steps = f"dt {min(taken):.3g} to {max(taken):.3g} s"
+        print(f"Taylor bar: h = {1e3 * args.spacing:.3g} mm, {steps}, t = "
               f"{1e6 * sim.time:.1f} us\n"
               f"  impact-face radius {1e3 * face:.3f} mm (largest radius "
               f"{1e3 * largest:.3f} mm), length {1e3 * length:.3f} mm\n"

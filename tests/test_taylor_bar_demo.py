@@ -1,10 +1,10 @@
 """demos/taylor_bar.py --quick (the copper Taylor bar, axisymmetric, h = R0/4, to 20 us,
-library defaults), on 1 and 2 ranks.
+library defaults, the demo's dt: 0.3 h / c through the impact, h / (4 v0) after it), on 1
+and 2 ranks.
 
-Measured at 20 us: face radius 6.12 mm, length 28.14 mm, plastic work 86.1 J of the
-239.8 J impact energy, (K + U + W_p) / K0 = 0.967 (the rest is the damping of
-generalized-alpha rho_inf = 0 in the first, impact step), Newton median 5, no dt
-halving, 23 steps in 2.4 s on 1 rank.
+Measured at 20 us: face radius 5.40 mm (largest radius 6.01 mm), length 28.08 mm, plastic
+work 90.2 J of the 239.8 J impact energy, (K + U + W_p) / K0 = 0.9975, Newton median 3, no
+dt halving, 152 steps in 8.6 s on 1 rank.
 """
 import numpy as np
 import pytest
@@ -27,8 +27,9 @@ def taylor(tmp_path_factory):
 def test_the_energy_goes_into_plastic_work(taylor):
     _, _, r = taylor
     # No energy may be created: K + U + W_p <= K0 up to round-off. What is lost is the
-    # integrator's damping of the impact (measured 3.3 %); 5 % would mean a leak.
-    assert 0.95 < r["balance"] <= 1.0 + 1e-9, r["balance"]
+    # integrator's damping (measured 0.25 %; 3.3 % at h / (4 v0) through the impact);
+    # the check's bound is 1 %.
+    assert 0.99 < r["balance"] <= 1.0 + 1e-9, r["balance"]
     # by 20 us a third of K0 is plastic work (86 J measured): the bar has yielded
     assert 0.25 * r["kinetic0"] < r["plastic_work"] < 0.5 * r["kinetic0"]
 
@@ -36,8 +37,8 @@ def test_the_energy_goes_into_plastic_work(taylor):
 def test_the_bar_shortens_and_mushrooms(taylor):
     _, _, r = taylor
     # 20 us at 227 m/s would shorten a rigid bar by 4.5 mm; the elastic-plastic bar's far
-    # end is still moving at nearly v0 (measured 4.26 mm), its foot spreads to about
-    # twice R0 (6.12 mm measured)
+    # end is still moving at nearly v0 (measured 4.32 mm), its foot spreads to about
+    # twice R0 (5.40 mm measured on the wall)
     shortening = 32.4e-3 - r["length"]
     assert 3.5e-3 < shortening < 4.54e-3, shortening
     assert 1.6 * 3.2e-3 < r["face_radius"] < 2.2 * 3.2e-3, r["face_radius"]
@@ -55,7 +56,8 @@ def test_one_and_two_ranks_agree(taylor):
     demo, _, r = taylor
     # the same scene on one rank (each rank runs it alone): PFEM steps are deterministic
     # and the 2-rank solve differs only by the order of floating-point sums
-    sim = pfem.Simulation(demo.make_scene(r["spacing"]), dt=r["dt"], progress=False,
+    sim = pfem.Simulation(demo.make_scene(r["spacing"]), dt=demo.time_step(r["spacing"]),
+                          progress=False,
                           comm=MPI.COMM_SELF)
     sim.run(20e-6)
     x1 = sim.positions("bar")
