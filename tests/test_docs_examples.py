@@ -333,7 +333,13 @@ def test_make_demo_upsets_the_billet_to_half_its_height(shared_tmp, monkeypatch)
     # at 10-50 %; 25 % bounds it well above that spread
     ratios = [f / slab for f, slab in summary["force_at"].values()]
     assert len(ratios) == 5 and all(1.0 < r < 1.25 for r in ratios), ratios
-    assert (np.diff(h["force"]) > -0.01 * h["force"][:-1]).all()
+    forces = [f for f, _ in summary["force_at"].values()]
+    assert all(np.diff(forces) > 0), forces
+    # step to step it may dip by what one particle folding onto (or off) the platen
+    # changes, its share h / w_c of the contact face (measured: -1.5 % once, near 50 %)
+    spacing = float(argv[argv.index("--spacing") + 1]) if "--spacing" in argv else 0.05
+    share = spacing / h["face_width"][:-1]
+    assert (np.diff(h["force"]) > -share * h["force"][:-1]).all()
     MPI.COMM_WORLD.Barrier()
     out = shared_tmp / "results" / "forging"
     for name in ("pfem.pvd", "eps_p.png", "force.png", "forging.gif", "history.csv",
