@@ -27,7 +27,7 @@ becomes the axis) against the axisymmetric runout of Lube, Huppert, Sparks and H
 above; the area figures are then those of the (r, z) section. Its spacing is R0 / 20: the
 deposit thins as 1 / r, and at R0 / 10 its front is under one spacing thick short of the
 law (-35 % at a = 1). Measured (benchmarks/results/granular_axisymmetric.md): a = 0.5,
-1, 3 run out -19 %, +1 %, -6 % from the law.
+1, 3 run out -3 %, -15 %, -8 % from the law.
 
 Printed: the runout beside the law, the farthest meshed grain, the final height, the
 kinetic energy at the end against its peak (rest), the floor force over the weight of the
