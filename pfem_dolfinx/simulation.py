@@ -178,7 +178,7 @@ class Simulation:
 
     dt (s): time step, or a function dt(t) of the time t (s) at the start of each step
     (small steps through an impact, larger after; a larger dt is reached by doubling from
-    the last one, as after a cut); rho_inf: generalized-alpha time integration (Chung-Hulbert,
+    the smaller one); rho_inf: generalized-alpha time integration (Chung-Hulbert,
     clock.GeneralizedAlpha), rho_inf in [0, 1] the spectral radius at omega dt ->
     infinity (1: none of the numerical dissipation; second order for every value),
     default None: 1 (the trapezoidal rule, Newmark beta = 1/4, gamma = 1/2) for elastic
@@ -206,8 +206,7 @@ class Simulation:
     maps Gauss increments to particles, "lumped" (the paper's lumped L2 projection),
     "patch" (linearly exact least-squares patch recovery) or "auto" (default: patch on
     elastic bodies, lumped on plastic ones, whose increments jump at yield fronts, where
-    the patch's planes overshoot and feed energy into the flow: the Taylor bar's balance
-    with its impact resolved rose 1.4 % above K0 with the patch, docs/method.md 5);
+    the patch's planes overshoot and feed energy into the flow; docs/method.md, section 5);
     refine: "auto" (default: pfem.Refinement(max_edge=2.2, min_distance=0.35) on the
     plastic bodies, J2Plastic and DruckerPrager, whose flow stretches the cloud, none on
     elastic ones; remesh/insertion.py, AUTO_REFINEMENT), None (the
@@ -848,8 +847,8 @@ class Simulation:
     def _follow_dt_of_t(self):
         """A dt(t) schedule: the nominal dt (and a default min_dt, dt / 2**max_retries)
         of the step starting at t. A smaller dt holds from this step on; a larger one is
-        grown to from the last dt taken, doubling per step, as after a cut. A function
-        of t alone, so a restarted run steps as the uninterrupted one."""
+        reached by doubling from the old one. The schedule is a function of t alone, so
+        a restarted run steps as the uninterrupted one."""
         c = self.clock
         dt = positive_number("dt", self._dt_of_t(c.t), f"s (dt(t) at t = {c.t:.6g} s)")
         if dt != c.dt:

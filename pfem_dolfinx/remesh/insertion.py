@@ -432,8 +432,9 @@ def coincident_removals(p, deformable, distance, pairs=None):
     """(R,) sorted global ids of the particles of ParticleState p that the coincidence
     rule drops: of two of one deformable body (deformable: (bodies,) bool) closer than
     `distance` h, the younger unless it is supported or loaded and its partner is not in
-    the same supports and loads (boundary ones included; coincident_particles). pairs: per body, its close pairs already found (close_pairs
-    on all ranks), else searched here. Needs no triangulation."""
+    the same supports and loads (boundary ones included; coincident_particles). pairs:
+    per body, its close pairs already found (close_pairs on all ranks), else searched
+    here. Needs no triangulation."""
     protected = p.protected()
     removed = [np.zeros(0, np.int64)]
     if distance > 0.0:
